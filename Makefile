@@ -7,7 +7,10 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test lint bench clean
 
+# open3d-cpu (RGB-D reconstruction) needs Debian's libusb-1.0-0 at import time.
 $(STAMP): pyproject.toml
+	command -v dpkg >/dev/null 2>&1 || exit 0; dpkg -s libusb-1.0-0 >/dev/null 2>&1 || \
+		(apt-get update && apt-get install -y libusb-1.0-0)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

@@ -171,6 +171,11 @@ def info(
         console.print(f"  {stage}: " + "  ".join(f"{k} {v:.2f}s" for k, v in steps.items()))
 
 
+from grasptune.reconstruct.commands import register  # noqa: E402
+
+register(app)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (used by tests as ``main([...])``).
 

@@ -1,0 +1,158 @@
+"""The pinhole camera: intrinsics, camera poses and the checks every pose must pass.
+
+Camera frame (OpenCV, the convention of RealSense and Open3D): x right, y down, z forward along
+the optical axis, metres. A pose is the 4×4 rigid transform ``camera_to_world`` that maps camera
+coordinates to world coordinates. NeRF's ``transforms.json`` stores OpenGL camera frames (x
+right, y up, z backward); :func:`opengl_to_opencv` converts between the two (its own inverse).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+
+#: Largest deviation of RᵀR from I (and of det R from 1) accepted for a rigid pose.
+RIGID_TOLERANCE = 1e-4
+
+#: Flips the y and z axes: OpenGL camera frame <-> OpenCV camera frame.
+GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """A pinhole camera without distortion (depth aligned to colour, as RealSense delivers it).
+
+    Attributes:
+        width, height: image size, pixels.
+        fx, fy: focal lengths, pixels.
+        cx, cy: principal point, pixels (pixel centres at integer coordinates).
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self) -> None:
+        values = (self.width, self.height, self.fx, self.fy, self.cx, self.cy)
+        if not all(np.isfinite(v) for v in values):
+            raise GrasptuneError(f"camera intrinsics must be finite numbers, got {values}")
+        if self.width < 2 or self.height < 2 or self.fx <= 0 or self.fy <= 0:
+            raise GrasptuneError(
+                f"camera intrinsics need width, height >= 2 pixels and positive focal lengths, "
+                f"got width={self.width}, height={self.height}, fx={self.fx}, fy={self.fy}"
+            )
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """(3, 3) float64 camera matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def fov(self) -> tuple[float, float]:
+        """Horizontal and vertical field of view, radians."""
+        return (
+            2.0 * float(np.arctan(self.width / (2.0 * self.fx))),
+            2.0 * float(np.arctan(self.height / (2.0 * self.fy))),
+        )
+
+    def resized(self, width: int, height: int) -> Intrinsics:
+        """The same field of view at another resolution."""
+        sx, sy = width / self.width, height / self.height
+        return Intrinsics(
+            int(width),
+            int(height),
+            self.fx * sx,
+            self.fy * sy,
+            (self.cx + 0.5) * sx - 0.5,
+            (self.cy + 0.5) * sy - 0.5,
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "width": int(self.width),
+            "height": int(self.height),
+            "fx": float(self.fx),
+            "fy": float(self.fy),
+            "cx": float(self.cx),
+            "cy": float(self.cy),
+        }
+
+
+#: An Intel RealSense D435's colour stream at 640 × 480 (depth aligned to it): about 69° × 42°
+#: field of view per the D400 datasheet (Intel doc. 337029); the focal length is the usual
+#: factory calibration at that resolution (about 615 px).
+D435_COLOUR_640 = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
+
+
+def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
+    """Direction through every pixel centre with unit z: (H, W, 3) float64, camera frame.
+
+    A point at depth z along the ray of pixel (v, u) is ``z * rays[v, u]``.
+    """
+    u = (np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(intrinsics.height) - intrinsics.cy) / intrinsics.fy
+    uu, vv = np.meshgrid(u, v)
+    return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+
+
+def back_project(depth: np.ndarray, intrinsics: Intrinsics, camera_to_world: np.ndarray):
+    """Points of the valid pixels of one depth image.
+
+    Args:
+        depth: (H, W) float, metres along the optical axis, 0 where invalid.
+        intrinsics: the camera of the image.
+        camera_to_world: (4, 4) float, the camera's pose.
+
+    Returns:
+        (M, 3) float64 points, metres, world frame, for the M pixels with depth > 0.
+    """
+    valid = depth > 0
+    points = pixel_rays(intrinsics)[valid] * depth[valid][:, None]  # (M, 3) camera frame
+    return points @ camera_to_world[:3, :3].T + camera_to_world[:3, 3]
+
+
+def check_rigid(poses: np.ndarray, what: str = "pose") -> None:
+    """Refuse anything that is not a finite 4×4 rigid transform (rotation with det +1).
+
+    Args:
+        poses: (N, 4, 4) float.
+        what: how the message names one pose, e.g. ``"frame"``.
+    """
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise GrasptuneError(f"each {what} must be a 4x4 matrix, got shape {poses.shape[1:]}")
+    for i, pose in enumerate(poses):
+        if not np.isfinite(pose).all():
+            raise GrasptuneError(f"{what} {i} has NaN or infinite entries")
+        if not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0], atol=RIGID_TOLERANCE):
+            raise GrasptuneError(f"{what} {i}: the last row must be 0 0 0 1, got {pose[3]}")
+        rotation = pose[:3, :3]
+        error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
+        det = float(np.linalg.det(rotation))
+        if error > RIGID_TOLERANCE or abs(det - 1.0) > RIGID_TOLERANCE:
+            kind = "a reflection" if det < 0 else "scaled or sheared"
+            raise GrasptuneError(
+                f"{what} {i} is not a rigid transform ({kind}: |RᵀR - I| = {error:.2g}, "
+                f"det R = {det:.4g}); poses must be rotations and translations in metres"
+            )
+
+
+def opengl_to_opencv(camera_to_world: np.ndarray) -> np.ndarray:
+    """Convert (N, 4, 4) or (4, 4) camera poses between the OpenGL and OpenCV camera frames."""
+    return np.asarray(camera_to_world, dtype=float) @ GL_FROM_CV
+
+
+def invert_rigid(poses: np.ndarray) -> np.ndarray:
+    """Inverse of (..., 4, 4) rigid transforms."""
+    rotation = np.swapaxes(poses[..., :3, :3], -1, -2)
+    out = np.zeros_like(poses, dtype=float)
+    out[..., :3, :3] = rotation
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rotation, poses[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out

@@ -1,0 +1,393 @@
+"""Posed depth images to a watertight object mesh: TSDF fusion, then a closed clean-up.
+
+1. **Table.** The capture's recorded table plane, else the dominant plane of the depth points
+   (RANSAC, Open3D ``segment_plane``), its normal turned towards the cameras. Everything
+   volumetric happens in a *table frame*: origin on the table under the object, z the normal.
+2. **Crop.** Points higher than ``object_threshold`` above the table are bucketed in 1 cm cells;
+   the largest 26-connected group of cells is the object, and its bounds plus ``margin`` are the
+   volume fused (the table and anything else in view are left out).
+3. **Fusion.** Open3D's ``VoxelBlockGrid`` TSDF integration (CPU) with *every* block of that
+   volume allocated, so that each view also writes "free" (+1) into the voxels it sees in front
+   of its surface beyond the truncation distance: space carving for free.
+4. **Closing.** A voxel no view has written is solid: every camera saw it behind a surface, or
+   not at all (the underside of the object, pockets hidden from every view). The field is the
+   TSDF where written and −1 elsewhere; it is extruded down to the table from
+   ``table_clearance`` (the table's own noisy surface must not become part of the object) and
+   intersected with the half-space above the table, which gives the object a flat base exactly
+   on the table plane. This field is closed by construction, so no hole is left to fill (unlike
+   Poisson reconstruction, which bulges into unseen regions and is trimmed open again, or hole
+   filling on the extracted surface, which fails on large gaps such as the hidden base).
+5. **Surface.** Marching tetrahedra (:mod:`grasptune.reconstruct.contour`): a closed manifold.
+   The largest-volume component is kept (floating noise and inner cavities go), smoothed with
+   Taubin's λ|μ filter (it removes voxel steps without shrinking), and subdivided until no edge
+   is longer than ``max_edge``: a uniform density at or above what grasp sampling needs.
+
+The mesh comes out in the capture's world frame, metres.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+from grasptune.reconstruct.camera import back_project, invert_rigid
+from grasptune.reconstruct.capture import Capture, Plane, load_depth
+
+#: Pixel stride when sampling depth points for the table plane and the crop.
+POINT_STRIDE = 3
+
+#: Cell size of the crop's connected-group search, metres.
+CROP_CELL = 0.01
+
+#: A RANSAC plane must hold at least this share of the sampled points to be the table.
+MIN_TABLE_SHARE = 0.15
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Options of :func:`fuse` (lengths in metres).
+
+    Attributes:
+        voxel_size: TSDF voxel edge.
+        trunc_voxels: TSDF truncation distance, in voxels.
+        object_threshold: depth points this far above the table belong to the object (crop).
+        table_clearance: below this height the object is extruded down to the table.
+        margin: space fused around the object's points.
+        depth_max: farther depth is ignored.
+        max_edge: no edge of the output mesh is longer.
+        smoothing_iterations: Taubin filter passes (0: none).
+        ransac_threshold: inlier distance of the table-plane RANSAC.
+        seed: RANSAC seed.
+        max_voxels: the fused volume may hold at most this many voxels.
+    """
+
+    voxel_size: float = 0.0015
+    trunc_voxels: float = 4.0
+    object_threshold: float = 0.006
+    table_clearance: float = 0.004
+    margin: float = 0.02
+    depth_max: float = 3.0
+    max_edge: float = 0.002
+    smoothing_iterations: int = 10
+    ransac_threshold: float = 0.004
+    seed: int = 0
+    max_voxels: int = 30_000_000
+
+    def __post_init__(self) -> None:
+        checks = {
+            "--voxel-size": (self.voxel_size * 1000, 0.2, 20.0, "mm"),
+            "--trunc-voxels": (self.trunc_voxels, 1.0, 20.0, "voxels"),
+            "--max-edge": (self.max_edge * 1000, 0.2, 50.0, "mm"),
+            "--smoothing": (self.smoothing_iterations, 0, 200, "passes"),
+        }
+        for option, (value, low, high, unit) in checks.items():
+            if not (np.isfinite(value) and low <= value <= high):
+                raise GrasptuneError(
+                    f"{option} must be between {low:g} and {high:g} {unit}, got {value:g}"
+                )
+
+    @property
+    def trunc(self) -> float:
+        """Truncation distance, metres."""
+        return self.trunc_voxels * self.voxel_size
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """A fused object.
+
+    Attributes:
+        vertices: (V, 3) float64, metres, the capture's world frame.
+        faces: (F, 3) int64, outward winding; the surface is closed.
+        table: the table plane used, world frame.
+        world_from_table: (4, 4) the table frame in the world.
+        volume_bounds: (2, 3) the fused box, metres, table frame.
+        frames: views integrated.
+        notes: what was found or decided, one sentence each.
+        timings: seconds per step.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    table: Plane
+    world_from_table: np.ndarray
+    volume_bounds: np.ndarray
+    frames: int
+    notes: tuple[str, ...] = ()
+    timings: dict = field(default_factory=dict)
+
+    def mesh(self):
+        """The surface as a ``trimesh.Trimesh`` (not re-processed)."""
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+
+def table_frame(plane: Plane, centre: np.ndarray) -> np.ndarray:
+    """(4, 4) world-from-table transform: origin at ``centre`` (3,) dropped onto the plane,
+    z along the plane's normal, x along the world x axis projected on the plane (or y)."""
+    z = plane.normal / np.linalg.norm(plane.normal)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = ref - z * (ref @ z)
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2] = x, np.cross(z, x), z
+    pose[:3, 3] = centre - z * plane.height(centre[None])[0]
+    return pose
+
+
+def find_table(points: np.ndarray, eyes: np.ndarray, config: FusionConfig) -> Plane:
+    """The dominant plane of (N, 3) world points, normal towards the (M, 3) camera centres."""
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    o3d.utility.random.seed(config.seed)
+    model, inliers = cloud.segment_plane(config.ransac_threshold, 3, 1000)
+    if len(inliers) < MIN_TABLE_SHARE * len(points):
+        raise GrasptuneError(
+            f"no table plane found: the best plane holds only {len(inliers) / len(points):.0%} "
+            f"of the depth points (at least {MIN_TABLE_SHARE:.0%} needed); record the table "
+            'in capture.json as "table": {"point": [...], "normal": [...]}'
+        )
+    normal = np.asarray(model[:3], dtype=float)
+    norm = np.linalg.norm(normal)
+    normal /= norm
+    point = -model[3] / norm * normal
+    plane = Plane(point, normal)
+    if np.mean(plane.height(eyes)) < 0:
+        plane = Plane(point, -normal)
+    return plane
+
+
+def crop_object(heights_points: np.ndarray, config: FusionConfig) -> np.ndarray:
+    """Bounds (2, 3) of the largest connected group of points above the table.
+
+    Args:
+        heights_points: (N, 3) float points in the table frame (z = height), metres.
+    """
+    from scipy import ndimage
+
+    above = heights_points[heights_points[:, 2] > config.object_threshold]
+    if len(above) < 20:
+        raise GrasptuneError(
+            f"nothing stands on the table in any view: no depth point is more than "
+            f"{config.object_threshold * 1000:.0f} mm above the table plane (is the object in "
+            "view and the table plane right?)"
+        )
+    cells = np.floor(above / CROP_CELL).astype(np.int64)
+    lo = cells.min(axis=0)
+    cells -= lo
+    dims = cells.max(axis=0) + 1
+    if np.prod(dims) > 50_000_000:
+        raise GrasptuneError(
+            f"the points above the table span {dims * CROP_CELL} m: far larger than a hand-held "
+            "object; is the table plane right?"
+        )
+    occupied = np.zeros(dims, dtype=bool)
+    occupied[tuple(cells.T)] = True
+    labels, count = ndimage.label(occupied, structure=np.ones((3, 3, 3)))
+    point_labels = labels[tuple(cells.T)]
+    main = np.argmax(np.bincount(point_labels, minlength=count + 1)[1:]) + 1
+    chosen = above[point_labels == main]
+    return np.stack([chosen.min(axis=0), chosen.max(axis=0)])
+
+
+def _sample_points(capture: Capture, depths: list[np.ndarray]) -> np.ndarray:
+    """World points of every ``POINT_STRIDE``-th pixel of every frame: (N, 3) float64."""
+    k = capture.intrinsics
+    parts = []
+    for depth, pose in zip(depths, capture.camera_to_world):
+        sub = np.zeros_like(depth)
+        sub[::POINT_STRIDE, ::POINT_STRIDE] = depth[::POINT_STRIDE, ::POINT_STRIDE]
+        parts.append(back_project(sub, k, pose))
+    return np.concatenate(parts)
+
+
+def integrate_tsdf(
+    capture: Capture,
+    depths: list[np.ndarray],
+    world_from_table: np.ndarray,
+    bounds: np.ndarray,
+    config: FusionConfig,
+    progress: Callable[[int, int], None] | None = None,
+):
+    """TSDF of the box ``bounds`` (2, 3) metres, table frame, on the grid ``voxel_size · ijk``.
+
+    Returns (tsdf (X, Y, Z) float32 in [-1, 1], weight (X, Y, Z) float32, origin index (3,) int).
+    """
+    import open3d as o3d
+    import open3d.core as o3c
+
+    v = config.voxel_size
+    res = 8
+    lo_index = np.floor(bounds[0] / v).astype(np.int64)
+    hi_index = np.ceil(bounds[1] / v).astype(np.int64)
+    dims = hi_index - lo_index + 1
+    if np.prod(dims) > config.max_voxels:
+        raise GrasptuneError(
+            f"the object's box of {np.round((bounds[1] - bounds[0]) * 1000)} mm needs "
+            f"{int(np.prod(dims)):,} voxels of {v * 1000:g} mm (at most {config.max_voxels:,}); "
+            "raise --voxel-size"
+        )
+    block_lo = np.floor_divide(lo_index, res)
+    block_hi = np.floor_divide(hi_index, res)
+    blocks = np.stack(
+        np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(block_lo, block_hi)], indexing="ij"),
+        axis=-1,
+    ).reshape(-1, 3)
+    grid = o3d.t.geometry.VoxelBlockGrid(
+        ("tsdf", "weight"),
+        (o3c.float32, o3c.float32),
+        ((1), (1)),
+        v,
+        res,
+        len(blocks) + 16,
+        o3c.Device("CPU:0"),
+    )
+    keys = o3c.Tensor(blocks.astype(np.int32))
+    grid.hashmap().activate(keys)
+    intrinsic = o3c.Tensor(capture.intrinsics.matrix, o3c.float64)
+    table_to_camera = invert_rigid(capture.camera_to_world) @ world_from_table  # (N, 4, 4)
+    scale = 1.0 / capture.depth_unit
+    for i, (depth, extrinsic) in enumerate(zip(depths, table_to_camera)):
+        counts = np.rint(depth / capture.depth_unit).astype(np.uint16)
+        image = o3d.t.geometry.Image(o3c.Tensor(counts))
+        grid.integrate(
+            keys,
+            image,
+            intrinsic,
+            o3c.Tensor(extrinsic, o3c.float64),
+            scale,
+            config.depth_max,
+            config.trunc_voxels,
+        )
+        if progress is not None:
+            progress(i + 1, len(depths))
+    coords, indices = grid.voxel_coordinates_and_flattened_indices()
+    index = np.rint(coords.numpy() / v).astype(np.int64) - lo_index  # (M, 3) grid indices
+    flat = indices.numpy().astype(np.int64)
+    tsdf_all = grid.attribute("tsdf").numpy().reshape(-1)[flat]
+    weight_all = grid.attribute("weight").numpy().reshape(-1)[flat]
+    keep = np.all((index >= 0) & (index < dims), axis=1)
+    tsdf = np.full(dims, -1.0, dtype=np.float32)
+    weight = np.zeros(dims, dtype=np.float32)
+    target = tuple(index[keep].T)
+    tsdf[target] = tsdf_all[keep]
+    weight[target] = weight_all[keep]
+    return tsdf, weight, lo_index
+
+
+def closed_field(
+    tsdf: np.ndarray, weight: np.ndarray, lo_index: np.ndarray, config: FusionConfig
+) -> np.ndarray:
+    """The closed signed field of step 4: (X, Y, Z) float32, negative inside, table frame."""
+    v = config.voxel_size
+    field = np.where(weight > 0, tsdf, -1.0).astype(np.float32)
+    heights = (lo_index[2] + np.arange(field.shape[2])) * v  # (Z,) metres above the table
+    first = int(np.searchsorted(heights, config.table_clearance))
+    if first >= field.shape[2]:
+        raise GrasptuneError("the fused volume lies entirely below the table clearance")
+    field[:, :, :first] = field[:, :, first : first + 1]
+    half_space = np.clip(-heights / config.trunc, -1.0, 1.0).astype(np.float32)
+    return np.maximum(field, half_space[None, None, :])
+
+
+def fuse(
+    capture: Capture,
+    config: FusionConfig | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Reconstruction:
+    """Reconstruct the object of a capture (module docstring, steps 1–5)."""
+    import trimesh
+
+    from grasptune.reconstruct.contour import marching_tetrahedra
+
+    config = config or FusionConfig()
+    timings: dict[str, float] = {}
+    notes: list[str] = []
+    start = time.perf_counter()
+    depths = [load_depth(capture, i) for i in range(len(capture))]
+    valid = np.array([int((d > 0).sum()) for d in depths])
+    if not valid.any():
+        raise GrasptuneError(
+            f"{capture.source}: no frame has any valid depth (every depth pixel is 0)"
+        )
+    if (valid == 0).any():
+        notes.append(f"{int((valid == 0).sum())} of {len(depths)} frames have no valid depth")
+    timings["load"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    points = _sample_points(capture, depths)
+    eyes = capture.camera_to_world[:, :3, 3]
+    if capture.table is not None:
+        table = capture.table
+        notes.append("table plane taken from the capture")
+    else:
+        table = find_table(points, eyes, config)
+        notes.append(f"table plane found by RANSAC: normal {np.round(table.normal, 3).tolist()}")
+    centre = capture.target if capture.target is not None else np.median(points, axis=0)
+    world_from_table = table_frame(table, centre)
+    table_from_world = invert_rigid(world_from_table)
+    local = points @ table_from_world[:3, :3].T + table_from_world[:3, 3]
+    box = crop_object(local, config)
+    bounds = np.array(
+        [
+            [box[0, 0] - config.margin, box[0, 1] - config.margin, -2 * config.trunc],
+            [box[1, 0] + config.margin, box[1, 1] + config.margin, box[1, 2] + config.margin],
+        ]
+    )
+    timings["crop"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    tsdf, weight, lo_index = integrate_tsdf(
+        capture, depths, world_from_table, bounds, config, progress
+    )
+    timings["integrate"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    field_values = closed_field(tsdf, weight, lo_index, config)
+    vertices, faces = marching_tetrahedra(
+        field_values, lo_index * config.voxel_size, config.voxel_size
+    )
+    if len(faces) == 0:
+        raise GrasptuneError("the fused volume holds no surface: nothing was reconstructed")
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    parts = mesh.split(only_watertight=False)
+    if len(parts) > 1:
+        volumes = np.array([p.volume for p in parts])
+        main = int(np.argmax(volumes))
+        dropped = len(parts) - 1
+        notes.append(
+            f"kept the main body: dropped {dropped} other surface(s) (noise, inner cavities) "
+            f"holding {abs(volumes).sum() - volumes[main]:.2e} m3"
+        )
+        mesh = parts[main]
+    timings["surface"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    if config.smoothing_iterations:
+        trimesh.smoothing.filter_taubin(
+            mesh, lamb=0.5, nu=0.53, iterations=config.smoothing_iterations
+        )
+    vertices, faces = trimesh.remesh.subdivide_to_size(
+        mesh.vertices, mesh.faces, max_edge=config.max_edge, max_iter=20
+    )
+    vertices = vertices @ world_from_table[:3, :3].T + world_from_table[:3, 3]
+    timings["remesh"] = time.perf_counter() - start
+    return Reconstruction(
+        np.asarray(vertices, dtype=np.float64),
+        np.asarray(faces, dtype=np.int64),
+        table,
+        world_from_table,
+        bounds,
+        len(depths),
+        tuple(notes),
+        timings,
+    )

@@ -1,0 +1,137 @@
+"""The reconstruction's files: the mesh (OBJ, PLY, STL or OFF) and a sidecar JSON beside it.
+
+``drill.obj`` gets ``drill.reconstruction.json``, which records the units (metres), the frame (the
+capture's world frame: ``world_from_mesh`` is the identity; ``world_from_table`` is the table
+frame used for fusion; ``object_to_world`` is copied from a synthetic capture, so the true mesh
+can be brought into the same frame), the table plane, the fusion config, what clean-up did, and
+timings. Both files are written to temporary names and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+from grasptune.reconstruct.capture import Capture, read_capture
+from grasptune.reconstruct.fusion import FusionConfig, Reconstruction, fuse
+
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
+SIDECAR_SUFFIX = ".reconstruction.json"
+
+
+def sidecar_path(mesh_path: str | Path) -> Path:
+    """``drill.obj`` → ``drill.reconstruction.json`` (same folder)."""
+    mesh_path = Path(mesh_path)
+    return mesh_path.with_name(mesh_path.stem + SIDECAR_SUFFIX)
+
+
+@dataclass(frozen=True)
+class ReconstructResult:
+    """What ``reconstruct`` wrote and found."""
+
+    out: Path
+    sidecar: Path
+    faces: int
+    watertight: bool
+    volume: float
+    extents: np.ndarray
+    frames: int
+    notes: tuple[str, ...]
+    timings: dict
+
+
+def _sidecar(rec: Reconstruction, capture: Capture, config: FusionConfig, mesh) -> dict:
+    from grasptune import __version__
+
+    return {
+        "format": "grasptune-reconstruction",
+        "version": 1,
+        "units": "m",
+        "frame": "the capture's world frame",
+        "world_from_mesh": np.eye(4).tolist(),
+        "world_from_table": rec.world_from_table.tolist(),
+        "object_to_world": capture.scene.get("object_to_world"),
+        "table": {"point": rec.table.point.tolist(), "normal": rec.table.normal.tolist()},
+        "fused_box_table_frame": rec.volume_bounds.tolist(),
+        "capture": str(capture.source),
+        "capture_layout": capture.layout,
+        "frames": rec.frames,
+        "config": config.to_dict(),
+        "mesh": {
+            "vertices": len(mesh.vertices),
+            "faces": len(mesh.faces),
+            "watertight": bool(mesh.is_watertight),
+            "volume_m3": float(mesh.volume),
+            "extents_m": mesh.extents.tolist(),
+        },
+        "notes": list(rec.notes),
+        "timings_s": rec.timings,
+        "code_version": __version__,
+    }
+
+
+def write_reconstruction(
+    rec: Reconstruction, capture: Capture, config: FusionConfig, out: Path
+) -> Path:
+    """Write the mesh and its sidecar atomically; returns the sidecar's path."""
+    mesh = rec.mesh()
+    side = sidecar_path(out)
+    data = _sidecar(rec, capture, config, mesh)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_mesh = out.with_name(f".{out.stem}.tmp{out.suffix}")
+    tmp_side = side.with_name(f".{side.name}.tmp")
+    try:
+        mesh.export(tmp_mesh)
+        tmp_side.write_text(json.dumps(data, indent=1))
+        os.replace(tmp_mesh, out)
+        os.replace(tmp_side, side)
+    except OSError as exc:
+        for tmp in (tmp_mesh, tmp_side):
+            tmp.unlink(missing_ok=True)
+        raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
+    return side
+
+
+def reconstruct_file(
+    capture_path: str | Path,
+    out: str | Path,
+    config: FusionConfig,
+    progress: Callable[[int, int], None] | None = None,
+    overwrite: bool = False,
+) -> ReconstructResult:
+    """Read a capture folder, fuse it and write the mesh and its sidecar."""
+    from grasptune.pipeline import check_output_path
+
+    start = time.perf_counter()
+    out = Path(out)
+    if out.suffix.lower() not in MESH_SUFFIXES:
+        raise GrasptuneError(
+            f"unsupported output format '{out.suffix}' for {out}; use one of: "
+            f"{', '.join(MESH_SUFFIXES)}"
+        )
+    out = check_output_path(out, overwrite)
+    capture = read_capture(capture_path)
+    rec = fuse(capture, config, progress)
+    write_start = time.perf_counter()
+    side = write_reconstruction(rec, capture, config, out)
+    timings = {**rec.timings, "write": time.perf_counter() - write_start}
+    timings["total"] = time.perf_counter() - start
+    mesh = rec.mesh()
+    return ReconstructResult(
+        out,
+        side,
+        len(rec.faces),
+        bool(mesh.is_watertight),
+        float(mesh.volume),
+        mesh.extents,
+        rec.frames,
+        rec.notes,
+        timings,
+    )
