@@ -132,17 +132,19 @@ class Renderer:
         """
         o3d = self._o3d
         rotation, eye = camera_to_world[:3, :3], camera_to_world[:3, 3]
-        directions = pixel_rays(intrinsics) @ rotation.T  # (H, W, 3) world, unit camera z
+        camera_rays = pixel_rays(intrinsics).astype(np.float32)  # (H, W, 3), unit camera z
+        directions = camera_rays @ rotation.T.astype(np.float32)  # (H, W, 3) world
         shape = directions.shape[:2]
-        rays = np.concatenate([np.broadcast_to(eye, directions.shape), directions], axis=-1)
-        hit = self._rays.cast_rays(o3d.core.Tensor(rays.reshape(-1, 6).astype(np.float32)))
-        depth = hit["t_hit"].numpy().reshape(shape).astype(np.float64)  # z-depth: unit camera z
-        geometry = hit["geometry_ids"].numpy().reshape(shape).astype(np.int64)
-        normals = hit["primitive_normals"].numpy().reshape(*shape, 3).astype(np.float64)
+        rays = np.empty((*shape, 6), dtype=np.float32)
+        rays[..., :3], rays[..., 3:] = eye, directions
+        hit = self._rays.cast_rays(o3d.core.Tensor(rays.reshape(-1, 6)))
+        depth = hit["t_hit"].numpy().reshape(shape)  # z-depth, since the camera z is unit
+        geometry = hit["geometry_ids"].numpy().reshape(shape)
+        normals = hit["primitive_normals"].numpy().reshape(*shape, 3)
         found = np.isfinite(depth)
-        unit = directions / np.linalg.norm(directions, axis=-1, keepdims=True)
-        cos_incidence = np.abs(np.sum(normals * unit, axis=-1))
-        points = eye + depth[..., None] * directions  # (H, W, 3) world, inf where not found
+        inverse_length = 1.0 / np.sqrt(np.einsum("hwi,hwi->hw", camera_rays, camera_rays))
+        cos_incidence = np.abs(np.einsum("hwi,hwi->hw", normals, directions)) * inverse_length
+        points = eye.astype(np.float32) + depth[..., None] * directions  # (H, W, 3) world
 
         visible = found.copy()
         if sensor.baseline > 0 and found.any():
@@ -152,9 +154,9 @@ class Renderer:
             unit_towards /= np.linalg.norm(unit_towards, axis=1, keepdims=True)
             start = start + SHADOW_RAY_OFFSET * unit_towards
             # Unnormalised directions: the imager is at t = 1 on every ray.
-            shadow = np.concatenate([start, second - start], axis=1)
+            shadow = np.concatenate([start, second - start], axis=1).astype(np.float32)
             blocked = self._rays.test_occlusions(
-                o3d.core.Tensor(shadow.astype(np.float32)), tnear=0.0, tfar=1.0
+                o3d.core.Tensor(shadow), tnear=0.0, tfar=1.0
             ).numpy()
             visible[found] = ~blocked.astype(bool)
 
