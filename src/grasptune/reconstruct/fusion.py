@@ -3,9 +3,11 @@
 1. **Table.** The capture's recorded table plane, else the dominant plane of the depth points
    (RANSAC, Open3D ``segment_plane``), its normal turned towards the cameras. Everything
    volumetric happens in a *table frame*: origin on the table under the object, z the normal.
-2. **Crop.** Points higher than ``object_threshold`` above the table are bucketed in 1 cm cells;
-   the largest 26-connected group of cells is the object, and its bounds plus ``margin`` are the
-   volume fused (the table and anything else in view are left out).
+2. **Crop.** Points within the cameras' distance of the centre (horizontally) and higher above
+   the table than ``object_threshold + 3 · crop_noise_b · z²`` (z: their depth; far table points
+   are noisy) are bucketed in 1 cm cells; the 26-connected group of cells nearest the centre is
+   the object, and its bounds plus ``margin`` are the volume fused (the table and anything else
+   in view are left out).
 3. **Fusion.** Open3D's ``VoxelBlockGrid`` TSDF integration (CPU) with *every* block of that
    volume allocated, so that each view also writes "free" (+1) into the voxels it sees in front
    of its surface beyond the truncation distance: space carving for free.
@@ -55,6 +57,7 @@ class FusionConfig:
         voxel_size: TSDF voxel edge.
         trunc_voxels: TSDF truncation distance, in voxels.
         object_threshold: depth points this far above the table belong to the object (crop).
+        crop_noise_b: b of a conservative σ(z) = b z² (1/m) raising that threshold with depth.
         table_clearance: below this height the object is extruded down to the table.
         margin: space fused around the object's points.
         depth_max: farther depth is ignored.
@@ -66,6 +69,7 @@ class FusionConfig:
     """
 
     voxel_size: float = 0.0015
+    crop_noise_b: float = 0.006
     trunc_voxels: float = 4.0
     object_threshold: float = 0.006
     table_clearance: float = 0.004
@@ -166,15 +170,21 @@ def find_table(points: np.ndarray, eyes: np.ndarray, config: FusionConfig) -> Pl
     return plane
 
 
-def crop_object(heights_points: np.ndarray, config: FusionConfig) -> np.ndarray:
-    """Bounds (2, 3) of the largest connected group of points above the table.
+def crop_object(
+    heights_points: np.ndarray, depths: np.ndarray, radius: float, config: FusionConfig
+) -> np.ndarray:
+    """Bounds (2, 3) of the connected group of points above the table nearest its origin.
 
     Args:
         heights_points: (N, 3) float points in the table frame (z = height), metres.
+        depths: (N,) float, each point's depth in its own view, metres.
+        radius: only points this near the origin horizontally count, metres.
     """
     from scipy import ndimage
 
-    above = heights_points[heights_points[:, 2] > config.object_threshold]
+    threshold = config.object_threshold + 3.0 * config.crop_noise_b * depths**2
+    near = np.hypot(heights_points[:, 0], heights_points[:, 1]) < radius
+    above = heights_points[near & (heights_points[:, 2] > threshold)]
     if len(above) < 20:
         raise GrasptuneError(
             f"nothing stands on the table in any view: no depth point is more than "
@@ -192,22 +202,26 @@ def crop_object(heights_points: np.ndarray, config: FusionConfig) -> np.ndarray:
         )
     occupied = np.zeros(dims, dtype=bool)
     occupied[tuple(cells.T)] = True
-    labels, count = ndimage.label(occupied, structure=np.ones((3, 3, 3)))
+    labels, _ = ndimage.label(occupied, structure=np.ones((3, 3, 3)))
     point_labels = labels[tuple(cells.T)]
-    main = np.argmax(np.bincount(point_labels, minlength=count + 1)[1:]) + 1
+    centre_cell = -lo  # the cell holding the table frame's origin column
+    horizontal = np.hypot(*(cells[:, :2] - centre_cell[:2]).T)
+    main = point_labels[np.argmin(horizontal)]
     chosen = above[point_labels == main]
     return np.stack([chosen.min(axis=0), chosen.max(axis=0)])
 
 
-def _sample_points(capture: Capture, depths: list[np.ndarray]) -> np.ndarray:
-    """World points of every ``POINT_STRIDE``-th pixel of every frame: (N, 3) float64."""
+def _sample_points(capture: Capture, depths: list[np.ndarray]):
+    """World points (N, 3) float64 of every ``POINT_STRIDE``-th pixel of every frame, and
+    their depths (N,), metres."""
     k = capture.intrinsics
-    parts = []
+    parts, z = [], []
     for depth, pose in zip(depths, capture.camera_to_world):
         sub = np.zeros_like(depth)
         sub[::POINT_STRIDE, ::POINT_STRIDE] = depth[::POINT_STRIDE, ::POINT_STRIDE]
         parts.append(back_project(sub, k, pose))
-    return np.concatenate(parts)
+        z.append(sub[sub > 0])
+    return np.concatenate(parts), np.concatenate(z).astype(np.float64)
 
 
 def integrate_tsdf(
@@ -324,7 +338,7 @@ def fuse(
     timings["load"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    points = _sample_points(capture, depths)
+    points, point_depths = _sample_points(capture, depths)
     eyes = capture.camera_to_world[:, :3, 3]
     if capture.table is not None:
         table = capture.table
@@ -336,7 +350,8 @@ def fuse(
     world_from_table = table_frame(table, centre)
     table_from_world = invert_rigid(world_from_table)
     local = points @ table_from_world[:3, :3].T + table_from_world[:3, 3]
-    box = crop_object(local, config)
+    camera_distance = float(np.median(np.linalg.norm(eyes - world_from_table[:3, 3], axis=1)))
+    box = crop_object(local, point_depths, camera_distance, config)
     bounds = np.array(
         [
             [box[0, 0] - config.margin, box[0, 1] - config.margin, -2 * config.trunc],
