@@ -169,6 +169,116 @@ def info(
     console.print(f"  mean asymmetry weight {data['asymmetry_weight_mean']:.3f}")
     for stage, steps in data["timings"].items():
         console.print(f"  {stage}: " + "  ".join(f"{k} {v:.2f}s" for k, v in steps.items()))
+    for name, sim in data.get("sims", {}).items():
+        console.print(
+            f"  simulated ({name}): {sim['held']} of {sim['trials']} held "
+            f"({sim['held_rate']:.1%}), mean score {sim['score_mean']:.3f}, "
+            f"{sim['wall_s']:.1f}s"
+        )
+
+
+@app.command()
+def simulate(
+    dataset: Annotated[Path, typer.Argument(help="A dataset written by generate (.h5).")],
+    force_limit: Annotated[float, typer.Option(help="Finger force cap, newtons.")] = 25.0,
+    workers: Annotated[int, typer.Option(help="Threads (or Ray CPUs with --ray local).")] = 2,
+    ray: Annotated[
+        str | None,
+        typer.Option(help="Ray cluster address ('auto' for a running one, 'local' to start one)."),
+    ] = None,
+    mass: Annotated[float | None, typer.Option(help="Object mass, kg.")] = None,
+    density: Annotated[
+        float | None, typer.Option(help="Object density, kg/m^3 (default 500 without --mass).")
+    ] = None,
+    friction: Annotated[float, typer.Option(help="Pad-object Coulomb friction.")] = 1.0,
+    max_close_shift: Annotated[
+        float, typer.Option(help="Fail when closing moves the object more, mm.")
+    ] = 20.0,
+    max_close_rotation: Annotated[
+        float, typer.Option(help="Fail when closing turns the object more, degrees.")
+    ] = 20.0,
+    max_slip: Annotated[float, typer.Option(help="Dropped past this slip in the hand, mm.")] = 20.0,
+    limit: Annotated[
+        int | None, typer.Option(help="Simulate only the first N grasps (a quick look).")
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace results of the same protocol.")] = False,
+) -> None:
+    """Rescore grasps in MuJoCo: force-limited close, lift and turn; adds /scores/sim/<protocol>."""
+    import math
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from grasptune.sim.protocol import SimProtocol
+    from grasptune.sim.runner import SimulateConfig
+    from grasptune.sim.runner import simulate as run_simulate
+
+    protocol = SimProtocol(
+        force_limit=force_limit,
+        friction=friction,
+        max_close_shift=max_close_shift / 1000.0,
+        max_close_rotation=math.radians(max_close_rotation),
+        max_slip=max_slip / 1000.0,
+    )
+    config = SimulateConfig(
+        protocol=protocol, mass=mass, density=density, workers=workers, ray=ray, limit=limit
+    )
+    console = _stderr()
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        "[cyan]{task.fields[rate]}",
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
+    ) as bar:
+        task = bar.add_task("trials", total=None, rate="")
+        clock: dict[str, float] = {}
+
+        def progress(done: int, total: int) -> None:
+            import time
+
+            now = time.perf_counter()
+            first = clock.setdefault("start", now)
+            base = clock.setdefault("base", done)
+            rate = (done - base) / (now - first) if now > first else 0.0
+            bar.update(task, completed=done, total=total, rate=f"{rate:.0f} trials/s")
+
+        try:
+            result = run_simulate(
+                dataset, config, progress, overwrite=overwrite, status=console.print
+            )
+        except KeyboardInterrupt:
+            bar.stop()
+            print(
+                "grasptune: interrupted; finished chunks are kept and a re-run continues from them",
+                file=sys.stderr,
+            )
+            raise typer.Exit(130) from None
+    _print_simulate_summary(result, console)
+
+
+def _print_simulate_summary(result, console) -> None:
+    from rich.table import Table
+
+    outcomes = result.outcomes
+    n = len(outcomes)
+    table = Table(title=f"{result.group}: {outcomes.held.sum()} of {n} held -> {result.path}")
+    table.add_column("outcome")
+    table.add_column("trials", justify="right")
+    table.add_column("share", justify="right")
+    for name, count in outcomes.reasons().items():
+        table.add_row(name.replace("_", " "), f"{count:,}", f"{count / max(n, 1):.1%}")
+    console.print(table)
+    parts = "from cache" if result.decomposition_cached else f"{result.decomposition_seconds:.1f}s"
+    console.print(f"convex parts: {result.num_parts} ({parts})")
+    if result.resumed:
+        console.print(f"resumed: {result.resumed} trials read from the checkpoint")
+    console.print(
+        f"speed: {result.trials_per_second:.0f} trials/s, {result.steps_per_second:,.0f} steps/s"
+    )
+    console.print("time: " + "  ".join(f"{k} {v:.2f}s" for k, v in result.timings.items()))
 
 
 from grasptune.reconstruct.commands import register  # noqa: E402

@@ -81,3 +81,69 @@ class Grasps:
             np.zeros(0),
             np.zeros(0, dtype=np.int64),
         )
+
+
+#: Why a simulated trial failed; index = the code stored in ``TrialOutcomes.failure``.
+FAILURE_REASONS = (
+    "held",  # not a failure: the object stayed in the hand through the whole move
+    "escaped",  # the fingers closed fully: the object slid out while closing, or was missed
+    "no_stall",  # the fingers had not stalled on the object by the close timeout
+    "pushed",  # closing moved the object past the shift threshold
+    "turned",  # closing turned the object past the rotation threshold
+    "dropped",  # the object slipped, turned or fell out of the hand during the move
+    "unstable",  # the simulation diverged (non-finite or runaway state)
+    "blocked",  # the open gripper already intersects the simulated object (its convex parts)
+)
+
+
+@dataclass(frozen=True)
+class TrialOutcomes:
+    """Outcomes of N simulated grasp trials (``DESIGN.md``, "Simulated outcome").
+
+    Attributes:
+        held: (N,) bool, the object is still held after the move.
+        failure: (N,) int8, index into :data:`FAILURE_REASONS` (0 when held).
+        close_shift: (N,) metres, displacement of the object's centre of mass while closing.
+        close_rotation: (N,) radians, rotation of the object while closing.
+        slip: (N,) metres, displacement of the centre of mass relative to the hand over the move
+            (up to the moment the trial stopped).
+        slip_rotation: (N,) radians, rotation of the object relative to the hand over the move.
+        sim_time: (N,) seconds of simulated time the trial took.
+    """
+
+    held: np.ndarray
+    failure: np.ndarray
+    close_shift: np.ndarray
+    close_rotation: np.ndarray
+    slip: np.ndarray
+    slip_rotation: np.ndarray
+    sim_time: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.held)
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value.shape != (n,):
+                raise ValueError(f"{f.name} has shape {value.shape}, expected ({n},)")
+        if not np.array_equal(self.held, self.failure == 0):
+            raise ValueError("held must be exactly the trials whose failure code is 0")
+
+    def __len__(self) -> int:
+        return len(self.held)
+
+    def take(self, index: np.ndarray) -> TrialOutcomes:
+        return TrialOutcomes(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+    @staticmethod
+    def concatenate(parts: list[TrialOutcomes]) -> TrialOutcomes:
+        return TrialOutcomes(
+            **{
+                f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                for f in fields(TrialOutcomes)
+            }
+        )
+
+    def reasons(self) -> dict[str, int]:
+        """Count of trials per outcome name."""
+        counts = np.bincount(self.failure.astype(np.int64), minlength=len(FAILURE_REASONS))
+        return {name: int(c) for name, c in zip(FAILURE_REASONS, counts)}

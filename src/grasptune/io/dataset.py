@@ -13,10 +13,16 @@
 /scores/force_closure    min_friction (N,) · pointnetgpd (N,) · graspnet (N,) · graspnet_score (N,)
                          attrs: pointnetgpd_sweep, graspnet_sweep, code_version
 /scores/asymmetry        weight (N,) · finger_travel (N, 2) metres   attrs: code_version
+/scores/sim/<protocol>   held (N,) · failure (N,) · close_shift (N,) · close_rotation (N,)
+                         · slip (N,) · slip_rotation (N,) · sim_time (N,) · score (N,)
+                         attrs: protocol, failure_reasons, mass, density, friction, com,
+                                inertia, decomposition, engine, timings, held_rate, created
 ```
 
 ``density`` and ``friction`` of the object are chosen by the simulation stage and recorded in its
-own group; generation records the geometry they act on (volume, centre of mass, inertia of unit
+own group (a refinement of ``DESIGN.md``, which lists them under ``/object``: a stage never
+rewrites an earlier stage's group, and two simulations of one file may use different masses);
+generation records the geometry they act on (volume, centre of mass, inertia of unit
 density). Files are written to a temporary name beside the target and renamed into place once
 complete, so an interrupted write never leaves a partial dataset.
 """
@@ -283,7 +289,7 @@ def summary(path: str | Path) -> dict[str, Any]:
         quantiles = (0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0)
         levels, counts = np.unique(labels, return_counts=True)
         timings = json.loads(g.attrs["timings"])
-        return {
+        data = {
             "file": str(Path(path)),
             "schema_version": int(f.attrs["schema_version"]),
             "code_version": str(f.attrs["code_version"]),
@@ -314,3 +320,162 @@ def summary(path: str | Path) -> dict[str, Any]:
             "timings": {"generate": timings},
             "wall_s": {"generate": float(timings["total"])},
         }
+        sims = _sim_entries(f)
+        if sims:
+            data.update(sims)
+            data["wall_s"]["simulate"] = sims["sim"]["wall_s"]
+        return data
+
+
+def _sim_entries(f) -> dict[str, Any]:
+    """``sim`` (the newest simulation result) and ``sims`` (all of them, by protocol)."""
+    names = _sim_names(f)
+    if not names:
+        return {}
+    sims = {name: _sim_summary(f[f"scores/sim/{name}"]) for name in names}
+    return {"sim": sims[names[-1]], "sims": sims}
+
+
+def read_mesh(path: str | Path):
+    """The checked object mesh stored in a dataset (``trimesh.Trimesh``, metres)."""
+    import trimesh
+
+    with _open(path) as f:
+        vertices = f["object/mesh/vertices"][()]
+        faces = f["object/mesh/faces"][()]
+        name = str(f["object"].attrs["name"])
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    mesh.metadata["name"] = name
+    return mesh
+
+
+def read_scores(path: str | Path) -> dict[str, np.ndarray]:
+    """The static scores the simulation stage combines: min_friction, asymmetry weight, travel."""
+    with _open(path) as f:
+        return {
+            "min_friction": f["scores/force_closure/min_friction"][()],
+            "asymmetry_weight": f["scores/asymmetry/weight"][()],
+            "finger_travel": f["scores/asymmetry/finger_travel"][()],
+            "poses": f["grasps/poses"][()],
+        }
+
+
+SIM_ARRAYS = (
+    "held",
+    "failure",
+    "close_shift",
+    "close_rotation",
+    "slip",
+    "slip_rotation",
+    "sim_time",
+    "score",
+)
+
+
+def sim_groups(path: str | Path) -> list[str]:
+    """Names of the simulation results in a dataset, oldest first."""
+    with _open(path) as f:
+        return _sim_names(f)
+
+
+def _sim_names(f) -> list[str]:
+    if "scores/sim" not in f:
+        return []
+    group = f["scores/sim"]
+    return sorted(group, key=lambda k: (str(group[k].attrs.get("created", "")), k))
+
+
+def write_sim_scores(
+    path: str | Path,
+    name: str,
+    arrays: dict[str, np.ndarray],
+    attrs: dict[str, Any],
+    *,
+    overwrite: bool = False,
+) -> None:
+    """Add ``/scores/sim/<name>`` to a dataset, atomically; nothing else in the file changes.
+
+    The file is copied beside itself, the group is added to the copy, and the copy replaces the
+    original, so an interrupted write leaves the original as it was.
+    """
+    import shutil
+
+    import h5py
+
+    path = Path(path)
+    with _open(path) as f:
+        n = len(f["grasps/poses"])
+        exists = f"scores/sim/{name}" in f
+    if exists and not overwrite:
+        raise GrasptuneError(
+            f"{path} already holds simulation results '{name}'; use --overwrite to replace them"
+        )
+    missing = [k for k in SIM_ARRAYS if k not in arrays]
+    if missing or any(len(arrays[k]) != n for k in SIM_ARRAYS):
+        raise ValueError(f"simulation arrays must all have {n} rows; missing {missing}")
+    with atomic_path(path) as tmp:
+        shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "a") as f:
+            parent = f.require_group("scores/sim")
+            if name in parent:
+                del parent[name]
+            g = parent.create_group(name)
+            for key in SIM_ARRAYS:
+                g.create_dataset(key, data=arrays[key])
+            for key, value in attrs.items():
+                g.attrs[key] = json.dumps(value) if isinstance(value, dict | list) else value
+            g.attrs["code_version"] = __version__
+            g.attrs["created"] = datetime.now(UTC).isoformat(timespec="microseconds")
+
+
+def read_sim(path: str | Path, name: str | None = None) -> dict[str, Any]:
+    """Arrays and attributes of one simulation result (the newest when ``name`` is None)."""
+    with _open(path) as f:
+        names = _sim_names(f)
+        if not names:
+            raise GrasptuneError(f"{path} holds no simulation results; run grasptune simulate")
+        name = name or names[-1]
+        if name not in names:
+            raise GrasptuneError(
+                f"{path} has no simulation results '{name}' (it has: {', '.join(names)})"
+            )
+        g = f[f"scores/sim/{name}"]
+        out: dict[str, Any] = {k: g[k][()] for k in SIM_ARRAYS}
+        out["name"] = name
+        out["attrs"] = {k: _attr(v) for k, v in g.attrs.items()}
+        return out
+
+
+def _attr(value):
+    if isinstance(value, bytes):
+        value = value.decode()
+    if isinstance(value, str) and value[:1] in "{[":
+        with contextlib.suppress(json.JSONDecodeError):
+            return json.loads(value)
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _sim_summary(g) -> dict[str, Any]:
+    attrs = {k: _attr(v) for k, v in g.attrs.items()}
+    held = g["held"][()]
+    score = g["score"][()]
+    timings = attrs.get("timings", {})
+    return {
+        "protocol": g.name.rsplit("/", 1)[-1],
+        "trials": len(held),
+        "held": int(held.sum()),
+        "held_rate": float(held.mean()) if len(held) else 0.0,
+        "outcomes": attrs.get("outcomes"),
+        "score_mean": float(score.mean()) if len(score) else 0.0,
+        "force_limit": attrs.get("protocol", {}).get("force_limit"),
+        "mass": attrs.get("mass"),
+        "friction": attrs.get("friction"),
+        "engine": attrs.get("engine"),
+        "trials_per_second": attrs.get("trials_per_second"),
+        "timings": timings,
+        "wall_s": float(timings.get("total", 0.0)),
+    }

@@ -1,0 +1,296 @@
+"""Engines that run grasp trials: the interface, MuJoCo's batched CPU rollout, a plain step loop.
+
+An engine takes a compiled :class:`~grasptune.sim.scene.Scene` and a :class:`TrialSetup` and
+returns :class:`~grasptune.types.TrialOutcomes`; callers (the runner, the CLI, Ray tasks) only see
+:class:`TrialEngine`, so a GPU batch engine (MuJoCo Warp / MJX) can be added beside these without
+touching them.
+
+:class:`RolloutEngine` keeps a batch of trial slots full: it steps every occupied slot for one
+chunk with ``mujoco.rollout`` (C++ threads, no Python per step), decides which trials finished
+(:func:`grasptune.sim.trial.decide`) and refills the freed slots with the next trials. The solver's
+warm start is reset at every chunk boundary, so a trial's outcome depends only on its own inputs.
+:func:`run_trial_loop` runs one trial with ``mj_step`` in a Python loop under exactly the same
+rules; the tests check that both agree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from grasptune.sim import trial as tr
+from grasptune.sim.scene import Scene
+from grasptune.types import TrialOutcomes
+
+Progress = Callable[[int], None]
+"""Called with the number of trials that finished since the last call."""
+
+
+class TrialEngine(Protocol):
+    """Runs trials of one scene."""
+
+    name: str
+
+    def run(
+        self, scene: Scene, setup: tr.TrialSetup, *, progress: Progress | None = None
+    ) -> TrialOutcomes: ...
+
+
+def chunk_steps(scene: Scene) -> int:
+    """Steps per decision chunk: the settle time, so a stall is judged over one whole chunk."""
+    return max(1, round(scene.protocol.settle_time / scene.protocol.timestep))
+
+
+def check_start(
+    scene: Scene, layout: tr.Layout, setup: tr.TrialSetup
+) -> tuple[tr.TrialSetup, np.ndarray]:
+    """Check each trial's starting configuration against the simulated object.
+
+    The stored finger travel comes from surface samples; where a part of the object between the
+    fingers lies nearer than they say (or the finger bodies behind the pads would touch), the trial
+    starts from the open gripper instead. Where even the open gripper intersects the object's
+    convex parts (which bulge out of the mesh by up to a few millimetres where the mesh is
+    concave), the trial cannot start: it is returned as blocked.
+
+    Returns:
+        The setup with corrected starts, and (N,) bool: the trials that are blocked.
+    """
+    import mujoco
+
+    model = scene.model
+    data = mujoco.MjData(model)
+    start = setup.start_travel.copy()
+    blocked = np.zeros(len(setup), dtype=bool)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+    def touches(state: np.ndarray) -> bool:
+        mujoco.mj_setState(model, data, state, spec)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        return bool(data.ncon and (data.contact.dist[: data.ncon] < 0).any())
+
+    states = tr.initial_states(scene, layout, setup)
+    for i in range(len(setup)):
+        if touches(states[i]):
+            if start[i] > 0:
+                start[i] = 0.0
+                states[i, layout.fingers] = 0.0
+                if not touches(states[i]):
+                    continue
+            blocked[i] = True
+    return tr.TrialSetup(setup.hand_pos, setup.hand_quat, start), blocked
+
+
+class _Results:
+    """Output arrays filled as trials finish."""
+
+    def __init__(self, n: int):
+        self.failure = np.full(n, -1, dtype=np.int8)
+        self.close_shift = np.zeros(n)
+        self.close_rotation = np.zeros(n)
+        self.slip = np.zeros(n)
+        self.slip_rotation = np.zeros(n)
+        self.sim_time = np.zeros(n)
+
+    def record(self, trials: np.ndarray, decision: tr.Decision, now: np.ndarray) -> None:
+        c = decision.close_ended
+        self.close_shift[trials[c]] = decision.close_shift[c]
+        self.close_rotation[trials[c]] = decision.close_rotation[c]
+        done = decision.failure >= 0
+        self.failure[trials[done]] = decision.failure[done]
+        self.slip[trials[done]] = decision.slip[done]
+        self.slip_rotation[trials[done]] = decision.slip_rotation[done]
+        self.sim_time[trials[done]] = now[done]
+
+    def outcomes(self) -> TrialOutcomes:
+        if (self.failure < 0).any():
+            raise RuntimeError("some trials did not finish")
+        return TrialOutcomes(
+            held=self.failure == 0,
+            failure=self.failure,
+            close_shift=self.close_shift,
+            close_rotation=self.close_rotation,
+            slip=self.slip,
+            slip_rotation=self.slip_rotation,
+            sim_time=self.sim_time,
+        )
+
+
+def _max_chunks(scene: Scene) -> int:
+    p = scene.protocol
+    total = p.close_timeout + p.move_time
+    return int(np.ceil(total / (chunk_steps(scene) * p.timestep))) + 2
+
+
+class RolloutEngine:
+    """Batched trials with ``mujoco.rollout`` on ``threads`` threads.
+
+    Args:
+        threads: worker threads (1 runs in the calling thread).
+        batch: trial slots stepped together per chunk.
+    """
+
+    name = "mujoco-rollout"
+
+    def __init__(self, *, threads: int = 1, batch: int = 256):
+        if threads < 1 or batch < 1:
+            raise ValueError("threads and batch must be positive")
+        self.threads = threads
+        self.batch = batch
+
+    def run(
+        self, scene: Scene, setup: tr.TrialSetup, *, progress: Progress | None = None
+    ) -> TrialOutcomes:
+        import mujoco
+        from mujoco import rollout
+
+        model = scene.model
+        layout = tr.Layout.of(model)
+        setup, blocked = check_start(scene, layout, setup)
+        n = len(setup)
+        results = _Results(n)
+        results.failure[blocked] = tr.CODE["blocked"]
+        queue = np.flatnonzero(~blocked)
+        if progress is not None and blocked.any():
+            progress(int(blocked.sum()))
+        steps = chunk_steps(scene)
+        size = min(self.batch, max(n, 1))
+        slots = tr.Slots.empty(size, layout.nstate)
+        datas = [mujoco.MjData(model) for _ in range(self.threads)]
+        next_trial = 0
+        state_out = np.zeros((size, steps, layout.nstate))
+        sensor_out = np.zeros((size, steps, model.nsensordata))
+        limit = _max_chunks(scene)
+        chunks = np.zeros(size, dtype=np.int64)
+        runner = rollout.Rollout(nthread=self.threads) if self.threads > 1 else None
+        try:
+            while True:
+                free = np.flatnonzero(slots.trial < 0)
+                take = min(len(free), len(queue) - next_trial)
+                if take:
+                    new = free[:take]
+                    ids = queue[next_trial : next_trial + take]
+                    next_trial += take
+                    slots.trial[new] = ids
+                    slots.phase[new] = tr.CLOSE
+                    slots.phase_start[new] = 0.0
+                    slots.state[new] = tr.initial_states(scene, layout, setup.take(ids))
+                    chunks[new] = 0
+                busy = np.flatnonzero(slots.trial >= 0)
+                if not len(busy):
+                    break
+                trials = slots.trial[busy]
+                ctrl = tr.controls(
+                    scene,
+                    layout,
+                    slots.phase[busy],
+                    slots.state[busy, layout.time] - slots.phase_start[busy],
+                    setup.start_travel[trials],
+                    setup.hand_pos[trials],
+                    setup.hand_quat[trials],
+                    steps,
+                )
+                m = len(busy)
+                args = dict(
+                    control_spec=layout.control_spec,
+                    initial_warmstart=np.zeros((m, model.nv)),
+                    state=state_out[:m],
+                    sensordata=sensor_out[:m],
+                    skip_checks=False,
+                )
+                if runner is None:
+                    rollout.rollout(model, datas[0], slots.state[busy], ctrl, **args)
+                else:
+                    runner.rollout(model, datas, slots.state[busy], ctrl, **args)
+                states, touch = state_out[:m], sensor_out[:m, :, :2]
+                decision = tr.decide(
+                    scene,
+                    layout,
+                    slots.phase[busy],
+                    slots.phase_start[busy],
+                    slots.rel_pos[busy],
+                    slots.rel_quat[busy],
+                    states,
+                    touch,
+                    ctrl[..., layout.ctrl],
+                )
+                chunks[busy] += 1
+                stuck = (decision.failure < 0) & (chunks[busy] >= limit)
+                if stuck.any():  # cannot happen with finite timeouts; guards against a bug
+                    decision.failure[stuck] = tr.CODE["unstable"]
+                now = states[:, -1, layout.time]
+                results.record(trials, decision, now)
+                slots.state[busy] = states[:, -1]
+                slots.phase[busy] = decision.phase
+                slots.phase_start[busy] = decision.phase_start
+                slots.rel_pos[busy] = decision.rel_pos
+                slots.rel_quat[busy] = decision.rel_quat
+                done = decision.failure >= 0
+                slots.trial[busy[done]] = -1
+                if progress is not None and done.any():
+                    progress(int(done.sum()))
+        finally:
+            if runner is not None:
+                runner.close()
+        return results.outcomes()
+
+
+def run_trial_loop(scene: Scene, setup: tr.TrialSetup) -> TrialOutcomes:
+    """Run trials one at a time with ``mj_step`` in a Python loop (the reference for tests)."""
+    import mujoco
+
+    model = scene.model
+    layout = tr.Layout.of(model)
+    setup, blocked = check_start(scene, layout, setup)
+    data = mujoco.MjData(model)
+    steps = chunk_steps(scene)
+    results = _Results(len(setup))
+    results.failure[blocked] = tr.CODE["blocked"]
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    for i in np.flatnonzero(~blocked):
+        one = setup.take(np.array([i]))
+        state = tr.initial_states(scene, layout, one)
+        phase = np.array([tr.CLOSE])
+        start = np.zeros(1)
+        rel_pos, rel_quat = np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]])
+        mujoco.mj_setState(model, data, state[0], full)
+        for _ in range(_max_chunks(scene)):
+            ctrl = tr.controls(
+                scene,
+                layout,
+                phase,
+                np.array([data.time]) - start,
+                one.start_travel,
+                one.hand_pos,
+                one.hand_quat,
+                steps,
+            )
+            data.qacc_warmstart[:] = 0.0
+            states = np.zeros((1, steps, layout.nstate))
+            touch = np.zeros((1, steps, 2))
+            for k in range(steps):
+                mujoco.mj_setState(model, data, ctrl[0, k], layout.control_spec)
+                mujoco.mj_step(model, data)
+                mujoco.mj_getState(model, data, states[0, k], full)
+                touch[0, k] = data.sensordata[:2]
+            decision = tr.decide(
+                scene,
+                layout,
+                phase,
+                start,
+                rel_pos,
+                rel_quat,
+                states,
+                touch,
+                ctrl[..., layout.ctrl],
+            )
+            results.record(np.array([i]), decision, states[:, -1, layout.time])
+            if decision.failure[0] >= 0:
+                break
+            phase, start = decision.phase, decision.phase_start
+            rel_pos, rel_quat = decision.rel_pos, decision.rel_quat
+        else:
+            results.failure[i] = tr.CODE["unstable"]
+    return results.outcomes()

@@ -1,0 +1,141 @@
+"""The simulated grasp trial: its physics settings, its phases and its pass/fail thresholds.
+
+A trial (one grasp) runs in two phases, in the object's frame at the start (world = object frame):
+
+1. **Close**, gravity off (so no support surface hides part of the object, as in the method's
+   simulation): the hand is held at the grasp pose, the two coupled fingers close at the
+   gripper's finger speed with their force capped at ``force_limit`` (newtons per finger), until
+   they stall on the object. With gravity off nothing moves before the first finger touches, so
+   the free travel is skipped: both fingers start ``PRECLOSE_GAP`` short of the nearer finger's
+   first contact (``finger_travel`` of the dataset), already moving at the closing speed. The
+   object's displacement and rotation over this phase are ``close_shift`` and ``close_rotation``.
+2. **Move**, gravity on (−z of the object frame): the hand lifts the object ``lift_height`` along
+   +z in ``lift_time`` with a minimum-jerk profile (peak acceleration 5.77·h/T², 6.4 m/s² by
+   default: the object feels 1.7 g, which is the "shake"), then turns it by ``turn_angle`` about
+   the world x axis through the grasp point, also minimum-jerk, so that gravity pulls on the grasp
+   from a second direction, then holds still for ``hold_time``. The trial records whether the
+   object is still between the fingers and how far it moved relative to the hand (``slip``).
+
+The settings follow MuJoCo's advice for preventing slip (``REFERENCES.md``, "MuJoCo grasping
+practice"): elliptic friction cones with ``impratio`` 10, condim 4 (torsional friction, which
+resists the object turning about the closing axis), the Newton solver with a small tolerance,
+2 ms steps (5 ms made grasps slip that hold at 2 ms), multi-point convex collisions so that a
+pad resting on a face gets a contact patch rather than a single point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from grasptune.errors import GrasptuneError
+
+#: The fingers start this far short of the nearer finger's first contact, metres. The stored
+#: travel comes from surface samples about 3 mm apart, so the true first contact can be up to
+#: about that much nearer than the samples say; 4 mm leaves the fingers clear of the surface.
+PRECLOSE_GAP = 0.004
+
+#: Default object density, kg/m^3, when neither a mass nor a density is given. The real YCB
+#: masses of the 20 shared objects over their scanned volumes range from about 70 kg/m^3
+#: (pitcher, hollow) to 12,600 (wrench, steel), with a median near 700; 500 is the middle of the
+#: household range (packaging and food 200-1,100), and documented in the README.
+DEFAULT_DENSITY = 500.0
+
+#: Default Coulomb friction between pads and object: 1.0, as in GraspDataGen's simulation and the
+#: MuJoCo probe in ``REFERENCES.md`` (rubber pads on household objects: about 0.6-1.2; Menagerie's
+#: Robotiq pads use 0.7, DexGraspBench 0.6). Grasps whose minimal friction from force closure
+#: exceeds this are squeezed out of the fingers, so the choice moves the held rate: it is an option.
+DEFAULT_FRICTION = 1.0
+
+
+@dataclass(frozen=True)
+class SimProtocol:
+    """Everything that decides a trial's outcome; stored with the results.
+
+    Lengths in metres, angles in radians, times in seconds, forces in newtons.
+    """
+
+    force_limit: float = 25.0
+    friction: float = DEFAULT_FRICTION
+    torsional_friction: float = 0.005
+    """MuJoCo's torsional coefficient, metres: the radius of the contact patch's friction torque."""
+    timestep: float = 0.002
+    solver_iterations: int = 50
+    solver_tolerance: float = 1e-8
+    impratio: float = 10.0
+    noslip_iterations: int = 0
+    """MuJoCo's post-solve slip correction; 0 keeps the model MJX/Warp-compatible."""
+    finger_speed: float | None = None
+    """Per finger, m/s; None takes the gripper spec's ``finger_speed``."""
+    close_timeout: float = 1.0
+    """The close phase ends at the latest after this long (fingers that have not stalled by then
+    are pushing the object along or closing on nothing); long enough for the Franka hand to close
+    fully from open (80 mm at 2 x 50 mm/s) and settle."""
+    settle_time: float = 0.06
+    """Time the fingers must have been stalled, both touching, before the close phase ends."""
+    lift_height: float = 0.10
+    lift_time: float = 0.3
+    turn_angle: float = math.radians(45.0)
+    turn_time: float = 0.3
+    hold_time: float = 0.1
+    max_close_shift: float = 0.02
+    """Remove the grasp when closing moves the object further than this (the method's "pushed")."""
+    max_close_rotation: float = math.radians(20.0)
+    """Remove the grasp when closing turns the object further than this."""
+    max_slip: float = 0.02
+    """Past this displacement relative to the hand during the move the object is not held."""
+    max_slip_rotation: float = math.radians(25.0)
+    """Past this rotation relative to the hand during the move the object is not held."""
+    name: str = "lift_turn"
+
+    def __post_init__(self) -> None:
+        positive = (
+            "force_limit",
+            "friction",
+            "timestep",
+            "solver_iterations",
+            "solver_tolerance",
+            "impratio",
+            "close_timeout",
+            "settle_time",
+            "lift_time",
+            "turn_time",
+            "max_close_shift",
+            "max_close_rotation",
+            "max_slip",
+            "max_slip_rotation",
+        )
+        for field in positive:
+            value = getattr(self, field)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise GrasptuneError(f"simulation: {field} must be a positive number, not {value}")
+        for field in ("torsional_friction", "noslip_iterations", "lift_height", "hold_time"):
+            value = getattr(self, field)
+            if not (math.isfinite(value) and value >= 0):
+                raise GrasptuneError(f"simulation: {field} must be zero or positive, not {value}")
+        if self.finger_speed is not None and not (self.finger_speed > 0):
+            raise GrasptuneError(f"simulation: finger_speed must be positive: {self.finger_speed}")
+        if self.timestep > 0.005:
+            raise GrasptuneError(
+                f"simulation: timestep {self.timestep} s is too coarse for grasping; "
+                "grasps slip at 5 ms steps that hold at 2 ms (use <= 0.005)"
+            )
+        if self.force_limit > 1000:
+            raise GrasptuneError(f"simulation: force_limit {self.force_limit} N is not a gripper")
+        if not (0 <= self.turn_angle <= math.pi):
+            raise GrasptuneError("simulation: turn_angle must be within [0, pi] radians")
+        if not self.name.replace("_", "").replace("-", "").isalnum():
+            raise GrasptuneError(f"simulation: protocol name {self.name!r} must be alphanumeric")
+
+    @property
+    def group_name(self) -> str:
+        """Name of the result group under ``/scores/sim``: the protocol and its force cap."""
+        return f"{self.name}_{self.force_limit:g}N".replace(".", "p")
+
+    @property
+    def move_time(self) -> float:
+        """Duration of the move phase: lift, turn, hold."""
+        return self.lift_time + self.turn_time + self.hold_time
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,385 @@
+"""Simulating every grasp of a dataset: chunks of trials, run locally or as Ray tasks, resumable.
+
+The trials of a dataset are cut into chunks of ``chunk_trials``. Locally the chunks run one after
+another in this process, each batched over ``workers`` threads by the engine; with a Ray address
+each chunk is a Ray task (one per CPU of the cluster) that rebuilds the scene from its recipe.
+After every finished chunk the results so far are saved to a checkpoint beside the dataset
+(``.<file>.<protocol>.partial.npz``), so an interrupted run continues where it stopped; the
+checkpoint is keyed by everything that decides the outcomes, and a stale one is ignored.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+from grasptune.gripper import GripperSpec
+from grasptune.sim.decompose import ConvexParts, DecompositionOptions
+from grasptune.sim.protocol import DEFAULT_DENSITY, SimProtocol
+from grasptune.sim.scene import ObjectInertia
+from grasptune.types import FAILURE_REASONS, TrialOutcomes
+
+OUTCOME_FIELDS = ("failure", "close_shift", "close_rotation", "slip", "slip_rotation", "sim_time")
+
+
+@dataclass(frozen=True)
+class SimulateConfig:
+    """Options of ``grasptune simulate``."""
+
+    protocol: SimProtocol = field(default_factory=SimProtocol)
+    mass: float | None = None
+    """Object mass, kg; None uses ``density``."""
+    density: float | None = None
+    """Object density, kg/m^3; None (and no mass) uses ``DEFAULT_DENSITY``."""
+    workers: int = 2
+    ray: str | None = None
+    """Ray address ("auto" for a running cluster, "local" to start one here), or None."""
+    chunk_trials: int = 512
+    batch: int = 256
+    decomposition: DecompositionOptions = field(default_factory=DecompositionOptions)
+    limit: int | None = None
+    """Simulate only the first ``limit`` grasps (for quick looks); None simulates all."""
+
+    def __post_init__(self) -> None:
+        if not (1 <= self.workers <= 256):
+            raise GrasptuneError(f"--workers must be in [1, 256], not {self.workers}")
+        if self.chunk_trials < 1 or self.batch < 1:
+            raise GrasptuneError("chunk and batch sizes must be positive")
+        if self.limit is not None and self.limit < 1:
+            raise GrasptuneError(f"--limit must be positive, not {self.limit}")
+
+
+@dataclass(frozen=True)
+class SceneRecipe:
+    """What a worker needs to rebuild the trial scene (picklable, small)."""
+
+    parts: list[np.ndarray]
+    inertia: ObjectInertia
+    gripper: GripperSpec
+    protocol: SimProtocol
+
+    def build(self):
+        from grasptune.sim.scene import build_scene
+
+        return build_scene(
+            ConvexParts(self.parts, 0.0, True, ""), self.inertia, self.gripper, self.protocol
+        )
+
+
+@dataclass(frozen=True)
+class SimulateResult:
+    path: Path
+    group: str
+    outcomes: TrialOutcomes
+    score: np.ndarray
+    timings: dict
+    num_parts: int
+    decomposition_seconds: float
+    decomposition_cached: bool
+    resumed: int
+    """Trials read from a checkpoint instead of being simulated in this run."""
+    trials_per_second: float
+    steps_per_second: float
+
+    @property
+    def held_rate(self) -> float:
+        return float(self.outcomes.held.mean()) if len(self.outcomes) else 0.0
+
+
+def _checkpoint_path(dataset: Path, group: str) -> Path:
+    return dataset.with_name(f".{dataset.name}.{group}.partial.npz")
+
+
+def _run_key(dataset_sha: str, recipe: SceneRecipe, n: int, chunk: int) -> str:
+    digest = hashlib.sha256(dataset_sha.encode())
+    for part in recipe.parts:
+        digest.update(np.ascontiguousarray(part).tobytes())
+    payload = {
+        "mass": recipe.inertia.mass,
+        "protocol": recipe.protocol.to_dict(),
+        "gripper": recipe.gripper.to_dict(),
+        "n": n,
+        "chunk": chunk,
+    }
+    digest.update(json.dumps(payload, sort_keys=True).encode())
+    return digest.hexdigest()
+
+
+def _file_sha(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+class _Checkpoint:
+    """Finished chunks of one run, saved atomically after each chunk."""
+
+    def __init__(self, path: Path, key: str, n: int, num_chunks: int):
+        self.path, self.key = path, key
+        self.done = np.zeros(num_chunks, dtype=bool)
+        self.arrays = {
+            f: np.zeros(n, dtype=np.int8 if f == "failure" else float) for f in OUTCOME_FIELDS
+        }
+        self.seconds = 0.0
+        if path.is_file():
+            with contextlib.suppress(OSError, KeyError, ValueError), np.load(path) as data:
+                if str(data["key"]) == key and len(data["done"]) == num_chunks:
+                    self.done = data["done"].copy()
+                    self.arrays = {f: data[f].copy() for f in OUTCOME_FIELDS}
+                    self.seconds = float(data["seconds"])
+
+    def store(self, chunk: int, rows: slice, outcomes: TrialOutcomes, seconds: float) -> None:
+        for f in OUTCOME_FIELDS:
+            self.arrays[f][rows] = getattr(outcomes, f)
+        self.done[chunk] = True
+        self.seconds += seconds
+        tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp.npz")
+        try:
+            np.savez(tmp, key=self.key, done=self.done, seconds=self.seconds, **self.arrays)
+            os.replace(tmp, self.path)
+        except OSError:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+    def outcomes(self) -> TrialOutcomes:
+        failure = self.arrays["failure"]
+        return TrialOutcomes(held=failure == 0, **self.arrays)
+
+    def remove(self) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+
+
+def _chunk_task(recipe: SceneRecipe, setup, threads: int, batch: int):
+    """Run one chunk; the Ray task body (module-level so that it pickles by reference)."""
+    from grasptune.sim.engine import RolloutEngine
+
+    scene = _scene_cached(recipe)
+    start = time.perf_counter()
+    outcomes = RolloutEngine(threads=threads, batch=batch).run(scene, setup)
+    return outcomes, time.perf_counter() - start
+
+
+_SCENES: dict[int, object] = {}
+
+
+def _scene_cached(recipe: SceneRecipe):
+    key = id(recipe)
+    if key not in _SCENES:
+        _SCENES.clear()
+        _SCENES[key] = recipe.build()
+    return _SCENES[key]
+
+
+def simulate(
+    dataset: str | Path,
+    config: SimulateConfig,
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    overwrite: bool = False,
+    status: Callable[[str], None] | None = None,
+) -> SimulateResult:
+    """Simulate the grasps of ``dataset`` and add ``/scores/sim/<protocol>`` to it."""
+    from grasptune.io.dataset import (
+        read_gripper,
+        read_mesh,
+        read_scores,
+        sim_groups,
+        write_sim_scores,
+    )
+    from grasptune.pipeline import StepTimer
+    from grasptune.sim.decompose import decompose
+    from grasptune.sim.scene import build_scene, object_inertia
+    from grasptune.sim.scoring import rescore
+    from grasptune.sim.trial import make_setup
+
+    started = time.perf_counter()
+    timer = StepTimer()
+    dataset = Path(dataset)
+    say = status or (lambda _msg: None)
+    with timer("load"):
+        mesh = read_mesh(dataset)
+        gripper = read_gripper(dataset)
+        scores = read_scores(dataset)
+    protocol = config.protocol
+    group = protocol.group_name
+    if group in sim_groups(dataset) and not overwrite:
+        raise GrasptuneError(
+            f"{dataset} already holds simulation results '{group}'; use --overwrite to replace them"
+        )
+    n_all = len(scores["poses"])
+    if n_all == 0:
+        raise GrasptuneError(f"{dataset} holds no grasps to simulate")
+    n = min(n_all, config.limit or n_all)
+    density = None if config.mass is not None else (config.density or DEFAULT_DENSITY)
+    inertia = object_inertia(mesh, mass=config.mass, density=density)
+    say(f"decomposing {mesh.metadata.get('name', 'object')} into convex parts")
+    with timer("decompose"):
+        parts = decompose(mesh, config.decomposition)
+    with timer("scene"):
+        scene = build_scene(parts, inertia, gripper, protocol)
+        setup = make_setup(scores["poses"][:n], scores["finger_travel"][:n], gripper.max_opening)
+    recipe = SceneRecipe(parts.vertices, inertia, gripper, protocol)
+    chunk = config.chunk_trials
+    bounds = [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
+    key = _run_key(_file_sha(dataset), recipe, n, chunk)
+    checkpoint = _Checkpoint(_checkpoint_path(dataset, group), key, n, len(bounds))
+    resumed = int(sum(b - a for (a, b), d in zip(bounds, checkpoint.done) if d))
+    if progress:
+        progress(resumed, n)
+    todo = [i for i, d in enumerate(checkpoint.done) if not d]
+    sim_seconds = 0.0
+    say(f"simulating {n - resumed} trials ({resumed} from a checkpoint)")
+    with timer("simulate"):
+        if config.ray:
+            t0 = time.perf_counter()
+            _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n)
+            sim_seconds = time.perf_counter() - t0
+        else:
+            from grasptune.sim.engine import RolloutEngine
+
+            engine = RolloutEngine(threads=config.workers, batch=config.batch)
+            done = resumed
+            for i in todo:
+                a, b = bounds[i]
+
+                def tick(k: int, _base=done) -> None:
+                    nonlocal done
+                    done += k
+                    if progress:
+                        progress(done, n)
+
+                t0 = time.perf_counter()
+                outcomes = engine.run(scene, setup.take(slice(a, b)), progress=tick)
+                seconds = time.perf_counter() - t0
+                sim_seconds += seconds
+                checkpoint.store(i, slice(a, b), outcomes, seconds)
+    outcomes = checkpoint.outcomes()
+    score = rescore(
+        scores["min_friction"][:n], scores["asymmetry_weight"][:n], outcomes, gripper.max_opening
+    )
+    if n < n_all:  # grasps past --limit were not simulated: not held, score 0, marked as such
+        outcomes, score = _pad(outcomes, score, n_all)
+    ran = np.zeros(n, dtype=bool)
+    for i in todo:
+        ran[slice(*bounds[i])] = True
+    steps = float(outcomes.sim_time[:n][ran].sum()) / protocol.timestep
+    trials_per_second = ran.sum() / sim_seconds if sim_seconds > 0 else 0.0
+    steps_per_second = steps / sim_seconds if sim_seconds > 0 else 0.0
+    with timer("write"):
+        timings = {**timer.steps, "total": time.perf_counter() - started}
+        attrs = {
+            "protocol": protocol.to_dict(),
+            "failure_reasons": list(FAILURE_REASONS),
+            "outcomes": outcomes.take(slice(0, n)).reasons(),
+            "simulated": n,
+            "mass": inertia.mass,
+            "density": inertia.density,
+            "friction": protocol.friction,
+            "com": inertia.com,
+            "inertia": inertia.inertia,
+            "decomposition": {
+                "parts": len(parts),
+                "seconds": parts.seconds,
+                "cached": parts.cached,
+                "key": parts.key,
+                "options": asdict(config.decomposition),
+            },
+            "engine": {
+                "name": "ray" if config.ray else "mujoco-rollout",
+                "workers": config.workers,
+            },
+            "timings": timings,
+            "trials_per_second": trials_per_second,
+            "steps_per_second": steps_per_second,
+            "held_rate": float(outcomes.held[:n].mean()),
+            "score_formula": "held * (1 - mu_min / 2) * asymmetry_weight * "
+            "max(0, 1 - (close_shift + slip) / W)",
+        }
+        arrays = {
+            "held": outcomes.held,
+            **{f: getattr(outcomes, f) for f in OUTCOME_FIELDS},
+            "score": score,
+        }
+        write_sim_scores(dataset, group, arrays, attrs, overwrite=overwrite)
+        checkpoint.remove()
+    timings = {**timer.steps, "total": time.perf_counter() - started}
+    return SimulateResult(
+        path=dataset,
+        group=group,
+        outcomes=outcomes.take(slice(0, n)),
+        score=score[:n],
+        timings=timings,
+        num_parts=len(parts),
+        decomposition_seconds=parts.seconds,
+        decomposition_cached=parts.cached,
+        resumed=resumed,
+        trials_per_second=trials_per_second,
+        steps_per_second=steps_per_second,
+    )
+
+
+def _pad(outcomes: TrialOutcomes, score: np.ndarray, n_all: int):
+    n = len(outcomes)
+    extra = n_all - n
+    unsimulated = TrialOutcomes(
+        held=np.zeros(extra, dtype=bool),
+        failure=np.full(extra, -1, dtype=np.int8),
+        close_shift=np.full(extra, np.nan),
+        close_rotation=np.full(extra, np.nan),
+        slip=np.full(extra, np.nan),
+        slip_rotation=np.full(extra, np.nan),
+        sim_time=np.zeros(extra),
+    )
+    return TrialOutcomes.concatenate([outcomes, unsimulated]), np.concatenate(
+        [score, np.zeros(extra)]
+    )
+
+
+def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n) -> None:
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - ray is a dependency
+        raise GrasptuneError("--ray needs the 'ray' package") from exc
+    started_here = False
+    if not ray.is_initialized():
+        try:
+            if config.ray == "local":
+                ray.init(num_cpus=config.workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=config.ray, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise GrasptuneError(
+                f"cannot connect to a Ray cluster at '{config.ray}': {exc}. Start one with "
+                "`ray start --head`, or use --ray local to start Ray on this machine"
+            ) from exc
+        started_here = True
+    try:
+        task = ray.remote(num_cpus=1)(_chunk_task)
+        recipe_ref = ray.put(recipe)
+        pending = {
+            task.remote(recipe_ref, setup.take(slice(*bounds[i])), 1, config.batch): i for i in todo
+        }
+        done = int(sum(b - a for (a, b), d in zip(bounds, checkpoint.done) if d))
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            i = pending.pop(ready[0])
+            outcomes, took = ray.get(ready[0])
+            checkpoint.store(i, slice(*bounds[i]), outcomes, took)
+            done += bounds[i][1] - bounds[i][0]
+            if progress:
+                progress(done, n)
+    finally:
+        if started_here:
+            ray.shutdown()
