@@ -54,15 +54,19 @@ def check_start(
     convex parts (which bulge out of the mesh by up to a few millimetres where the mesh is
     concave), the trial cannot start: it is returned as blocked.
 
+    A trial whose inputs are not finite cannot start either; it is returned as unstable without
+    being stepped (MuJoCo would only warn and diverge).
+
     Returns:
-        The setup with corrected starts, and (N,) bool: the trials that are blocked.
+        The setup with corrected starts, and (N,) int: the failure code of each trial that cannot
+        start, -1 for the others.
     """
     import mujoco
 
     model = scene.model
     data = mujoco.MjData(model)
     start = setup.start_travel.copy()
-    blocked = np.zeros(len(setup), dtype=bool)
+    blocked = np.full(len(setup), -1, dtype=np.int64)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
     def touches(state: np.ndarray) -> bool:
@@ -72,14 +76,16 @@ def check_start(
         return bool(data.ncon and (data.contact.dist[: data.ncon] < 0).any())
 
     states = tr.initial_states(scene, layout, setup)
-    for i in range(len(setup)):
+    finite = np.isfinite(states).all(axis=1)
+    blocked[~finite] = tr.CODE["unstable"]
+    for i in np.flatnonzero(finite):
         if touches(states[i]):
             if start[i] > 0:
                 start[i] = 0.0
                 states[i, layout.fingers] = 0.0
                 if not touches(states[i]):
                     continue
-            blocked[i] = True
+            blocked[i] = tr.CODE["blocked"]
     return tr.TrialSetup(setup.hand_pos, setup.hand_quat, start), blocked
 
 
@@ -151,10 +157,11 @@ class RolloutEngine:
         setup, blocked = check_start(scene, layout, setup)
         n = len(setup)
         results = _Results(n)
-        results.failure[blocked] = tr.CODE["blocked"]
-        queue = np.flatnonzero(~blocked)
-        if progress is not None and blocked.any():
-            progress(int(blocked.sum()))
+        cannot = blocked >= 0
+        results.failure[cannot] = blocked[cannot]
+        queue = np.flatnonzero(~cannot)
+        if progress is not None and cannot.any():
+            progress(int(cannot.sum()))
         steps = chunk_steps(scene)
         size = min(self.batch, max(n, 1))
         slots = tr.Slots.empty(size, layout.nstate)
@@ -247,9 +254,9 @@ def run_trial_loop(scene: Scene, setup: tr.TrialSetup) -> TrialOutcomes:
     data = mujoco.MjData(model)
     steps = chunk_steps(scene)
     results = _Results(len(setup))
-    results.failure[blocked] = tr.CODE["blocked"]
+    results.failure[blocked >= 0] = blocked[blocked >= 0]
     full = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    for i in np.flatnonzero(~blocked):
+    for i in np.flatnonzero(blocked < 0):
         one = setup.take(np.array([i]))
         state = tr.initial_states(scene, layout, one)
         phase = np.array([tr.CLOSE])
