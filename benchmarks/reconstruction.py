@@ -87,6 +87,7 @@ def check_grasps_on_truth(dataset: Path, truth, gripper_name: str) -> dict:
 
 
 def run_object(path: Path, work: Path, num_grasps: int) -> dict:
+    from grasptune.errors import GrasptuneError
     from grasptune.io.mesh import load_object
     from grasptune.pipeline import GenerateConfig, generate
     from grasptune.reconstruct.capture import read_capture
@@ -112,7 +113,12 @@ def run_object(path: Path, work: Path, num_grasps: int) -> dict:
         capture = read_capture(folder)
         config = FusionConfig()
         start = time.perf_counter()
-        rec = fuse(capture, config)
+        try:
+            rec = fuse(capture, config)
+        except GrasptuneError as exc:  # reported, and the run goes on
+            row["settings"][label] = {"views": views, "noise_scale": noise, "error": str(exc)}
+            shutil.rmtree(folder)
+            continue
         fuse_s = time.perf_counter() - start
         truth = mesh.copy()
         truth.apply_transform(np.array(capture.scene["object_to_world"]))

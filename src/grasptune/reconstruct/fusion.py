@@ -3,11 +3,11 @@
 1. **Table.** The capture's recorded table plane, else the dominant plane of the depth points
    (RANSAC, Open3D ``segment_plane``), its normal turned towards the cameras. Everything
    volumetric happens in a *table frame*: origin on the table under the object, z the normal.
-2. **Crop.** Points within the cameras' distance of the centre (horizontally) and higher above
-   the table than ``object_threshold + 3 · crop_noise_b · z²`` (z: their depth; far table points
-   are noisy) are bucketed in 1 cm cells; the 26-connected group of cells nearest the centre is
-   the object, and its bounds plus ``margin`` are the volume fused (the table and anything else
-   in view are left out).
+2. **Crop.** Points within half the cameras' distance of the centre (horizontally) and higher
+   above the table than ``object_threshold + 3 · crop_noise_b · z²`` (z: their depth; far table
+   points are noisy) are bucketed in 1 cm cells (3 points make a cell occupied); the 26-connected
+   group of cells nearest the centre is the object, and its bounds plus ``margin`` are the volume
+   fused (the table and anything else in view are left out).
 3. **Fusion.** Open3D's ``VoxelBlockGrid`` TSDF integration (CPU) with *every* block of that
    volume allocated, so that each view also writes "free" (+1) into the voxels it sees in front
    of its surface beyond the truncation distance: space carving for free.
@@ -44,6 +44,12 @@ POINT_STRIDE = 3
 
 #: Cell size of the crop's connected-group search, metres.
 CROP_CELL = 0.01
+
+#: Points a crop cell needs to count as occupied.
+MIN_CELL_POINTS = 3
+
+#: The object is looked for within this share of the camera distance of the centre.
+CROP_RADIUS_SHARE = 0.5
 
 #: A RANSAC plane must hold at least this share of the sampled points to be the table.
 MIN_TABLE_SHARE = 0.15
@@ -200,12 +206,16 @@ def crop_object(
             f"the points above the table span {dims * CROP_CELL} m: far larger than a hand-held "
             "object; is the table plane right?"
         )
-    occupied = np.zeros(dims, dtype=bool)
-    occupied[tuple(cells.T)] = True
+    # A cell holds the object only with a few points: lone noisy points do not bridge groups.
+    keys = np.ravel_multi_index(tuple(cells.T), dims)
+    occupied = (np.bincount(keys, minlength=int(np.prod(dims))) >= MIN_CELL_POINTS).reshape(dims)
+    if not occupied.any():
+        occupied[tuple(cells.T)] = True
     labels, _ = ndimage.label(occupied, structure=np.ones((3, 3, 3)))
     point_labels = labels[tuple(cells.T)]
     centre_cell = -lo  # the cell holding the table frame's origin column
     horizontal = np.hypot(*(cells[:, :2] - centre_cell[:2]).T)
+    horizontal[point_labels == 0] = np.inf
     main = point_labels[np.argmin(horizontal)]
     chosen = above[point_labels == main]
     return np.stack([chosen.min(axis=0), chosen.max(axis=0)])
@@ -351,7 +361,7 @@ def fuse(
     table_from_world = invert_rigid(world_from_table)
     local = points @ table_from_world[:3, :3].T + table_from_world[:3, 3]
     camera_distance = float(np.median(np.linalg.norm(eyes - world_from_table[:3, 3], axis=1)))
-    box = crop_object(local, point_depths, camera_distance, config)
+    box = crop_object(local, point_depths, CROP_RADIUS_SHARE * camera_distance, config)
     bounds = np.array(
         [
             [box[0, 0] - config.margin, box[0, 1] - config.margin, -2 * config.trunc],
