@@ -15,6 +15,7 @@ rules; the tests check that both agree.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Protocol
 
@@ -145,6 +146,8 @@ class RolloutEngine:
             raise ValueError("threads and batch must be positive")
         self.threads = threads
         self.batch = batch
+        self.timings: dict[str, float] = {}
+        """Seconds spent in each part of the runs so far: start checks, physics, bookkeeping."""
 
     def run(
         self, scene: Scene, setup: tr.TrialSetup, *, progress: Progress | None = None
@@ -154,7 +157,10 @@ class RolloutEngine:
 
         model = scene.model
         layout = tr.Layout.of(model)
+        clock = time.perf_counter()
         setup, blocked = check_start(scene, layout, setup)
+        self._add("start_checks", clock)
+        physics = 0.0
         n = len(setup)
         results = _Results(n)
         cannot = blocked >= 0
@@ -207,10 +213,12 @@ class RolloutEngine:
                     sensordata=sensor_out[:m],
                     skip_checks=False,
                 )
+                tick = time.perf_counter()
                 if runner is None:
                     rollout.rollout(model, datas[0], slots.state[busy], ctrl, **args)
                 else:
                     runner.rollout(model, datas, slots.state[busy], ctrl, **args)
+                physics += time.perf_counter() - tick
                 states, touch = state_out[:m], sensor_out[:m, :, :2]
                 decision = tr.decide(
                     scene,
@@ -241,7 +249,13 @@ class RolloutEngine:
         finally:
             if runner is not None:
                 runner.close()
+            total = time.perf_counter() - clock
+            self.timings["physics"] = self.timings.get("physics", 0.0) + physics
+            self.timings["bookkeeping"] = self.timings.get("bookkeeping", 0.0) + total - physics
         return results.outcomes()
+
+    def _add(self, key: str, since: float) -> None:
+        self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - since
 
 
 def run_trial_loop(scene: Scene, setup: tr.TrialSetup) -> TrialOutcomes:

@@ -240,6 +240,7 @@ def simulate(
         progress(resumed, n)
     todo = [i for i, d in enumerate(checkpoint.done) if not d]
     sim_seconds = 0.0
+    engine_timings: dict[str, float] = {}
     say(f"simulating {n - resumed} trials ({resumed} from a checkpoint)")
     with timer("simulate"):
         if config.ray:
@@ -265,6 +266,7 @@ def simulate(
                 seconds = time.perf_counter() - t0
                 sim_seconds += seconds
                 checkpoint.store(i, slice(a, b), outcomes, seconds)
+            engine_timings = {f"simulate.{k}": v for k, v in engine.timings.items()}
     outcomes = checkpoint.outcomes()
     score = rescore(
         scores["min_friction"][:n], scores["asymmetry_weight"][:n], outcomes, gripper.max_opening
@@ -278,7 +280,7 @@ def simulate(
     trials_per_second = ran.sum() / sim_seconds if sim_seconds > 0 else 0.0
     steps_per_second = steps / sim_seconds if sim_seconds > 0 else 0.0
     with timer("write"):
-        timings = {**timer.steps, "total": time.perf_counter() - started}
+        timings = {**timer.steps, **engine_timings, "total": time.perf_counter() - started}
         attrs = {
             "protocol": protocol.to_dict(),
             "failure_reasons": list(FAILURE_REASONS),
@@ -314,7 +316,7 @@ def simulate(
         }
         write_sim_scores(dataset, group, arrays, attrs, overwrite=overwrite)
         checkpoint.remove()
-    timings = {**timer.steps, "total": time.perf_counter() - started}
+    timings = {**timer.steps, **engine_timings, "total": time.perf_counter() - started}
     return SimulateResult(
         path=dataset,
         group=group,
