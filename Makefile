@@ -19,6 +19,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/grasptune generate examples/006_mustard_bottle.obj --gripper franka \
 		--num-grasps 6500 --seed 0 --out out/006_mustard_bottle.h5 --overwrite
+	$(BIN)/grasptune simulate out/006_mustard_bottle.h5 --force-limit 25 --workers 2
 	$(BIN)/grasptune info out/006_mustard_bottle.h5
 
 lint: $(STAMP)
@@ -31,6 +32,7 @@ test: lint
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
+	$(BIN)/python benchmarks/simulation.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info

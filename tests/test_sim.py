@@ -202,3 +202,26 @@ def test_protocol_rejects_impossible_settings():
         SimProtocol(timestep=0.01)
     with pytest.raises(GrasptuneError, match="friction"):
         SimProtocol(friction=float("nan"))
+
+
+def test_a_state_that_diverges_mid_trial_is_marked_unstable(franka):
+    scene = box_scene(franka, (0.05, 0.05, 0.05), 0.2)
+    layout = tr.Layout.of(scene.model)
+    setup = tr.make_setup(
+        np.array([side_grasp([0, 0, 0])] * 2), np.array([[0.015, 0.015]] * 2), 0.08
+    )
+    states = np.repeat(tr.initial_states(scene, layout, setup)[:, None, :], 5, axis=1)
+    states[1, 3, layout.qvel.start] = np.nan  # one trial blows up in the middle of a chunk
+    states[0, :, layout.qvel.start] = 1e3  # the other runs away
+    decision = tr.decide(
+        scene,
+        layout,
+        np.array([tr.MOVE, tr.CLOSE]),
+        np.zeros(2),
+        np.zeros((2, 3)),
+        np.tile([1.0, 0, 0, 0], (2, 1)),
+        states,
+        np.zeros((2, 5, 2)),
+        np.zeros((2, 5)),
+    )
+    assert [FAILURE_REASONS[c] for c in decision.failure] == ["unstable", "unstable"]
