@@ -190,6 +190,17 @@ def build_scene(
         centre, half = (lo + hi) / 2, (hi - lo) / 2
         return f'<site name="{name}" type="box" pos="{_floats(centre)}" size="{_floats(half)}"/>'
 
+    def finger(name, axis, box, site_lo, site_hi):
+        """A finger body: slide joint (0 = open) along ``axis``, its box and its touch site."""
+        return f"""<body name="{name}" gravcomp="1">
+        <joint name="{name}" type="slide" axis="{axis}" range="0 {half_open:.9g}"
+               armature="{FINGER_ARMATURE}"/>
+        <inertial pos="{_floats((box[0] + box[1]) / 2)}" mass="{FINGER_MASS}"
+                  diaginertia="1e-5 1e-5 1e-5"/>
+        {_box(name, box[0], box[1], 'class="gripper"')}
+        {site(f"{name}_pad", site_lo, site_hi)}
+      </body>"""
+
     com = inertia.com
     i = inertia.inertia
     full = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
@@ -225,22 +236,8 @@ def build_scene(
       <inertial pos="{_floats((boxes[0, 0] + boxes[0, 1]) / 2)}" mass="{HAND_MASS}"
                 diaginertia="{_floats(_box_inertia(HAND_MASS, boxes[0, 1] - boxes[0, 0]))}"/>
       {_box("palm", boxes[0, 0], boxes[0, 1], 'class="gripper"')}
-      <body name="left" gravcomp="1">
-        <joint name="left" type="slide" axis="0 1 0" range="0 {half_open:.9g}"
-               armature="{FINGER_ARMATURE}"/>
-        <inertial pos="{_floats((boxes[1, 0] + boxes[1, 1]) / 2)}" mass="{FINGER_MASS}"
-                  diaginertia="1e-5 1e-5 1e-5"/>
-        {_box("left", boxes[1, 0], boxes[1, 1], 'class="gripper"')}
-        {site("left_pad", left_site_lo, left_site_hi)}
-      </body>
-      <body name="right" gravcomp="1">
-        <joint name="right" type="slide" axis="0 -1 0" range="0 {half_open:.9g}"
-               armature="{FINGER_ARMATURE}"/>
-        <inertial pos="{_floats((boxes[2, 0] + boxes[2, 1]) / 2)}" mass="{FINGER_MASS}"
-                  diaginertia="1e-5 1e-5 1e-5"/>
-        {_box("right", boxes[2, 0], boxes[2, 1], 'class="gripper"')}
-        {site("right_pad", right_site_lo, right_site_hi)}
-      </body>
+      {finger("left", "0 1 0", boxes[1], left_site_lo, left_site_hi)}
+      {finger("right", "0 -1 0", boxes[2], right_site_lo, right_site_hi)}
     </body>
   </worldbody>
   <equality>
