@@ -156,6 +156,23 @@ def test_scene_steps_a_second_without_warnings(franka):
     assert np.isfinite(data.qpos).all()
 
 
+def test_trials_on_a_decomposed_concave_object_raise_no_mujoco_warning(franka, tmp_path):
+    cup = trimesh.creation.annulus(r_min=0.045, r_max=0.052, height=0.06, sections=24)
+    parts = decompose(cup, DecompositionOptions(target_faces=0, max_convex_hull=12), cache=tmp_path)
+    scene = build_scene(parts, object_inertia(cup, mass=0.2), franka, SimProtocol())
+    # Grasp the wall from above, one finger inside the ring and one outside, on either side: with
+    # the ring as one convex hull the inner finger would start inside the object.
+    poses = [
+        side_grasp([0.0485, 0.0, 0.02], closing=(1, 0, 0)),
+        side_grasp([-0.0485, 0.0, 0.02], closing=(-1, 0, 0)),
+    ]
+    setup = tr.make_setup(np.array(poses), np.array([[0.0365, 0.0365]] * 2), franka.max_opening)
+    engine = RolloutEngine(threads=2)
+    out = engine.run(scene, setup)
+    assert engine.warnings == 0
+    assert out.held.all(), [name(out, i) for i in range(2)]
+
+
 def test_decomposition_splits_a_concave_object_and_is_cached(tmp_path):
     ring = trimesh.creation.annulus(r_min=0.03, r_max=0.04, height=0.05, sections=32)
     options = DecompositionOptions(target_faces=0, max_convex_hull=16)

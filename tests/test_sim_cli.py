@@ -156,3 +156,19 @@ def test_ray_local_cluster_gives_the_same_outcomes(dataset, tmp_path):
     np.testing.assert_array_equal(a["failure"], b["failure"])
     np.testing.assert_array_equal(a["slip"], b["slip"])
     assert b["attrs"]["engine"]["name"] == "ray"
+
+
+def test_limit_mass_and_friction_runs_are_kept_apart(dataset, tmp_path, capsys):
+    path = copy_of(dataset, tmp_path)
+    assert main(["simulate", str(path), "--limit", "10"]) == 0
+    assert main(["simulate", str(path), "--limit", "10", "--mass", "0.05"]) == 0
+    assert main(["simulate", str(path), "--limit", "10", "--friction", "0.5"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert len(info["sims"]) == 3, "different settings must land in different groups"
+    for sim in info["sims"].values():
+        assert sim["trials"] == 10 and sim["grasps"] == 120
+        assert sim["held_rate"] == sim["held"] / 10
+    assert main(["simulate", str(path), "--mass", "1", "--density", "500"]) == 2
+    assert "not both" in capsys.readouterr().err

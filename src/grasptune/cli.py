@@ -198,6 +198,9 @@ def simulate(
         float, typer.Option(help="Fail when closing turns the object more, degrees.")
     ] = 20.0,
     max_slip: Annotated[float, typer.Option(help="Dropped past this slip in the hand, mm.")] = 20.0,
+    max_slip_rotation: Annotated[
+        float, typer.Option(help="Dropped past this rotation in the hand, degrees.")
+    ] = 25.0,
     limit: Annotated[
         int | None, typer.Option(help="Simulate only the first N grasps (a quick look).")
     ] = None,
@@ -218,6 +221,7 @@ def simulate(
         max_close_shift=max_close_shift / 1000.0,
         max_close_rotation=math.radians(max_close_rotation),
         max_slip=max_slip / 1000.0,
+        max_slip_rotation=math.radians(max_slip_rotation),
     )
     config = SimulateConfig(
         protocol=protocol, mass=mass, density=density, workers=workers, ray=ray, limit=limit

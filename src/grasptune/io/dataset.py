@@ -461,12 +461,14 @@ def _attr(value):
 
 def _sim_summary(g) -> dict[str, Any]:
     attrs = {k: _attr(v) for k, v in g.attrs.items()}
-    held = g["held"][()]
-    score = g["score"][()]
+    simulated = g["failure"][()] >= 0  # grasps past --limit are stored as -1
+    held = g["held"][()][simulated]
+    score = g["score"][()][simulated]
     timings = attrs.get("timings", {})
     return {
         "protocol": g.name.rsplit("/", 1)[-1],
         "trials": len(held),
+        "grasps": len(simulated),
         "held": int(held.sum()),
         "held_rate": float(held.mean()) if len(held) else 0.0,
         "outcomes": attrs.get("outcomes"),

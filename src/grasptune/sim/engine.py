@@ -44,16 +44,22 @@ def chunk_steps(scene: Scene) -> int:
     return max(1, round(scene.protocol.settle_time / scene.protocol.timestep))
 
 
+#: Spacing of the collision checks along the pre-close, metres.
+START_CHECK_STEP = 0.002
+
+
 def check_start(
     scene: Scene, layout: tr.Layout, setup: tr.TrialSetup
 ) -> tuple[tr.TrialSetup, np.ndarray]:
     """Check each trial's starting configuration against the simulated object.
 
-    The stored finger travel comes from surface samples; where a part of the object between the
-    fingers lies nearer than they say (or the finger bodies behind the pads would touch), the trial
-    starts from the open gripper instead. Where even the open gripper intersects the object's
-    convex parts (which bulge out of the mesh by up to a few millimetres where the mesh is
-    concave), the trial cannot start: it is returned as blocked.
+    An open gripper that intersects the object's convex parts (which bulge out of the mesh by a
+    millimetre or two where it is concave, and grasps the generator found to just fit) cannot
+    start: the trial is returned as blocked. Otherwise the pre-closed start is checked every
+    ``START_CHECK_STEP`` along the way from open: the stored finger travel comes from surface
+    samples between the pads only, so where a part of the object lies nearer than they say, or
+    the finger bodies behind the pads would pass through something, the trial starts from the
+    open gripper instead.
 
     A trial whose inputs are not finite cannot start either; it is returned as unstable without
     being stepped (MuJoCo would only warn and diverge).
@@ -80,13 +86,20 @@ def check_start(
     finite = np.isfinite(states).all(axis=1)
     blocked[~finite] = tr.CODE["unstable"]
     for i in np.flatnonzero(finite):
-        if touches(states[i]):
-            if start[i] > 0:
-                start[i] = 0.0
-                states[i, layout.fingers] = 0.0
-                if not touches(states[i]):
-                    continue
+        state = states[i].copy()
+        state[layout.fingers] = 0.0
+        if touches(state):
             blocked[i] = tr.CODE["blocked"]
+            start[i] = 0.0
+            continue
+        # The fingers must be able to reach their start: check the pre-close every 2 mm.
+        for travel in np.append(np.arange(START_CHECK_STEP, start[i], START_CHECK_STEP), start[i]):
+            if travel <= 0:
+                continue
+            state[layout.fingers] = travel
+            if touches(state):
+                start[i] = 0.0
+                break
     return tr.TrialSetup(setup.hand_pos, setup.hand_quat, start), blocked
 
 
@@ -127,7 +140,7 @@ class _Results:
 
 def _max_chunks(scene: Scene) -> int:
     p = scene.protocol
-    total = p.close_timeout + p.move_time
+    total = scene.close_timeout + p.move_time
     return int(np.ceil(total / (chunk_steps(scene) * p.timestep))) + 2
 
 
@@ -148,6 +161,8 @@ class RolloutEngine:
         self.batch = batch
         self.timings: dict[str, float] = {}
         """Seconds spent in each part of the runs so far: start checks, physics, bookkeeping."""
+        self.warnings = 0
+        """MuJoCo warnings raised while stepping, over all runs so far (0 is expected)."""
 
     def run(
         self, scene: Scene, setup: tr.TrialSetup, *, progress: Progress | None = None
@@ -158,6 +173,7 @@ class RolloutEngine:
         model = scene.model
         layout = tr.Layout.of(model)
         clock = time.perf_counter()
+        checks_before = self.timings.get("start_checks", 0.0)
         setup, blocked = check_start(scene, layout, setup)
         self._add("start_checks", clock)
         physics = 0.0
@@ -251,11 +267,20 @@ class RolloutEngine:
                 runner.close()
             total = time.perf_counter() - clock
             self.timings["physics"] = self.timings.get("physics", 0.0) + physics
-            self.timings["bookkeeping"] = self.timings.get("bookkeeping", 0.0) + total - physics
+            checks = self.timings["start_checks"] - checks_before
+            self.timings["bookkeeping"] = (
+                self.timings.get("bookkeeping", 0.0) + total - physics - checks
+            )
+            self.warnings += _warnings(datas)
         return results.outcomes()
 
     def _add(self, key: str, since: float) -> None:
         self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - since
+
+
+def _warnings(datas) -> int:
+    """Total count of MuJoCo warnings recorded in ``datas``."""
+    return int(sum(w.number for d in datas for w in d.warning))
 
 
 def run_trial_loop(scene: Scene, setup: tr.TrialSetup) -> TrialOutcomes:

@@ -35,6 +35,10 @@ from grasptune.errors import GrasptuneError
 #: about that much nearer than the samples say; 4 mm leaves the fingers clear of the surface.
 PRECLOSE_GAP = 0.004
 
+#: Added to the full-closure time for the default close timeout: the servo's lag and the settle
+#: chunk, seconds.
+CLOSE_TIMEOUT_MARGIN = 0.2
+
 #: Default object density, kg/m^3, when neither a mass nor a density is given. The real YCB
 #: masses of the 20 shared objects over their scanned volumes range from about 70 kg/m^3
 #: (pitcher, hollow) to 12,600 (wrench, steel), with a median near 700; 500 is the middle of the
@@ -67,10 +71,11 @@ class SimProtocol:
     """MuJoCo's post-solve slip correction; 0 keeps the model MJX/Warp-compatible."""
     finger_speed: float | None = None
     """Per finger, m/s; None takes the gripper spec's ``finger_speed``."""
-    close_timeout: float = 1.0
+    close_timeout: float | None = None
     """The close phase ends at the latest after this long (fingers that have not stalled by then
-    are pushing the object along or closing on nothing); long enough for the Franka hand to close
-    fully from open (80 mm at 2 x 50 mm/s) and settle."""
+    are pushing the object along or being squeezed out). None: the time the gripper takes to
+    close fully from open, W / (2 x finger speed), plus ``CLOSE_TIMEOUT_MARGIN`` (1.0 s for the
+    Franka hand)."""
     settle_time: float = 0.06
     """Time the fingers must have been stalled, both touching, before the close phase ends."""
     lift_height: float = 0.10
@@ -96,7 +101,6 @@ class SimProtocol:
             "solver_iterations",
             "solver_tolerance",
             "impratio",
-            "close_timeout",
             "settle_time",
             "lift_time",
             "turn_time",
@@ -113,6 +117,12 @@ class SimProtocol:
             value = getattr(self, field)
             if not (math.isfinite(value) and value >= 0):
                 raise GrasptuneError(f"simulation: {field} must be zero or positive, not {value}")
+        if self.close_timeout is not None and not (
+            math.isfinite(self.close_timeout) and self.close_timeout > 0
+        ):
+            raise GrasptuneError(
+                f"simulation: close_timeout must be positive: {self.close_timeout}"
+            )
         if self.finger_speed is not None and not (self.finger_speed > 0):
             raise GrasptuneError(f"simulation: finger_speed must be positive: {self.finger_speed}")
         if self.timestep > 0.005:

@@ -67,6 +67,22 @@ class SceneRecipe:
     gripper: GripperSpec
     protocol: SimProtocol
 
+    @property
+    def key(self) -> str:
+        """Hash of everything the scene is built from (its identity across processes)."""
+        digest = hashlib.sha256()
+        for part in self.parts:
+            digest.update(np.ascontiguousarray(part).tobytes())
+        payload = {
+            "mass": self.inertia.mass,
+            "com": self.inertia.com.tolist(),
+            "inertia": self.inertia.inertia.tolist(),
+            "protocol": self.protocol.to_dict(),
+            "gripper": self.gripper.to_dict(),
+        }
+        digest.update(json.dumps(payload, sort_keys=True).encode())
+        return digest.hexdigest()
+
     def build(self):
         from grasptune.sim.scene import build_scene
 
@@ -95,23 +111,34 @@ class SimulateResult:
         return float(self.outcomes.held.mean()) if len(self.outcomes) else 0.0
 
 
+def result_name(protocol: SimProtocol, mass: float | None, density: float | None) -> str:
+    """Name of the result group: ``<protocol>_<force>N``, plus a short hash of every other
+    setting that differs from the defaults (friction, thresholds, mass, ...), so that runs with
+    different settings never share a group or a checkpoint."""
+    default = SimProtocol(force_limit=protocol.force_limit, name=protocol.name)
+    changed = {k: v for k, v in protocol.to_dict().items() if getattr(default, k) != v}
+    if mass is not None:
+        changed["mass"] = mass
+    elif density != DEFAULT_DENSITY:
+        changed["density"] = density
+    if not changed:
+        return protocol.group_name
+    digest = hashlib.sha256(json.dumps(changed, sort_keys=True).encode()).hexdigest()[:8]
+    return f"{protocol.group_name}_{digest}"
+
+
 def _checkpoint_path(dataset: Path, group: str) -> Path:
     return dataset.with_name(f".{dataset.name}.{group}.partial.npz")
 
 
 def _run_key(dataset_sha: str, recipe: SceneRecipe, n: int, chunk: int) -> str:
-    digest = hashlib.sha256(dataset_sha.encode())
-    for part in recipe.parts:
-        digest.update(np.ascontiguousarray(part).tobytes())
-    payload = {
-        "mass": recipe.inertia.mass,
-        "protocol": recipe.protocol.to_dict(),
-        "gripper": recipe.gripper.to_dict(),
-        "n": n,
-        "chunk": chunk,
-    }
-    digest.update(json.dumps(payload, sort_keys=True).encode())
-    return digest.hexdigest()
+    """Identity of a run for its checkpoint: inputs, trial count, chunking and code versions."""
+    import mujoco
+
+    from grasptune import __version__
+
+    payload = [dataset_sha, recipe.key, n, chunk, __version__, mujoco.__version__]
+    return hashlib.sha256(json.dumps(payload).encode()).hexdigest()
 
 
 def _file_sha(path: Path) -> str:
@@ -171,11 +198,12 @@ def _chunk_task(recipe: SceneRecipe, setup, threads: int, batch: int):
     return outcomes, time.perf_counter() - start
 
 
-_SCENES: dict[int, object] = {}
+_SCENES: dict[str, object] = {}
 
 
 def _scene_cached(recipe: SceneRecipe):
-    key = id(recipe)
+    """The compiled scene of ``recipe``, built once per worker process and content hash."""
+    key = recipe.key
     if key not in _SCENES:
         _SCENES.clear()
         _SCENES[key] = recipe.build()
@@ -213,7 +241,14 @@ def simulate(
         gripper = read_gripper(dataset)
         scores = read_scores(dataset)
     protocol = config.protocol
-    group = protocol.group_name
+    if config.density is not None and config.mass is not None:
+        raise GrasptuneError("give the object's --mass or its --density, not both")
+    density = (
+        None
+        if config.mass is not None
+        else (DEFAULT_DENSITY if config.density is None else config.density)
+    )
+    group = result_name(protocol, config.mass, density)
     if group in sim_groups(dataset) and not overwrite:
         raise GrasptuneError(
             f"{dataset} already holds simulation results '{group}'; use --overwrite to replace them"
@@ -222,7 +257,6 @@ def simulate(
     if n_all == 0:
         raise GrasptuneError(f"{dataset} holds no grasps to simulate")
     n = min(n_all, config.limit or n_all)
-    density = None if config.mass is not None else (config.density or DEFAULT_DENSITY)
     inertia = object_inertia(mesh, mass=config.mass, density=density)
     say(f"decomposing {mesh.metadata.get('name', 'object')} into convex parts")
     with timer("decompose"):
@@ -241,6 +275,7 @@ def simulate(
     todo = [i for i, d in enumerate(checkpoint.done) if not d]
     sim_seconds = 0.0
     engine_timings: dict[str, float] = {}
+    mujoco_warnings = None  # counted by the local engine; Ray workers do not report them
     say(f"simulating {n - resumed} trials ({resumed} from a checkpoint)")
     with timer("simulate"):
         if config.ray:
@@ -267,6 +302,7 @@ def simulate(
                 sim_seconds += seconds
                 checkpoint.store(i, slice(a, b), outcomes, seconds)
             engine_timings = {f"simulate.{k}": v for k, v in engine.timings.items()}
+            mujoco_warnings = engine.warnings
     outcomes = checkpoint.outcomes()
     score = rescore(
         scores["min_friction"][:n], scores["asymmetry_weight"][:n], outcomes, gripper.max_opening
@@ -305,6 +341,7 @@ def simulate(
             "timings": timings,
             "trials_per_second": trials_per_second,
             "steps_per_second": steps_per_second,
+            "mujoco_warnings": -1 if mujoco_warnings is None else mujoco_warnings,
             "held_rate": float(outcomes.held[:n].mean()),
             "score_formula": "held * (1 - mu_min / 2) * asymmetry_weight * "
             "max(0, 1 - (close_shift + slip) / W)",
@@ -375,7 +412,12 @@ def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n) -> No
         }
         done = int(sum(b - a for (a, b), d in zip(bounds, checkpoint.done) if d))
         while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
+            try:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+            except KeyboardInterrupt:
+                for ref in pending:
+                    ray.cancel(ref, force=True)
+                raise
             i = pending.pop(ready[0])
             outcomes, took = ray.get(ready[0])
             checkpoint.store(i, slice(*bounds[i]), outcomes, took)

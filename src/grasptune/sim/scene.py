@@ -30,7 +30,7 @@ import trimesh
 from grasptune.errors import GrasptuneError
 from grasptune.gripper import GripperSpec
 from grasptune.sim.decompose import ConvexParts
-from grasptune.sim.protocol import SimProtocol
+from grasptune.sim.protocol import CLOSE_TIMEOUT_MARGIN, SimProtocol
 
 #: Mass of each finger, kg (a Franka finger is about 15 g; the Robotiq's links weigh more).
 FINGER_MASS = 0.03
@@ -127,6 +127,20 @@ class Scene:
     def max_target(self) -> float:
         """Largest servo target (tendon length): fully closed plus twice the saturating lead."""
         return self.gripper.max_opening + 2 * SERVO_LAG
+
+    @property
+    def close_timeout(self) -> float:
+        """Longest close phase, seconds (the protocol's, or full closure from open plus margin)."""
+        if self.protocol.close_timeout is not None:
+            return self.protocol.close_timeout
+        return self.gripper.max_opening / (2 * self.finger_speed) + CLOSE_TIMEOUT_MARGIN
+
+    @property
+    def ramp_lead(self) -> float:
+        """Lead of the servo target over the travel while closing freely (steady-state tracking
+        error of the ramp, kv * v / kp), metres of tendon; the ramp starts with it, so fingers
+        that start moving at the finger speed keep that speed."""
+        return self.servo_damping * self.closing_velocity / self.servo_stiffness
 
     @property
     def closing_velocity(self) -> float:

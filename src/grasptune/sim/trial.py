@@ -197,7 +197,7 @@ def controls(
     closing = phase[:, None] == CLOSE
     out = np.zeros((b, steps, layout.ncontrol))
     # Servo target: ramps from the start at the closing speed; full closure plus lead when moving.
-    ramp = 2 * start_travel[:, None] + scene.closing_velocity * t
+    ramp = 2 * start_travel[:, None] + scene.ramp_lead + scene.closing_velocity * t
     out[..., layout.ctrl] = np.where(closing, np.minimum(ramp, scene.max_target), scene.max_target)
     # Gravity is cancelled on the object while closing (applied at its centre of mass).
     out[..., layout.object_wrench.start + 2] = np.where(closing, scene.inertia.mass * GRAVITY, 0.0)
@@ -312,7 +312,7 @@ def decide(
     both = (touch > TOUCH_MIN).all(axis=-1)
     stalled = (both & saturated & (np.abs(travel_rate) < STALL_SPEED)).all(axis=1)
     empty = travel[:, -1] >= scene.gripper.max_opening - CLOSED_MARGIN
-    timeout = (now - phase_start) >= p.close_timeout - 1e-9
+    timeout = (now - phase_start) >= scene.close_timeout - 1e-9
     q_obj = safe[:, -1, layout.object_quat]
     q_obj = q_obj / np.maximum(np.linalg.norm(q_obj, axis=-1, keepdims=True), 1e-12)
     shift = np.linalg.norm(_com_world(safe[:, -1], layout, com) - com, axis=-1)
