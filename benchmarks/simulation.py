@@ -36,6 +36,8 @@ DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 METHODS = ("antipodal", "orientation")
 TARGET_TRIALS_PER_S = 150.0
 PAPER_FAILED = 35_659 / 84_500  # 13 YCB objects x 6,500 antipodal grasps
+#: Outcomes decided in the close phase, the paper's "failed after closing".
+CLOSE_FAILURES = ("escaped", "no_stall", "pushed", "turned")
 
 
 def find_objects(folder: Path, only: list[str] | None) -> list[Path]:
@@ -137,8 +139,14 @@ def benchmark_object(obj: Path, work: Path, args: argparse.Namespace) -> dict[st
         n = len(result.outcomes)
         t = result.timings
         setup_s = t["total"] - t.get("simulate.physics", 0.0)
+        counts = result.outcomes.reasons()
+        started = n - counts["blocked"]
+        close_failed = sum(counts[k] for k in CLOSE_FAILURES)
         row[method] = {
             "trials": n,
+            "started": started,
+            "failed_after_closing": close_failed / max(started, 1),
+            "failed_started": (started - counts["held"]) / max(started, 1),
             "held_rate": result.held_rate,
             "failed_rate": 1.0 - result.held_rate,
             "outcomes": result.outcomes.reasons(),
@@ -163,41 +171,53 @@ def print_table(rows: list[dict[str, Any]], probe: dict[str, float] | None) -> s
     lines = []
     head = (
         "| object | parts | CoACD s | bulge p95 / max mm | trials/s | steps/s | physics share "
-        "| failed @25N antipodal | failed @25N orientation | blocked a / o |"
+        "| blocked a / o | failed after closing a / o | failed in all a / o |"
     )
     lines.append(head)
     lines.append("|" + "---|" * 10)
+
+    def pair(r, key):
+        return f"{r['antipodal'][key]:.1%} / {r['orientation'][key]:.1%}"
+
     for r in rows:
         a, o = r["antipodal"], r["orientation"]
         dec = f"{r['decompose_s']:.1f}" if r["decompose_s"] is not None else "cached"
         lines.append(
             f"| {r['object']} | {r['parts']} | {dec} | {r['bulge_p95_mm']:.1f} / "
             f"{r['bulge_max_mm']:.1f} | {o['trials_per_s']:.0f} | {o['steps_per_s']:,.0f} | "
-            f"{o['physics_share']:.0%} | {a['failed_rate']:.1%} | {o['failed_rate']:.1%} | "
-            f"{a['outcomes']['blocked'] / a['trials']:.1%} / "
-            f"{o['outcomes']['blocked'] / o['trials']:.1%} |"
+            f"{o['physics_share']:.0%} | {a['outcomes']['blocked'] / a['trials']:.1%} / "
+            f"{o['outcomes']['blocked'] / o['trials']:.1%} | {pair(r, 'failed_after_closing')} | "
+            f"{pair(r, 'failed_rate')} |"
         )
     if rows:
 
-        def mean(key, method):
-            return float(np.mean([r[method][key] for r in rows]))
+        def total(method, names):
+            return sum(r[method]["outcomes"][k] for r in rows for k in names)
 
-        a_fail = sum(r["antipodal"]["trials"] - r["antipodal"]["outcomes"]["held"] for r in rows)
-        a_all = sum(r["antipodal"]["trials"] for r in rows)
-        o_fail = sum(
-            r["orientation"]["trials"] - r["orientation"]["outcomes"]["held"] for r in rows
-        )
-        o_all = sum(r["orientation"]["trials"] for r in rows)
+        def share(method, names, of):
+            return total(method, names) / max(1, sum(r[method][of] for r in rows))
+
+        every = list(rows[0]["orientation"]["outcomes"])
+        failed = [k for k in every if k != "held"]
         rates = [r[m]["trials_per_s"] for r in rows for m in METHODS]
         lines.append(
             f"| **all {len(rows)}** | {np.mean([r['parts'] for r in rows]):.0f} | "
             f"max {max((r['decompose_s'] or 0) for r in rows):.1f} | | "
-            f"{min(rates):.0f}-{max(rates):.0f} | | {mean('physics_share', 'orientation'):.0%} | "
-            f"**{a_fail / a_all:.1%}** ({a_fail:,}/{a_all:,}) | **{o_fail / o_all:.1%}** "
-            f"({o_fail:,}/{o_all:,}) | |"
+            f"{min(rates):.0f}-{max(rates):.0f} | | "
+            f"{np.mean([r['orientation']['physics_share'] for r in rows]):.0%} | "
+            f"{share('antipodal', ['blocked'], 'trials'):.1%} / "
+            f"{share('orientation', ['blocked'], 'trials'):.1%} | "
+            f"**{share('antipodal', CLOSE_FAILURES, 'started'):.1%} / "
+            f"{share('orientation', CLOSE_FAILURES, 'started'):.1%}** | "
+            f"{share('antipodal', failed, 'trials'):.1%} / "
+            f"{share('orientation', failed, 'trials'):.1%} |"
         )
     lines.append("")
-    lines.append(f"Paper: {PAPER_FAILED:.1%} of 84,500 antipodal grasps failed after closing.")
+    lines.append(
+        f"Paper: {PAPER_FAILED:.1%} of 84,500 antipodal grasps failed after closing. Here "
+        "'failed after closing' counts escaped, no_stall, pushed and turned among the trials "
+        "that could start (not blocked); 'failed in all' counts every outcome but held."
+    )
     lines.append("")
     outcome_names = list(rows[0]["orientation"]["outcomes"]) if rows else []
     lines.append(
