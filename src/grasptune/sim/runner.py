@@ -400,7 +400,8 @@ def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n) -> No
                 ray.init(address=config.ray, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise GrasptuneError(
-                f"cannot connect to a Ray cluster at '{config.ray}': {exc}. Start one with "
+                f"cannot connect to a Ray cluster at '{config.ray}': {str(exc).rstrip('.')}. "
+                "Start one with "
                 "`ray start --head`, or use --ray local to start Ray on this machine"
             ) from exc
         started_here = True
