@@ -6,9 +6,13 @@ table, and ``fuse`` of that capture; the reconstruction is compared with the tru
 Chamfer distance, 95th percentile, volume difference) and timed. The same is repeated with 16 and
 8 views and with the depth noise σ doubled and quadrupled. Finally grasps are generated on the
 32-view reconstruction (``grasptune.pipeline.generate``, as ``grasptune generate`` does) and
-checked on the *true* mesh: the open gripper must hold no true-surface point (1 mm samples), and
-closing each finger along the grasp's closing axis onto the true surface must give contacts
-that are force-closed at μ ≤ 2 (the sampler's own limit).
+judged on the *true* mesh exactly as ``generate`` judges its own grasps (:class:`TruthJudge`):
+the open gripper must hold none of generate's surface samples of the true mesh, and each finger,
+closed along the grasp's closing axis, must meet the true surface at contacts force-closed at
+μ ≤ 2 with the true face normals. The same is done for grasps generated on the true mesh itself
+(the check's floor: 100 % by construction; with 1 mm samples, the sampling's own leak), on the
+reconstruction made with the previous Taubin smoothing, and with generation's friction limit
+lowered to 1.6 (``GRASP_SETTINGS``).
 
 Figures are printed and written to ``benchmarks/results/reconstruction.{json,md}``. Run from the
 repository root (alone on the machine: ``flock /tmp/grasptune-bench.lock ...``)::
@@ -39,55 +43,149 @@ TARGET_FUSE_S = 60.0
 SETTINGS = (("32 views", 32, 1.0), ("16 views", 16, 1.0), ("8 views", 8, 1.0),
             ("32 views, 2x noise", 32, 2.0), ("32 views, 4x noise", 32, 4.0))  # fmt: skip
 MAX_FRICTION = 2.0
+#: Grasps on the truth for the 32-view capture: (label, fusion config changes, friction limit
+#: of generation). The reference reconstruction's own μ ≤ 2 grasps come from ``generate``.
+GRASP_SETTINGS = (
+    ("Taubin 10 (before), mu <= 2", {"smoothing_filter": "taubin"}, MAX_FRICTION),
+    ("default, mu <= 2", {}, MAX_FRICTION),
+    ("default, mu <= 1.6", {}, 1.6),
+)
 
 
-def check_grasps_on_truth(dataset: Path, truth, gripper_name: str) -> dict:
-    """Share of a dataset's grasps that are collision-free and force-closed on ``truth``."""
-    import open3d as o3d
+class TruthJudge:
+    """The true mesh, prepared to judge grasps exactly as ``grasptune generate`` judges them on it.
 
-    from grasptune.geometry.collision import collides
-    from grasptune.geometry.force_closure import min_friction
-    from grasptune.geometry.point_grid import build_grid
-    from grasptune.geometry.surface import sample_dense
-    from grasptune.gripper import load_gripper
-    from grasptune.io.dataset import read_grasps
+    Collision: the open gripper must hold none of the surface samples that ``generate`` itself
+    would draw on the true mesh (its 3 mm even cloud, the same seed), the test it applies to its
+    own grasps; a stricter test with 1 mm samples is reported beside it. Contacts: each finger
+    closes along the grasp's closing axis from the open pose and stops at the first true surface
+    it meets; the contacts must be between ``min_width`` and the usable opening apart and
+    force-closed at ``MAX_FRICTION`` with the true mesh's *face* normals there, the normals
+    ``generate`` uses on any mesh (``RayCaster.face_normals``).
+    """
 
-    gripper = load_gripper(gripper_name)
-    grasps, _ = read_grasps(dataset)
-    n = len(grasps)
-    dense = sample_dense(truth, 0.001, np.random.default_rng(0))
-    hit = collides(build_grid(dense.points, 0.005), grasps.rotations, grasps.origins,
-                   gripper.boxes().collision)  # fmt: skip
-    scene = o3d.t.geometry.RaycastingScene()
-    centre = truth.bounds.mean(axis=0)
-    scene.add_triangles(o3d.core.Tensor((truth.vertices - centre).astype(np.float32)),
-                        o3d.core.Tensor(truth.faces.astype(np.uint32)))  # fmt: skip
-    y = grasps.rotations[:, :, 1]
-    half = gripper.max_opening / 2
-    starts = np.concatenate([grasps.origins - half * y, grasps.origins + half * y]) - centre
-    dirs = np.concatenate([y, -y])
-    ans = scene.cast_rays(o3d.core.Tensor(np.hstack([starts, dirs]).astype(np.float32)))
-    t = ans["t_hit"].numpy().astype(float)
-    normals = ans["primitive_normals"].numpy().astype(float)
-    t_minus, t_plus = t[:n], t[n:]
-    contacts = np.stack([starts[:n] + t_minus[:, None] * y, starts[n:] - t_plus[:, None] * y], 1)
-    mu = np.full(n, np.inf)
-    closes = np.isfinite(t_minus) & np.isfinite(t_plus) & (t_minus + t_plus < 2 * half)
-    mu[closes] = min_friction(contacts[closes], np.stack([normals[:n], normals[n:]], 1)[closes])
-    force_closed = mu <= MAX_FRICTION
-    good = ~hit & force_closed
-    return {
-        "grasps": n,
-        "collision_free": float(np.mean(~hit)),
-        "force_closed": float(np.mean(force_closed)),
+    def __init__(self, truth, gripper_name: str = "franka", seed: int = 0):
+        import open3d as o3d
+
+        from grasptune.geometry.point_grid import build_grid
+        from grasptune.geometry.surface import sample_dense
+        from grasptune.gripper import load_gripper
+        from grasptune.samplers.candidates import SamplerContext, SamplingOptions
+
+        self.truth = truth
+        self.gripper = load_gripper(gripper_name)
+        surface_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[0])
+        self.context = SamplerContext(truth, self.gripper, SamplingOptions(), surface_rng)
+        dense = sample_dense(truth, 0.001, np.random.default_rng(0))
+        self.dense_grid = build_grid(dense.points, 0.005)
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.centre = truth.bounds.mean(axis=0)
+        self.scene.add_triangles(o3d.core.Tensor((truth.vertices - self.centre).astype(np.float32)),
+                                 o3d.core.Tensor(truth.faces.astype(np.uint32)))  # fmt: skip
+
+    def judge(self, grasps, max_friction: float = MAX_FRICTION) -> dict:
+        """Per grasp (N,) arrays: free, free_1mm, closed (contacts found), mu, force_closed."""
+        import open3d as o3d
+
+        from grasptune.geometry.collision import collides
+        from grasptune.geometry.force_closure import min_friction
+
+        n = len(grasps)
+        ctx = self.context
+        free = ~collides(ctx.grid, grasps.rotations, grasps.origins, ctx.boxes)
+        free_1mm = ~collides(self.dense_grid, grasps.rotations, grasps.origins,
+                             self.gripper.boxes().collision)  # fmt: skip
+        y = grasps.rotations[:, :, 1]
+        half = self.gripper.max_opening / 2
+        starts = np.concatenate([grasps.origins - half * y, grasps.origins + half * y])
+        dirs = np.concatenate([y, -y])
+        rays = np.hstack([starts - self.centre, dirs]).astype(np.float32)
+        ans = self.scene.cast_rays(o3d.core.Tensor(rays))
+        t = ans["t_hit"].numpy().astype(float)
+        face = ans["primitive_ids"].numpy().astype(np.int64)
+        hit = np.isfinite(t)
+        normals = np.full((2 * n, 3), np.nan)
+        normals[hit] = np.asarray(self.truth.face_normals)[face[hit]]
+        contacts = np.stack([starts[:n] + t[:n, None] * y, starts[n:] - t[n:, None] * y], 1)
+        width = 2 * half - t[:n] - t[n:]
+        closed = hit[:n] & hit[n:] & (width >= ctx.options.min_width) & (width <= ctx.max_width)
+        mu = np.full(n, np.inf)
+        mu[closed] = min_friction(contacts[closed], np.stack([normals[:n], normals[n:]], 1)[closed])
+        return {"free": free, "free_1mm": free_1mm, "closed": closed, "mu": mu,
+                "force_closed": mu <= max_friction}  # fmt: skip
+
+
+def on_truth_summary(grasps, verdict: dict) -> dict:
+    """Shares of grasps that pass on the truth, and how far μ and the normals moved."""
+    good = verdict["free"] & verdict["force_closed"]
+    closed = verdict["closed"]
+    out = {
+        "grasps": len(grasps),
         "both": float(np.mean(good)),
-        "median_abs_mu_change": float(np.median(np.abs(mu[closes] - grasps.min_friction[closes])))
-        if closes.any() else None,
+        "both_1mm": float(np.mean(verdict["free_1mm"] & verdict["force_closed"])),
+        "collision_free": float(np.mean(verdict["free"])),
+        "collision_free_1mm": float(np.mean(verdict["free_1mm"])),
+        "force_closed": float(np.mean(verdict["force_closed"])),
+        "contacts_found": float(np.mean(closed)),
+        "median_abs_mu_change": float(np.median(np.abs(verdict["mu"][closed]
+                                                       - grasps.min_friction[closed])))
+        if closed.any() else None,
     }  # fmt: skip
+    # Of the grasps needing at most m on the reconstruction, the share good on the truth
+    # (a post-hoc look at margins; the generated margin setting is run separately).
+    for m in (1.8, 1.6, 1.4, 1.2, 1.0):
+        keep = grasps.min_friction <= m
+        out[f"both_if_rec_mu_le_{m:g}"] = float(np.mean(good[keep])) if keep.any() else None
+    return out
+
+
+def sample_grasps(mesh_path: Path, num_grasps: int, max_friction: float, seed: int = 0):
+    """The grasps ``generate`` would make with its friction limit (and normal filter) at
+    ``max_friction``: the same seeds, sampler and options otherwise."""
+    from grasptune.gripper import load_gripper
+    from grasptune.io.mesh import load_object
+    from grasptune.samplers.candidates import SamplerContext, SamplingOptions
+    from grasptune.samplers.orientation import OrientationOptions, sample_orientation_grasps
+
+    surface_rng, sampler_rng, _ = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
+    )
+    obj = load_object(mesh_path)
+    context = SamplerContext(obj.mesh, load_gripper("franka"),
+                             SamplingOptions(max_friction=max_friction), surface_rng)  # fmt: skip
+    options = OrientationOptions(normal_filter_friction=max_friction)
+    return sample_orientation_grasps(context, num_grasps, sampler_rng, options).grasps
+
+
+def grasp_settings(name, capture, truth, judge, rec_path, work, num_grasps) -> dict:
+    """Grasps on the truth for the reference capture under each of ``GRASP_SETTINGS``, and for
+    grasps generated on the true mesh itself (the check's own floor)."""
+    from grasptune.reconstruct.compare import compare_meshes
+    from grasptune.reconstruct.fusion import FusionConfig, fuse
+
+    results = {}
+    truth_path = work / f"{name}_truth.obj"
+    truth.export(truth_path)
+    own = sample_grasps(truth_path, num_grasps, MAX_FRICTION)
+    results["truth's own grasps"] = on_truth_summary(own, judge.judge(own))
+    for label, overrides, max_friction in GRASP_SETTINGS:
+        path = rec_path
+        extra = {}
+        if overrides:
+            rec = fuse(capture, FusionConfig(**overrides))
+            path = work / f"{name}_variant.obj"
+            rec.mesh().export(path)
+            cmp = compare_meshes(rec.mesh(), truth, np.random.default_rng(0))
+            extra = {"chamfer_mm": cmp.chamfer * 1000, "volume_error": cmp.volume_error}
+        grasps = sample_grasps(path, num_grasps, max_friction)
+        results[label] = {**on_truth_summary(grasps, judge.judge(grasps)), **extra,
+                          "max_friction": max_friction, "fusion": overrides}  # fmt: skip
+    return results
 
 
 def run_object(path: Path, work: Path, num_grasps: int) -> dict:
     from grasptune.errors import GrasptuneError
+    from grasptune.io.dataset import read_grasps
     from grasptune.io.mesh import load_object
     from grasptune.pipeline import GenerateConfig, generate
     from grasptune.reconstruct.capture import read_capture
@@ -141,7 +239,11 @@ def run_object(path: Path, work: Path, num_grasps: int) -> dict:
             gen = generate(out, dataset, GenerateConfig(num_grasps=num_grasps, seed=0))
             entry["generate_s"] = time.perf_counter() - start
             entry["grasps_generated"] = int(gen.funnel["kept"])
-            entry["on_truth"] = check_grasps_on_truth(dataset, truth, "franka")
+            judge = TruthJudge(truth)
+            grasps, _ = read_grasps(dataset)
+            entry["on_truth"] = on_truth_summary(grasps, judge.judge(grasps))
+            row["grasps"] = grasp_settings(obj.name, capture, truth, judge, out, work,
+                                           num_grasps)  # fmt: skip
         else:
             shutil.rmtree(folder)
         row["settings"][label] = entry
@@ -149,37 +251,69 @@ def run_object(path: Path, work: Path, num_grasps: int) -> dict:
 
 
 def markdown(rows: list[dict]) -> str:
-    head = [SETTINGS[0][0]]
+    ref_label = SETTINGS[0][0]
     lines = [
         "| object | Chamfer mm (32 / 16 / 8 views) | Chamfer mm (2x / 4x noise) | p95 mm | "
         "volume diff | fuse s | grasps on truth: free & closed |",
         "|---|---|---|---|---|---|---|",
     ]
-    del head
     for row in rows:
         s = row["settings"]
-        ref = s[SETTINGS[0][0]]
+        ref = s[ref_label]
+
+        def chamfer(label, s=s):
+            value = s[label].get("chamfer_mm")
+            return "failed" if value is None else f"{value:.2f}"
+
         truth = ref.get("on_truth", {})
         lines.append(
-            f"| {row['object']} | {ref['chamfer_mm']:.2f} / {s['16 views']['chamfer_mm']:.2f} / "
-            f"{s['8 views']['chamfer_mm']:.2f} | {s['32 views, 2x noise']['chamfer_mm']:.2f} / "
-            f"{s['32 views, 4x noise']['chamfer_mm']:.2f} | {ref['p95_mm']:.2f} | "
+            f"| {row['object']} | {chamfer('32 views')} / {chamfer('16 views')} / "
+            f"{chamfer('8 views')} | {chamfer('32 views, 2x noise')} / "
+            f"{chamfer('32 views, 4x noise')} | {ref['p95_mm']:.2f} | "
             f"{ref['volume_error']:+.1%} | {ref['fuse_s']:.1f} | "
-            f"{truth.get('both', float('nan')):.1%} ({truth.get('grasps', 0)}) |"
+            f"{truth.get('both', float('nan')):.1%} |"
         )
-    means = {
-        label: float(np.mean([r["settings"][label]["chamfer_mm"] for r in rows]))
-        for label, _, _ in SETTINGS
-    }
-    vol = [abs(r["settings"][SETTINGS[0][0]]["volume_error"]) for r in rows]
-    share = [r["settings"][SETTINGS[0][0]]["on_truth"]["both"] for r in rows]
-    fuse_s = [r["settings"][SETTINGS[0][0]]["fuse_s"] for r in rows]
+
+    def mean(label, key="chamfer_mm"):
+        values = [r["settings"][label].get(key) for r in rows]
+        values = [v for v in values if v is not None]
+        return float(np.mean(values)) if values else float("nan")
+
+    vol = [abs(r["settings"][ref_label]["volume_error"]) for r in rows]
+    share = [r["settings"][ref_label]["on_truth"]["both"] for r in rows]
+    fuse_s = [r["settings"][ref_label]["fuse_s"] for r in rows]
     lines.append(
-        f"| **mean** | {means['32 views']:.2f} / {means['16 views']:.2f} / {means['8 views']:.2f} "
-        f"| {means['32 views, 2x noise']:.2f} / {means['32 views, 4x noise']:.2f} | | "
-        f"{np.mean(vol):.1%} (abs) | {np.mean(fuse_s):.1f} (max {np.max(fuse_s):.1f}) | "
+        f"| **mean** | {mean('32 views'):.2f} / {mean('16 views'):.2f} / {mean('8 views'):.2f} "
+        f"| {mean('32 views, 2x noise'):.2f} / {mean('32 views, 4x noise'):.2f} | "
+        f"{mean(ref_label, 'p95_mm'):.2f} | {np.mean(vol):.1%} (abs) | "
+        f"{np.mean(fuse_s):.1f} (max {np.max(fuse_s):.1f}) | "
         f"{np.mean(share):.1%} (min {np.min(share):.1%}) |"
     )
+    labels = ["truth's own grasps"] + [g[0] for g in GRASP_SETTINGS]
+    lines += [
+        "",
+        "Grasps on the truth (collision-free with generate's own samples and force-closed at "
+        "mu <= 2); in brackets force-closed alone / free of 1 mm samples too:",
+        "",
+        "| object | " + " | ".join(labels) + " |",
+        "|---|" + "---|" * len(labels),
+    ]
+
+    def cell(g):
+        return f"{g['both']:.1%} ({g['force_closed']:.1%} / {g['both_1mm']:.1%})"
+
+    for row in rows:
+        lines.append(f"| {row['object']} | " + " | ".join(cell(row["grasps"][k]) for k in labels)
+                     + " |")  # fmt: skip
+    means = []
+    for k in labels:
+        b = [r["grasps"][k]["both"] for r in rows]
+        f = [r["grasps"][k]["force_closed"] for r in rows]
+        s1 = [r["grasps"][k]["both_1mm"] for r in rows]
+        means.append(
+            f"{np.mean(b):.1%} ({np.mean(f):.1%} / {np.mean(s1):.1%}), min {np.min(b):.1%}"
+        )
+    lines.append("| **mean** | " + " | ".join(means) + " |")
     return "\n".join(lines)
 
 

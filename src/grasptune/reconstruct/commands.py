@@ -137,7 +137,10 @@ def register(app: typer.Typer) -> None:
         voxel_size: Annotated[float, typer.Option(help="TSDF voxel, millimetres.")] = 1.5,
         trunc_voxels: Annotated[float, typer.Option(help="TSDF truncation, voxels.")] = 4.0,
         max_edge: Annotated[float, typer.Option(help="Longest output edge, millimetres.")] = 2.0,
-        smoothing: Annotated[int, typer.Option(help="Taubin smoothing passes.")] = 10,
+        smoothing: Annotated[int, typer.Option(help="Mesh smoothing passes.")] = 10,
+        smoothing_filter: Annotated[
+            str, typer.Option(help="laplacian (default) or taubin (no shrinkage, more facets).")
+        ] = "laplacian",
         seed: Annotated[int, typer.Option(help="Seed of the table-plane RANSAC.")] = 0,
         overwrite: Annotated[bool, typer.Option(help="Replace an existing mesh.")] = False,
     ) -> None:
@@ -151,6 +154,7 @@ def register(app: typer.Typer) -> None:
             trunc_voxels=trunc_voxels,
             max_edge=max_edge / 1000.0,
             smoothing_iterations=smoothing,
+            smoothing_filter=smoothing_filter,
             seed=seed,
         )
         frames = len(read_capture(capture))

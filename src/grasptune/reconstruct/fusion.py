@@ -20,9 +20,16 @@
    Poisson reconstruction, which bulges into unseen regions and is trimmed open again, or hole
    filling on the extracted surface, which fails on large gaps such as the hidden base).
 5. **Surface.** Marching tetrahedra (:mod:`grasptune.reconstruct.contour`): a closed manifold.
-   The largest-volume component is kept (floating noise and inner cavities go), smoothed with
-   Taubin's λ|μ filter (it removes voxel steps without shrinking), and subdivided until no edge
-   is longer than ``max_edge``: a uniform density at or above what grasp sampling needs.
+   The largest-volume component is kept (floating noise and inner cavities go), smoothed, and
+   subdivided until no edge is longer than ``max_edge``: a uniform density at or above what
+   grasp sampling needs. Smoothing is umbrella (Laplacian) smoothing, 10 passes of λ = 0.5, by
+   default: grasp generation takes each contact's *face* normal, and marching tetrahedra on a
+   noisy field leave facets whose normals are several degrees off (median 8–12° at the contacts
+   of generated grasps with Taubin's filter of 10 passes, 4–6° with this; ``benchmarks/
+   reconstruction.py``). The volume is restored after each pass (trimesh's volume constraint:
+   a scaling about the centre of mass), so the filter's shrinkage does not add up. Taubin's
+   λ|μ filter (shrink-free by design, but it keeps more of the facets) is
+   ``smoothing_filter="taubin"``.
 
 The mesh comes out in the capture's world frame, metres.
 """
@@ -51,6 +58,9 @@ MIN_CELL_POINTS = 3
 #: The object is looked for within this share of the camera distance of the centre.
 CROP_RADIUS_SHARE = 0.5
 
+#: Mesh smoothing filters of the clean-up (``FusionConfig.smoothing_filter``).
+SMOOTHING_FILTERS = ("laplacian", "taubin")
+
 #: A RANSAC plane must hold at least this share of the sampled points to be the table.
 MIN_TABLE_SHARE = 0.15
 
@@ -68,7 +78,9 @@ class FusionConfig:
         margin: space fused around the object's points.
         depth_max: farther depth is ignored.
         max_edge: no edge of the output mesh is longer.
-        smoothing_iterations: Taubin filter passes (0: none).
+        smoothing_iterations: smoothing passes (0: none).
+        smoothing_filter: ``"laplacian"`` (umbrella, λ = 0.5) or ``"taubin"`` (λ = 0.5,
+            μ = −0.53).
         ransac_threshold: inlier distance of the table-plane RANSAC.
         seed: RANSAC seed.
         max_voxels: the fused volume may hold at most this many voxels.
@@ -83,6 +95,7 @@ class FusionConfig:
     depth_max: float = 3.0
     max_edge: float = 0.002
     smoothing_iterations: int = 10
+    smoothing_filter: str = "laplacian"
     ransac_threshold: float = 0.004
     seed: int = 0
     max_voxels: int = 30_000_000
@@ -94,6 +107,11 @@ class FusionConfig:
             "--max-edge": (self.max_edge * 1000, 0.2, 50.0, "mm"),
             "--smoothing": (self.smoothing_iterations, 0, 200, "passes"),
         }
+        if self.smoothing_filter not in SMOOTHING_FILTERS:
+            raise GrasptuneError(
+                f"--smoothing-filter must be one of {', '.join(SMOOTHING_FILTERS)}, "
+                f"got '{self.smoothing_filter}'"
+            )
         for option, (value, low, high, unit) in checks.items():
             if not (np.isfinite(value) and low <= value <= high):
                 raise GrasptuneError(
@@ -397,9 +415,13 @@ def fuse(
     timings["surface"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    if config.smoothing_iterations:
+    if config.smoothing_iterations and config.smoothing_filter == "taubin":
         trimesh.smoothing.filter_taubin(
             mesh, lamb=0.5, nu=0.53, iterations=config.smoothing_iterations
+        )
+    elif config.smoothing_iterations:
+        trimesh.smoothing.filter_laplacian(
+            mesh, lamb=0.5, iterations=config.smoothing_iterations, volume_constraint=True
         )
     vertices, faces = trimesh.remesh.subdivide_to_size(
         mesh.vertices, mesh.faces, max_edge=config.max_edge, max_iter=20
