@@ -14,6 +14,7 @@ import pytest
 import trimesh
 
 from conftest import shared_meshes
+from grasptune.errors import GrasptuneError
 from grasptune.io.mesh import load_object
 from grasptune.reconstruct.camera import D435_COLOUR_640, check_rigid, opengl_to_opencv
 from grasptune.reconstruct.capture import load_depth, read_capture, write_transforms_json
@@ -187,6 +188,30 @@ def test_box_capture_fuses_into_a_watertight_box(box_capture):
     assert edges.max() <= 0.002 + 1e-9
     # The base is flat on the table plane.
     assert abs(mesh.bounds[0, 2] - box_capture.table.point[2]) < 0.001
+
+
+def face_normal_errors(mesh, truth) -> np.ndarray:
+    """Angle (degrees) between each face normal of ``mesh`` and the true surface's normal at the
+    nearest true point: (F,)."""
+    _, _, nearest = trimesh.proximity.closest_point(truth, mesh.triangles_center)
+    cos = np.sum(mesh.face_normals * truth.face_normals[nearest], axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def test_laplacian_smoothing_gives_faithful_face_normals(box_capture):
+    # Grasp generation uses face normals at the contacts: the default (Laplacian) clean-up must
+    # leave them nearer the truth than Taubin's filter does, without losing volume.
+    truth = truth_in_world(box_mesh(), box_capture)
+    errors, volumes = {}, {}
+    for name in ("laplacian", "taubin"):
+        mesh = fuse(box_capture, FusionConfig(voxel_size=0.002, smoothing_filter=name)).mesh()
+        errors[name] = float(np.median(face_normal_errors(mesh, truth)))
+        volumes[name] = compare_meshes(mesh, truth, np.random.default_rng(0)).volume_error
+    # Measured: median 4.7° against 11.2°; volume +2.3 % either way.
+    assert errors["laplacian"] < 0.75 * errors["taubin"], errors
+    assert abs(volumes["laplacian"]) < 0.04, volumes
+    with pytest.raises(GrasptuneError, match="--smoothing-filter must be one of"):
+        FusionConfig(smoothing_filter="bilateral")
 
 
 def test_table_found_by_ransac_when_not_recorded(box_capture, tmp_path):

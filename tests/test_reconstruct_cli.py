@@ -210,3 +210,17 @@ def test_render_capture_errors(made, tmp_path, capsys):
     assert main(["render-capture", str(made / "box.obj"), "--plan", str(made / "box.obj"),
                  "--out", str(tmp_path / "c")]) == 2  # fmt: skip
     assert "capture plan" in capsys.readouterr().err
+
+
+def test_reconstruct_smoothing_filter(made, tmp_path, capsys):
+    out = tmp_path / "taubin.obj"
+    assert main(["reconstruct", str(made / "captures"), "--out", str(out), "--voxel-size", "2",
+                 "--smoothing-filter", "taubin"]) == 0  # fmt: skip
+    side = json.loads((tmp_path / "taubin.reconstruction.json").read_text())
+    assert side["config"]["smoothing_filter"] == "taubin" and side["mesh"]["watertight"]
+    default = json.loads((made / "box_rec.reconstruction.json").read_text())
+    assert default["config"]["smoothing_filter"] == "laplacian"
+    capsys.readouterr()
+    assert main(["reconstruct", str(made / "captures"), "--out", str(tmp_path / "x.obj"),
+                 "--smoothing-filter", "bilateral"]) == 2  # fmt: skip
+    assert "--smoothing-filter must be one of laplacian, taubin" in capsys.readouterr().err
