@@ -47,6 +47,7 @@ def test_plan_render_reconstruct_generate(made, capsys):
     assert side["units"] == "m" and side["mesh"]["watertight"]
     assert np.allclose(side["world_from_mesh"], np.eye(4))
     assert side["object_to_world"] == capture["scene"]["object_to_world"]
+    assert side["grasp_generation"]["max_friction"] == 1.6
     out = made / "box.h5"
     assert main(["generate", str(made / "box_rec.obj"), "--num-grasps", "200",
                  "--out", str(out)]) == 0  # fmt: skip

@@ -3,8 +3,10 @@
 ``drill.obj`` gets ``drill.reconstruction.json``, which records the units (metres), the frame (the
 capture's world frame: ``world_from_mesh`` is the identity; ``world_from_table`` is the table
 frame used for fusion; ``object_to_world`` is copied from a synthetic capture, so the true mesh
-can be brought into the same frame), the table plane, the fusion config, what clean-up did, and
-timings. Both files are written to temporary names and renamed when complete.
+can be brought into the same frame), the table plane, the fusion config, what clean-up did,
+timings, and ``grasp_generation.max_friction``: the friction limit to generate grasps with on this
+mesh (see :data:`RECOMMENDED_MAX_FRICTION`). Both files are written to temporary names and renamed
+when complete.
 """
 
 from __future__ import annotations
@@ -24,6 +26,13 @@ from grasptune.reconstruct.fusion import FusionConfig, Reconstruction, fuse
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 SIDECAR_SUFFIX = ".reconstruction.json"
+
+#: Friction limit recommended for grasps generated on a reconstruction, instead of generation's
+#: μ = 2. The surface normals of a fused mesh differ from the object's by a few degrees (median
+#: 4–6° at the contacts, ``benchmarks/reconstruction.py``), and near μ = 2 one degree is Δμ ≈ 0.09
+#: (dμ/dα = 1 + μ²): of the grasps needing 1.6–2.0 on the reconstruction, about half fail on the
+#: true mesh, of those needing at most 1.6 few do. ``generate`` does not read the sidecar yet.
+RECOMMENDED_MAX_FRICTION = 1.6
 
 
 def sidecar_path(mesh_path: str | Path) -> Path:
@@ -73,6 +82,11 @@ def _sidecar(rec: Reconstruction, capture: Capture, config: FusionConfig, mesh) 
         },
         "notes": list(rec.notes),
         "timings_s": rec.timings,
+        "grasp_generation": {
+            "max_friction": RECOMMENDED_MAX_FRICTION,
+            "why": "reconstructed normals are a few degrees off; grasps needing more friction "
+            "than this often fail on the real object",
+        },
         "code_version": __version__,
     }
 
