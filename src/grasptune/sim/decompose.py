@@ -30,11 +30,18 @@ from grasptune.errors import GrasptuneError
 
 @dataclass(frozen=True)
 class DecompositionOptions:
-    """CoACD settings (names as in ``coacd.run_coacd``) and the decimation before it."""
+    """CoACD settings (names as in ``coacd.run_coacd``) and the decimation before it.
 
-    target_faces: int = 2000
+    Chosen on the slowest shared YCB scans (this 2-core machine): 2,000 faces, concavity 0.03
+    and 60 tree-search iterations took 83 s on the stacking cup, 44 s on the soup can and 22 s on
+    the foam brick; 1,500 faces, concavity 0.04 and 30 iterations take 18, 19 and 14 s, with the
+    parts bulging out of the mesh no more (p95 1.8, 1.5 and 0.9 mm). CoACD's own defaults
+    (concavity 0.05, 150 iterations, no decimation) take minutes on a 16k-face scan.
+    """
+
+    target_faces: int = 1500
     """Decimate the mesh to about this many faces first (0: do not decimate)."""
-    threshold: float = 0.03
+    threshold: float = 0.04
     """CoACD's concavity threshold, a fraction of the bounding-box diagonal."""
     max_convex_hull: int = 48
     """Merge down to at most this many parts (-1: no limit)."""
@@ -42,7 +49,7 @@ class DecompositionOptions:
     """A mesh whose convex hull exceeds its volume by at most this factor is used as one hull
     (an apple or a ball: CoACD would split scan noise into dozens of parts)."""
     resolution: int = 1000
-    mcts_iterations: int = 60
+    mcts_iterations: int = 30
     mcts_depth: int = 2
     mcts_nodes: int = 10
     seed: int = 0
