@@ -193,7 +193,13 @@ def test_box_capture_fuses_into_a_watertight_box(box_capture):
 def face_normal_errors(mesh, truth) -> np.ndarray:
     """Angle (degrees) between each face normal of ``mesh`` and the true surface's normal at the
     nearest true point: (F,)."""
-    _, _, nearest = trimesh.proximity.closest_point(truth, mesh.triangles_center)
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(truth.vertices.astype(np.float32)),
+                        o3d.core.Tensor(truth.faces.astype(np.uint32)))  # fmt: skip
+    query = o3d.core.Tensor(mesh.triangles_center.astype(np.float32))
+    nearest = scene.compute_closest_points(query)["primitive_ids"].numpy().astype(np.int64)
     cos = np.sum(mesh.face_normals * truth.face_normals[nearest], axis=1)
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
