@@ -106,7 +106,8 @@ class TruthJudge:
         hit = np.isfinite(t)
         normals = np.full((2 * n, 3), np.nan)
         normals[hit] = np.asarray(self.truth.face_normals)[face[hit]]
-        contacts = np.stack([starts[:n] + t[:n, None] * y, starts[n:] - t[n:, None] * y], 1)
+        reach = np.where(hit, t, 0.0)  # misses (inf) are left out below
+        contacts = np.stack([starts[:n] + reach[:n, None] * y, starts[n:] - reach[n:, None] * y], 1)
         width = 2 * half - t[:n] - t[n:]
         closed = hit[:n] & hit[n:] & (width >= ctx.options.min_width) & (width <= ctx.max_width)
         mu = np.full(n, np.inf)
