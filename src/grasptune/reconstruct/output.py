@@ -28,10 +28,11 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 SIDECAR_SUFFIX = ".reconstruction.json"
 
 #: Friction limit recommended for grasps generated on a reconstruction, instead of generation's
-#: μ = 2. The surface normals of a fused mesh differ from the object's by a few degrees (median
-#: 4–6° at the contacts, ``benchmarks/reconstruction.py``), and near μ = 2 one degree is Δμ ≈ 0.09
-#: (dμ/dα = 1 + μ²): of the grasps needing 1.6–2.0 on the reconstruction, about half fail on the
-#: true mesh, of those needing at most 1.6 few do. ``generate`` does not read the sidecar yet.
+#: μ = 2. The face normals of a fused mesh differ from the object's by a few degrees (median
+#: 4–6° at the contacts), and near μ = 2 one degree is Δμ ≈ 0.09 (dμ/dα = 1 + μ²): about 40 % of
+#: the grasps needing 1.8–2.0 on a reconstruction fail on the true mesh. With 1.6, 84 % of the
+#: grasps hold on the truth against 80 % with 2.0 (mean of the 20 shared YCB scans,
+#: ``benchmarks/reconstruction.py``). ``generate`` does not read the sidecar yet.
 RECOMMENDED_MAX_FRICTION = 1.6
 
 
