@@ -124,7 +124,7 @@ def test_batched_rollout_matches_a_plain_step_loop(franka):
     np.testing.assert_allclose(batched.slip, loop.slip, atol=1e-9)
 
 
-def test_diverging_trial_fails_with_a_reason_and_others_run_on(franka):
+def test_non_finite_trial_input_fails_as_unstable_beside_a_trial_that_holds(franka):
     scene = box_scene(franka, (0.05, 0.05, 0.05), 0.2)
     setup = tr.make_setup(
         np.array([side_grasp([0, 0, 0]), side_grasp([0, 0, 0])]),

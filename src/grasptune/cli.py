@@ -14,6 +14,7 @@ from typing import Annotated
 
 import typer
 
+from grasptune.console import progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
 
 app = typer.Typer(
@@ -22,12 +23,6 @@ app = typer.Typer(
     help="Fast grasp annotation and fine-tuning for novel objects.",
     pretty_exceptions_enable=False,
 )
-
-
-def _stderr():
-    from rich.console import Console
-
-    return Console(stderr=True, highlight=False)
 
 
 @app.command()
@@ -52,8 +47,6 @@ def generate(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Generate force-closed, collision-free, distinct grasps for one object."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
     from grasptune.pipeline import GenerateConfig
     from grasptune.pipeline import generate as run_generate
 
@@ -70,16 +63,8 @@ def generate(
         dedup_distance=dedup_distance / 1000.0,
         dedup_angle_deg=dedup_angle,
     )
-    console = _stderr()
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-        disable=not console.is_terminal,
-    ) as bar:
+    console = stderr_console()
+    with progress_bar(console) as bar:
         task = bar.add_task(f"{method} grasps", total=num_grasps)
 
         def progress(done: int, total: int) -> None:
@@ -209,8 +194,6 @@ def simulate(
     """Rescore grasps in MuJoCo: force-limited close, lift and turn; adds /scores/sim/<protocol>."""
     import math
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
     from grasptune.sim.protocol import SimProtocol
     from grasptune.sim.runner import SimulateConfig
     from grasptune.sim.runner import simulate as run_simulate
@@ -226,17 +209,8 @@ def simulate(
     config = SimulateConfig(
         protocol=protocol, mass=mass, density=density, workers=workers, ray=ray, limit=limit
     )
-    console = _stderr()
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        "[cyan]{task.fields[rate]}",
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-        disable=not console.is_terminal,
-    ) as bar:
+    console = stderr_console()
+    with progress_bar(console, rate=True) as bar:
         task = bar.add_task("trials", total=None, rate="")
         clock: dict[str, float] = {}
 

@@ -14,28 +14,13 @@ from typing import Annotated
 
 import typer
 
+from grasptune.console import progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
-
-
-def _stderr():
-    from rich.console import Console
-
-    return Console(stderr=True, highlight=False)
 
 
 @contextmanager
 def _progress(console, description: str, total: int):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-        disable=not console.is_terminal,
-    ) as bar:
+    with progress_bar(console) as bar:
         task = bar.add_task(description, total=total)
 
         def update(done: int, count: int) -> None:
@@ -99,7 +84,7 @@ def register(app: typer.Typer) -> None:
             elevation_deg=(min_elevation, max_elevation),
         )
         save_plan(plan, out)
-        console = _stderr()
+        console = stderr_console()
         console.print(f"{len(plan)} views at {plan.distance:.3f} m ({plan.distance_rule}) -> {out}")
 
     @app.command("render-capture")
@@ -123,7 +108,7 @@ def register(app: typer.Typer) -> None:
         if seed < 0:
             raise GrasptuneError(f"--seed must be >= 0, got {seed}")
         total = len(load_plan(plan))
-        console = _stderr()
+        console = stderr_console()
         with _progress(console, "rendering views", total) as update:
             path, notes = render_capture_file(object_path, plan, out, model, seed, units, update)
         for note in notes:
@@ -158,7 +143,7 @@ def register(app: typer.Typer) -> None:
             seed=seed,
         )
         frames = len(read_capture(capture))
-        console = _stderr()
+        console = stderr_console()
         with _progress(console, "fusing frames", frames) as update:
             result = reconstruct_file(capture, out, config, update, overwrite=overwrite)
         for note in result.notes:

@@ -158,22 +158,19 @@ class _Checkpoint:
         self.arrays = {
             f: np.zeros(n, dtype=np.int8 if f == "failure" else float) for f in OUTCOME_FIELDS
         }
-        self.seconds = 0.0
         if path.is_file():
             with contextlib.suppress(OSError, KeyError, ValueError), np.load(path) as data:
                 if str(data["key"]) == key and len(data["done"]) == num_chunks:
                     self.done = data["done"].copy()
                     self.arrays = {f: data[f].copy() for f in OUTCOME_FIELDS}
-                    self.seconds = float(data["seconds"])
 
-    def store(self, chunk: int, rows: slice, outcomes: TrialOutcomes, seconds: float) -> None:
+    def store(self, chunk: int, rows: slice, outcomes: TrialOutcomes) -> None:
         for f in OUTCOME_FIELDS:
             self.arrays[f][rows] = getattr(outcomes, f)
         self.done[chunk] = True
-        self.seconds += seconds
         tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp.npz")
         try:
-            np.savez(tmp, key=self.key, done=self.done, seconds=self.seconds, **self.arrays)
+            np.savez(tmp, key=self.key, done=self.done, **self.arrays)
             os.replace(tmp, self.path)
         except OSError:
             with contextlib.suppress(OSError):
@@ -192,10 +189,7 @@ def _chunk_task(recipe: SceneRecipe, setup, threads: int, batch: int):
     """Run one chunk; the Ray task body (module-level so that it pickles by reference)."""
     from grasptune.sim.engine import RolloutEngine
 
-    scene = _scene_cached(recipe)
-    start = time.perf_counter()
-    outcomes = RolloutEngine(threads=threads, batch=batch).run(scene, setup)
-    return outcomes, time.perf_counter() - start
+    return RolloutEngine(threads=threads, batch=batch).run(_scene_cached(recipe), setup)
 
 
 _SCENES: dict[str, object] = {}
@@ -228,7 +222,7 @@ def simulate(
     )
     from grasptune.pipeline import StepTimer
     from grasptune.sim.decompose import decompose
-    from grasptune.sim.scene import build_scene, object_inertia
+    from grasptune.sim.scene import object_inertia
     from grasptune.sim.scoring import rescore
     from grasptune.sim.trial import make_setup
 
@@ -261,10 +255,10 @@ def simulate(
     say(f"decomposing {mesh.metadata.get('name', 'object')} into convex parts")
     with timer("decompose"):
         parts = decompose(mesh, config.decomposition)
-    with timer("scene"):
-        scene = build_scene(parts, inertia, gripper, protocol)
-        setup = make_setup(scores["poses"][:n], scores["finger_travel"][:n], gripper.max_opening)
     recipe = SceneRecipe(parts.vertices, inertia, gripper, protocol)
+    with timer("scene"):
+        scene = recipe.build()
+        setup = make_setup(scores["poses"][:n], scores["finger_travel"][:n], gripper.max_opening)
     chunk = config.chunk_trials
     bounds = [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
     key = _run_key(_file_sha(dataset), recipe, n, chunk)
@@ -273,15 +267,13 @@ def simulate(
     if progress:
         progress(resumed, n)
     todo = [i for i, d in enumerate(checkpoint.done) if not d]
-    sim_seconds = 0.0
     engine_timings: dict[str, float] = {}
     mujoco_warnings = None  # counted by the local engine; Ray workers do not report them
     say(f"simulating {n - resumed} trials ({resumed} from a checkpoint)")
+    sim_start = time.perf_counter()
     with timer("simulate"):
         if config.ray:
-            t0 = time.perf_counter()
-            _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n)
-            sim_seconds = time.perf_counter() - t0
+            _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, resumed)
         else:
             from grasptune.sim.engine import RolloutEngine
 
@@ -290,19 +282,17 @@ def simulate(
             for i in todo:
                 a, b = bounds[i]
 
-                def tick(k: int, _base=done) -> None:
+                def tick(k: int) -> None:
                     nonlocal done
                     done += k
                     if progress:
                         progress(done, n)
 
-                t0 = time.perf_counter()
                 outcomes = engine.run(scene, setup.take(slice(a, b)), progress=tick)
-                seconds = time.perf_counter() - t0
-                sim_seconds += seconds
-                checkpoint.store(i, slice(a, b), outcomes, seconds)
+                checkpoint.store(i, slice(a, b), outcomes)
             engine_timings = {f"simulate.{k}": v for k, v in engine.timings.items()}
             mujoco_warnings = engine.warnings
+    sim_seconds = time.perf_counter() - sim_start
     outcomes = checkpoint.outcomes()
     score = rescore(
         scores["min_friction"][:n], scores["asymmetry_weight"][:n], outcomes, gripper.max_opening
@@ -386,7 +376,7 @@ def _pad(outcomes: TrialOutcomes, score: np.ndarray, n_all: int):
     )
 
 
-def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n) -> None:
+def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, resumed: int) -> None:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - ray is a dependency
@@ -411,7 +401,7 @@ def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n) -> No
         pending = {
             task.remote(recipe_ref, setup.take(slice(*bounds[i])), 1, config.batch): i for i in todo
         }
-        done = int(sum(b - a for (a, b), d in zip(bounds, checkpoint.done) if d))
+        done, n = resumed, bounds[-1][1]
         while pending:
             try:
                 ready, _ = ray.wait(list(pending), num_returns=1)
@@ -420,8 +410,7 @@ def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, n) -> No
                     ray.cancel(ref, force=True)
                 raise
             i = pending.pop(ready[0])
-            outcomes, took = ray.get(ready[0])
-            checkpoint.store(i, slice(*bounds[i]), outcomes, took)
+            checkpoint.store(i, slice(*bounds[i]), ray.get(ready[0]))
             done += bounds[i][1] - bounds[i][0]
             if progress:
                 progress(done, n)

@@ -158,10 +158,11 @@ def _floats(values) -> str:
     return " ".join(f"{v:.9g}" for v in np.ravel(values))
 
 
-def _box(name: str, lo: np.ndarray, hi: np.ndarray, extra: str = "") -> str:
+def _box(name: str, lo: np.ndarray, hi: np.ndarray, extra: str = "", tag: str = "geom") -> str:
+    """An MJCF box ``geom`` (or ``site``) spanning corners ``lo``..``hi`` (3,), metres."""
     centre, half = (lo + hi) / 2, (hi - lo) / 2
     return (
-        f'<geom name="{name}" type="box" pos="{_floats(centre)}" size="{_floats(half)}" {extra}/>'
+        f'<{tag} name="{name}" type="box" pos="{_floats(centre)}" size="{_floats(half)}" {extra}/>'
     )
 
 
@@ -200,10 +201,6 @@ def build_scene(
     right_site_lo = face_lo + np.array([0, half_open - 0.002, 0])
     right_site_hi = face_hi + np.array([0, half_open + 0.002, 0])
 
-    def site(name, lo, hi):
-        centre, half = (lo + hi) / 2, (hi - lo) / 2
-        return f'<site name="{name}" type="box" pos="{_floats(centre)}" size="{_floats(half)}"/>'
-
     def finger(name, axis, box, site_lo, site_hi):
         """A finger body: slide joint (0 = open) along ``axis``, its box and its touch site."""
         return f"""<body name="{name}" gravcomp="1">
@@ -212,7 +209,7 @@ def build_scene(
         <inertial pos="{_floats((box[0] + box[1]) / 2)}" mass="{FINGER_MASS}"
                   diaginertia="1e-5 1e-5 1e-5"/>
         {_box(name, box[0], box[1], 'class="gripper"')}
-        {site(f"{name}_pad", site_lo, site_hi)}
+        {_box(f"{name}_pad", site_lo, site_hi, tag="site")}
       </body>"""
 
     com = inertia.com

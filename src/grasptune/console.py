@@ -1,0 +1,24 @@
+"""The command line's stderr console and progress bar (used by ``cli`` and the stage commands).
+
+Progress goes to stderr and is drawn only on a terminal, so piped output and logs stay clean.
+"""
+
+from __future__ import annotations
+
+
+def stderr_console():
+    """A rich console on stderr, without syntax highlighting."""
+    from rich.console import Console
+
+    return Console(stderr=True, highlight=False)
+
+
+def progress_bar(console, *, rate: bool = False):
+    """A transient bar: description, bar, done/total, [a ``rate`` field], elapsed time."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    columns = ["[progress.description]{task.description}", BarColumn(), MofNCompleteColumn()]
+    if rate:
+        columns.append("[cyan]{task.fields[rate]}")
+    columns.append(TimeElapsedColumn())
+    return Progress(*columns, console=console, transient=True, disable=not console.is_terminal)
