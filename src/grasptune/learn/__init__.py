@@ -1,0 +1,1 @@
+"""Learning: grasp networks, their training and online use on scene point clouds."""
