@@ -215,6 +215,7 @@ def test_real_scan_trial_has_no_warnings():
     mesh = load_object(folder / "061_foam_brick.obj").mesh
     sim = TabletopSim(mesh, FRANKA, mass=0.03)  # YCB foam brick: 28 g
     rest = sim.sample_pose(np.random.default_rng(0))
+    assert sum(w.number for w in sim.data.warning) == 0  # settling raised no MuJoCo warning
     points = world_vertices(mesh, rest)
     com = trimesh.transform_points([mesh.center_mass], rest)[0]
     # Close across the narrower horizontal principal direction, 2 cm below the top.

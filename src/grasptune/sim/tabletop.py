@@ -459,6 +459,15 @@ def _top_down() -> np.ndarray:
     return np.column_stack([x, y, np.cross(x, y)])
 
 
+def pregrasp_pose(
+    grasp_pose: np.ndarray, approach_distance: float = APPROACH_DISTANCE
+) -> np.ndarray:
+    """(4, 4) pose where the open hand starts: ``grasp_pose`` moved back along its −x."""
+    pose = np.array(grasp_pose, dtype=float)
+    pose[:3, 3] -= approach_distance * pose[:3, 0]
+    return pose
+
+
 def execute_grasp(
     tabletop: TabletopScene,
     object_pose: np.ndarray,
@@ -474,7 +483,8 @@ def execute_grasp(
         tabletop: from :func:`build_tabletop_scene`.
         object_pose: (4, 4) object-to-world transform, at rest on the table (from :func:`settle`).
         grasp_pose: (4, 4) grasp frame in the world (x approach, y closing, origin the centre of
-            the closing region; DESIGN.md).
+            the closing region; DESIGN.md). A grasp ``G`` stored in the object frame is
+            ``object_pose @ G``.
         approach_distance: pre-grasp stand-off along −x, metres.
         lift_height: metres, world +z.
         data: an ``mujoco.MjData`` of the model to reuse (it is reset).
@@ -493,7 +503,7 @@ def execute_grasp(
     dt = model.opt.timestep
     quat = _quat(grasp_pose[:3, :3])
     grasp = grasp_pose[:3, 3].copy()
-    pre = grasp - approach_distance * grasp_pose[:3, 0]
+    pre = pregrasp_pose(grasp_pose, approach_distance)[:3, 3]
 
     def outcome(reason: str, lift: float = 0.0, push: float = 0.0) -> PickOutcome:
         opening = gripper.max_opening - sim.travel() if np.isfinite(sim.travel()) else np.nan
