@@ -31,7 +31,8 @@ Pipeline and parameters (each with its source):
    points of a 3 mm cloud, which averages 2 mm depth noise down to a few degrees.
 4. :func:`sample_candidates` — GPG's hand search, whole-array numpy over all hands:
 
-   * ``num_samples`` cloud points drawn uniformly (GPG ``num_samples``; 200 here);
+   * ``num_samples`` cloud points drawn uniformly (GPG ``num_samples``; 100 here, which gives
+     500–800 distinct hands on a 10 cm object: each candidate costs a network pass later);
    * local frame from M = Σ nnᵀ over the normals within ``frame_radius`` = 1 cm (GPG's
      ``nn_radius`` 0.01): normal axis = eigenvector of the largest eigenvalue (oriented towards
      the camera), curvature axis = smallest, binormal = normal × curvature axis;
@@ -48,7 +49,8 @@ Pipeline and parameters (each with its source):
      start, so only the unbroken run of valid steps counts; of those, the deepest that has the
      sample point at least ``min_bite`` = 5 mm behind the fingertips (GPG's ``init_bite``, 1 cm
      on its 6 cm fingers; here scaled to the 17.8 mm pad) and whose closing region holds at least
-     ``min_points`` cloud points is kept;
+     ``min_points`` cloud points is kept. The path before the start pose is not checked (nor
+     is it in GPG): the hand comes from the camera's side, where the cloud is;
    * duplicates (origins within 5 mm and rotations within 15° modulo the flip about the
      approach, :func:`grasptune.geometry.dedup.deduplicate`) are removed, the more symmetric
      closing kept;
@@ -269,6 +271,7 @@ def capture_cloud(
     intrinsics: Intrinsics = D435_COLOUR_640,
     target: np.ndarray | None = None,
     crop_half: float = CROP_HALF,
+    renderer: Renderer | None = None,
 ) -> SceneCloud:
     """Render one noisy depth view of the scene and return its object points (no table).
 
@@ -282,6 +285,7 @@ def capture_cloud(
         target: (3,) centre of the workspace box; default the centre of the object's bounding box.
         crop_half: half side of the workspace box, metres: points with |x − tx| or |y − ty| above
             it, or higher than tz + crop_half, are dropped.
+        renderer: a :class:`Renderer` of this ``scene`` to reuse over several views.
 
     Returns:
         A :class:`SceneCloud` of the raw back-projected points (``normals`` None, ``voxel`` 0).
@@ -300,7 +304,8 @@ def capture_cloud(
         target = (scene.vertices.min(axis=0) + scene.vertices.max(axis=0)) / 2
     target = np.asarray(target, dtype=float).reshape(3)
     camera_to_world = np.asarray(camera_to_world, dtype=float)
-    view = Renderer(scene).render(intrinsics, camera_to_world, sensor, rng)
+    renderer = Renderer(scene) if renderer is None else renderer
+    view = renderer.render(intrinsics, camera_to_world, sensor, rng)
     valid = view.depth > 0
     depth = view.depth[valid].astype(np.float64) * DEPTH_UNIT  # (N,) metres
     rays = pixel_rays(intrinsics)[valid] @ camera_to_world[:3, :3].T  # (N, 3) world
@@ -406,12 +411,13 @@ def sample_candidates(
     cloud: SceneCloud,
     gripper: GripperSpec,
     rng: np.random.Generator,
-    num_samples: int = 200,
+    num_samples: int = 100,
     num_angles: int = 8,
     num_offsets: int = 5,
     depth_step: float = 0.005,
     start_clearance: float = 0.005,
     min_bite: float = 0.005,
+    frame_radius: float = FRAME_RADIUS,
     table_clearance: float = 0.002,
     min_points: int | None = None,
     num_points: int = DEFAULT_REGION_POINTS,
@@ -430,6 +436,7 @@ def sample_candidates(
         depth_step: push step along the approach, metres.
         start_clearance: at the start the sample point lies this far beyond the fingertips, m.
         min_bite: a kept hand has the sample point at least this far behind the fingertips, m.
+        frame_radius: neighbourhood of the local frames' Σ nnᵀ, metres.
         table_clearance: every palm/finger box corner must stay this far above the table, m.
         min_points: fewest cloud points in a kept closing region; default
             :func:`default_min_points` (18 for the Franka at 3 mm).
@@ -469,7 +476,7 @@ def sample_candidates(
     # Samples and their local frames.
     n = len(cloud.points)
     sample_index = np.sort(rng.choice(n, size=min(num_samples, n), replace=False))
-    normal, _, curvature = local_frames(cloud, sample_index)
+    normal, _, curvature = local_frames(cloud, sample_index, frame_radius)
     samples = cloud.points[sample_index]
 
     # Hand orientations: x = -normal turned about the curvature axis, z = curvature, y = z × x.
