@@ -1,0 +1,222 @@
+"""Training examples from grasptune datasets: closing regions, classes, and the replay set.
+
+Each dataset file (one object) gives its grasps' closing regions as a camera would see them
+(:mod:`grasptune.learn.views`, the default) or as stored in the file (the whole-mesh regions), and
+their classes (:mod:`grasptune.learn.labels`): from simulation outcomes when the file has them and
+``labels`` is ``auto`` or ``sim``, from force closure otherwise.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+from grasptune.learn.labels import BAD, CLASS_NAMES, LABEL_SOURCES, friction_classes, sim_classes
+from grasptune.learn.model import resample_points
+from grasptune.learn.views import view_regions
+
+MIN_REGION_POINTS = 10
+"""Regions with fewer visible points are not used: too little for the network to judge, and the
+online sampler does not propose them either."""
+REPLAY_POINTS = 256
+"""Points kept per replay region (resampled back to P when used)."""
+
+
+@dataclass
+class GraspExamples:
+    """Closing regions with classes, from one or more objects.
+
+    Attributes:
+        points: (N, P, 3) float32, metres, grasp frame.
+        labels: (N,) int64 class per grasp (:data:`CLASS_NAMES`).
+        source: (N,) int64 index into ``names``.
+        names: object names, one per source.
+        sources: per object, what the examples were made from (file, sha256, label source, counts).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    source: np.ndarray
+    names: list[str]
+    sources: list[dict] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def take(self, index: np.ndarray) -> GraspExamples:
+        return GraspExamples(
+            self.points[index], self.labels[index], self.source[index], self.names, self.sources
+        )
+
+    def class_counts(self) -> dict[str, int]:
+        counts = np.bincount(self.labels, minlength=len(CLASS_NAMES))
+        return {name: int(c) for name, c in zip(CLASS_NAMES, counts)}
+
+    @staticmethod
+    def concatenate(parts: list[GraspExamples]) -> GraspExamples:
+        names: list[str] = []
+        sources: list[dict] = []
+        shifted = []
+        for part in parts:
+            shifted.append(part.source + len(names))
+            names += part.names
+            sources += part.sources
+        return GraspExamples(
+            np.concatenate([p.points for p in parts]),
+            np.concatenate([p.labels for p in parts]),
+            np.concatenate(shifted),
+            names,
+            sources,
+        )
+
+
+def file_sha256(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def load_examples(
+    path: str | Path,
+    *,
+    labels: str = "auto",
+    num_points: int = 750,
+    max_grasps: int | None = None,
+    partial_views: bool = True,
+    seed: int = 0,
+) -> GraspExamples:
+    """Examples of one dataset file.
+
+    Args:
+        path: a grasptune dataset (``generate``, optionally ``simulate``).
+        labels: ``auto`` (simulation when present, else force closure), ``friction`` or ``sim``.
+        num_points: P per region.
+        max_grasps: keep a random subset of at most this many grasps.
+        partial_views: regions as a single camera view sees them (else the stored regions).
+        seed: seeds the subset, the views and the resampling.
+    """
+    from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
+
+    if labels not in LABEL_SOURCES:
+        raise GrasptuneError(f"labels must be one of {', '.join(LABEL_SOURCES)}, got {labels!r}")
+    path = Path(path)
+    rng = np.random.default_rng(seed)
+    scores = read_scores(path)
+    mesh = read_mesh(path)
+    name = str(mesh.metadata.get("name", path.stem))
+    gripper = read_gripper(path)
+    min_friction = scores["min_friction"]
+    source = "friction"
+    sims = sim_groups(path) if labels != "friction" else []
+    if labels == "sim" and not sims:
+        raise GrasptuneError(f"{path} has no simulation results; run grasptune simulate first")
+    if sims:
+        sim = read_sim(path)
+        classes = sim_classes(min_friction, sim["failure"])
+        source = f"sim/{sim['name']}"
+    else:
+        classes = friction_classes(min_friction)
+    index = np.arange(len(classes))
+    if max_grasps is not None and len(index) > max_grasps:
+        index = np.sort(rng.choice(index, size=max_grasps, replace=False))
+    poses = scores["poses"][index]
+    if partial_views:
+        regions = view_regions(mesh, poses, gripper.boxes().closing_region, num_points, rng)
+        points, counts = regions.points, regions.counts
+    else:
+        from grasptune.io.dataset import read_grasps
+
+        _, stored = read_grasps(path)
+        points = resample_points(stored.points[index], num_points, rng)
+        counts = stored.counts[index]
+    keep = counts >= MIN_REGION_POINTS
+    labels_kept = classes[index][keep]
+    info = {
+        "file": str(path),
+        "sha256": file_sha256(path),
+        "labels": source,
+        "partial_views": partial_views,
+        "grasps": int(keep.sum()),
+        "dropped_sparse": int((~keep).sum()),
+        "classes": {n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(labels_kept, minlength=3))},
+    }
+    return GraspExamples(
+        points[keep], labels_kept, np.zeros(int(keep.sum()), dtype=np.int64), [name], [info]
+    )
+
+
+def split_validation(
+    examples: GraspExamples, fraction: float, rng: np.random.Generator
+) -> tuple[GraspExamples, GraspExamples]:
+    """A random validation split taken within every object (so each object is in both)."""
+    if not 0.0 <= fraction < 1.0:
+        raise GrasptuneError(f"validation fraction must be in [0, 1), got {fraction}")
+    val = np.zeros(len(examples), dtype=bool)
+    for s in np.unique(examples.source):
+        mine = np.flatnonzero(examples.source == s)
+        count = round(fraction * len(mine))
+        val[rng.choice(mine, size=count, replace=False)] = True
+    return examples.take(np.flatnonzero(~val)), examples.take(np.flatnonzero(val))
+
+
+def make_replay(
+    examples: GraspExamples, per_object: int, region_box: np.ndarray, rng: np.random.Generator
+) -> dict:
+    """A compact sample of ``examples`` to replay while fine-tuning (kept in the model file).
+
+    Points are quantised to 8 bits per coordinate over the closing-region box (0.33 mm steps over
+    an 85 mm opening, well under the 1 mm sensor noise) and cut to :data:`REPLAY_POINTS` points.
+    """
+    chosen = []
+    for s in np.unique(examples.source):
+        mine = np.flatnonzero(examples.source == s)
+        chosen.append(rng.choice(mine, size=min(per_object, len(mine)), replace=False))
+    index = np.sort(np.concatenate(chosen))
+    points = resample_points(examples.points[index], REPLAY_POINTS, rng)
+    lo, hi = region_box[0].astype(np.float32), region_box[1].astype(np.float32)
+    quantised = np.clip(np.round((points - lo) / (hi - lo) * 255.0), 0, 255).astype(np.uint8)
+    return {
+        "points_u8": quantised,
+        "box": np.asarray(region_box, dtype=np.float32),
+        "labels": examples.labels[index].astype(np.int64),
+        "source": examples.source[index].astype(np.int64),
+        "names": list(examples.names),
+    }
+
+
+def replay_examples(replay: dict, num_points: int, rng: np.random.Generator) -> GraspExamples:
+    """The replay set of a model file as examples with ``num_points`` points."""
+    box = np.asarray(replay["box"], dtype=np.float32)
+    points = box[0] + np.asarray(replay["points_u8"], dtype=np.float32) / 255.0 * (box[1] - box[0])
+    return GraspExamples(
+        resample_points(points, num_points, rng),
+        np.asarray(replay["labels"], dtype=np.int64),
+        np.asarray(replay["source"], dtype=np.int64),
+        list(replay["names"]),
+        [{"replay": True}] * len(replay["names"]),
+    )
+
+
+def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:
+    """Inverse-frequency class weights, normalised to mean 1 over the examples (good grasps are
+    rarer than bad ones: 8 % against 52 % on the mustard bottle)."""
+    counts = np.bincount(labels, minlength=num_classes).astype(float)
+    weights = np.where(counts > 0, len(labels) / np.maximum(counts, 1) / num_classes, 0.0)
+    return weights
+
+
+__all__ = [
+    "BAD",
+    "GraspExamples",
+    "class_weights",
+    "load_examples",
+    "make_replay",
+    "replay_examples",
+    "split_validation",
+]

@@ -1,0 +1,203 @@
+"""A PointNet grasp-quality classifier in the PointNetGPD design, and its checkpoint files.
+
+Input: the closing region of a grasp, ``(B, P, 3)`` float32 points in metres in the grasp frame
+(``DESIGN.md``: x approach, y closing, z along the finger width), P = 750 by default as
+PointNetGPD. Output: logits over the grasp classes of :mod:`grasptune.learn.labels`.
+
+Layout as PointNetGPD's ``pointnet.py`` classifier: a shared per-point MLP with batch norm, a
+max-pool over the points, then fully connected layers with batch norm and dropout. Refinements,
+measured on this project's 2-core CPU:
+
+* per-point widths 64-128-256 instead of 64-128-1024 and a 256-128 head instead of 512-256: the
+  1024-wide layer trained 55 grasps/s against 300/s here (P = 750, batch 64), and the model is
+  0.14 M parameters (0.6 MB) instead of 0.8 M, so it ships with the package;
+* no input transform network (STN3d): the points already arrive in the canonical grasp frame, so
+  there is no pose for it to undo;
+* the per-point layers are ``Linear`` on ``(B·P, C)`` rows, the same arithmetic as PointNetGPD's
+  1×1 ``Conv1d``, which ran 1.3–2× faster on this CPU.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+
+CHECKPOINT_FORMAT = 1
+"""Version of the model file layout written by :func:`save_model`."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Network shape.
+
+    Attributes:
+        num_points: P, closing-region points per grasp the network is fed.
+        point_widths: widths of the shared per-point layers.
+        head_widths: widths of the fully connected layers after the max-pool.
+        num_classes: grasp classes (3: bad, mid, good).
+        dropout: dropout before the last layer, as PointNetGPD (0.3 there too).
+    """
+
+    num_points: int = 750
+    point_widths: tuple[int, ...] = (64, 128, 256)
+    head_widths: tuple[int, ...] = (256, 128)
+    num_classes: int = 3
+    dropout: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.num_points < 16:
+            raise GrasptuneError(f"num_points must be at least 16, got {self.num_points}")
+        if not self.point_widths or min(self.point_widths) < 1 or min(self.head_widths) < 1:
+            raise GrasptuneError("layer widths must be positive")
+        if self.num_classes < 2:
+            raise GrasptuneError(f"num_classes must be at least 2, got {self.num_classes}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise GrasptuneError(f"dropout must be in [0, 1), got {self.dropout}")
+
+    @staticmethod
+    def from_dict(data: dict) -> ModelConfig:
+        return ModelConfig(
+            num_points=int(data["num_points"]),
+            point_widths=tuple(int(w) for w in data["point_widths"]),
+            head_widths=tuple(int(w) for w in data["head_widths"]),
+            num_classes=int(data["num_classes"]),
+            dropout=float(data["dropout"]),
+        )
+
+
+def build_model(config: ModelConfig):
+    """A fresh :class:`GraspPointNet` (``torch.nn.Module``)."""
+    import torch
+    from torch import nn
+
+    class GraspPointNet(nn.Module):
+        """PointNet classifier; ``forward(points (B, P, 3)) -> logits (B, num_classes)``."""
+
+        def __init__(self, cfg: ModelConfig):
+            super().__init__()
+            self.config = cfg
+            self.point_layers = nn.ModuleList()
+            self.point_norms = nn.ModuleList()
+            width = 3
+            for w in cfg.point_widths:
+                self.point_layers.append(nn.Linear(width, w))
+                self.point_norms.append(nn.BatchNorm1d(w))
+                width = w
+            head: list[nn.Module] = []
+            for i, w in enumerate(cfg.head_widths):
+                head += [nn.Linear(width, w), nn.BatchNorm1d(w), nn.ReLU()]
+                if i == len(cfg.head_widths) - 1 and cfg.dropout > 0:
+                    head.append(nn.Dropout(cfg.dropout))
+                width = w
+            head.append(nn.Linear(width, cfg.num_classes))
+            self.head = nn.Sequential(*head)
+
+        def forward(self, points: torch.Tensor) -> torch.Tensor:
+            batch, count, _ = points.shape
+            x = points.reshape(batch * count, 3)
+            for layer, norm in zip(self.point_layers, self.point_norms):
+                x = torch.relu(norm(layer(x)))
+            features = x.reshape(batch, count, -1).amax(dim=1)  # (B, C) max-pool over points
+            return self.head(features)
+
+    return GraspPointNet(config)
+
+
+def count_parameters(model) -> int:
+    return int(sum(p.numel() for p in model.parameters()))
+
+
+def save_model(path: str | Path, model, meta: dict[str, Any], extra: dict | None = None) -> None:
+    """Write a model file atomically (temporary file renamed into place).
+
+    Args:
+        path: the ``.pt`` file.
+        model: a :class:`GraspPointNet`.
+        meta: JSON-like description (labels, training data, history, versions).
+        extra: further tensors/arrays to keep in the file (e.g. the replay set).
+    """
+    import torch
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "config": asdict(model.config),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "meta": meta,
+        "extra": extra or {},
+    }
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buffer.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass
+class LoadedModel:
+    """A model file's content: the network (eval mode), its description and extras."""
+
+    model: Any
+    meta: dict[str, Any]
+    extra: dict[str, Any]
+    path: Path
+
+
+def load_model(path: str | Path) -> LoadedModel:
+    """Read a file written by :func:`save_model`; clear errors for anything else."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise GrasptuneError(f"model file {path} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # any unpickling failure: not a model file
+        raise GrasptuneError(f"{path} is not a grasptune model file ({error})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise GrasptuneError(
+            f"{path} is not a grasptune model file (format {CHECKPOINT_FORMAT} expected)"
+        )
+    model = build_model(ModelConfig.from_dict(payload["config"]))
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as error:
+        raise GrasptuneError(f"{path}: weights do not match the stored shape ({error})") from None
+    model.eval()
+    return LoadedModel(model, payload.get("meta", {}), payload.get("extra", {}), path)
+
+
+def resample_points(points: np.ndarray, num_points: int, rng: np.random.Generator) -> np.ndarray:
+    """Resample closing regions to ``num_points`` (without replacement when possible).
+
+    Args:
+        points: (M, Q, 3) float, grasp frame.
+        num_points: P wanted.
+        rng: draws the resampling.
+
+    Returns:
+        (M, P, 3) float32.
+    """
+    m, q, _ = points.shape
+    if q == num_points:
+        return points.astype(np.float32, copy=False)
+    if q > num_points:
+        index = np.argsort(rng.random((m, q)), axis=1)[:, :num_points]
+    else:
+        index = rng.integers(0, q, size=(m, num_points))
+        index[:, :q] = np.arange(q)
+    return np.take_along_axis(points, index[..., None], axis=1).astype(np.float32)

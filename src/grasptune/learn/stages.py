@@ -1,0 +1,344 @@
+"""The ``train`` and ``finetune`` stages as plain functions: dataset files in, a model file out.
+
+A model file (:func:`grasptune.learn.model.save_model`) holds the weights, a description
+(``meta``: kind, objects and label sources, per-epoch history, settings, versions, timings) and a
+replay set of its training data (``extra["replay"]``: 100 grasps per object, 8-bit points), which
+``finetune`` mixes into the new object's data. The base model shipped with the package is
+``grasptune/models/base.pt`` (:func:`default_model_path`; how it is made: README, "Base model").
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grasptune import __version__
+from grasptune.errors import GrasptuneError
+from grasptune.learn.data import (
+    GraspExamples,
+    file_sha256,
+    load_examples,
+    make_replay,
+    replay_examples,
+    split_validation,
+)
+from grasptune.learn.labels import CLASS_NAMES
+from grasptune.learn.model import (
+    LoadedModel,
+    ModelConfig,
+    build_model,
+    count_parameters,
+    load_model,
+    save_model,
+)
+from grasptune.learn.train import EpochFn, ProgressFn, TrainConfig, config_dict, fingerprint, fit
+
+REPLAY_PER_OBJECT = 100
+"""Grasps per object kept in a model file for replay."""
+VALIDATION_FRACTION = 0.1
+"""Share of each object's grasps held out for the per-epoch validation metrics."""
+FINETUNE_DEFAULTS = TrainConfig(epochs=4, learning_rate=5e-4, decay_every=2)
+"""Fine-tuning starts from trained weights: fewer epochs, half the step size."""
+
+
+def default_model_path() -> Path:
+    """The base model shipped with the package."""
+    return Path(str(resources.files("grasptune") / "models" / "base.pt"))
+
+
+def load_default_or(path: str | Path | None) -> LoadedModel:
+    """The model at ``path``, or the shipped base model when ``path`` is None."""
+    if path is None:
+        default = default_model_path()
+        if not default.is_file():
+            raise GrasptuneError(
+                f"the shipped base model {default} is missing; reinstall grasptune or pass a model"
+            )
+        return load_model(default)
+    return load_model(path)
+
+
+@dataclass
+class Callbacks:
+    """Progress hooks for the CLI: loading files, batches within an epoch, finished epochs."""
+
+    on_file: Callable[[int, int, str], None] | None = None
+    on_batch: ProgressFn | None = None
+    on_epoch: EpochFn | None = None
+
+
+@dataclass(frozen=True)
+class DataOptions:
+    """How examples are made from dataset files.
+
+    Attributes:
+        labels: ``auto``, ``friction`` or ``sim`` (:mod:`grasptune.learn.labels`).
+        max_grasps: per object, a random subset of at most this many grasps (None: all).
+        partial_views: regions as one depth view sees them (:mod:`grasptune.learn.views`).
+        seed: seeds subsets, views and resampling.
+    """
+
+    labels: str = "auto"
+    max_grasps: int | None = None
+    partial_views: bool = True
+    seed: int = 0
+
+
+@dataclass
+class StageResult:
+    """What a stage wrote: the model file, its description, the wall time."""
+
+    out: Path
+    meta: dict[str, Any]
+    wall_s: float
+    resumed_epochs: int = 0
+    history: list[dict] = field(default_factory=list)
+
+
+def _load_all(
+    paths: Sequence[str | Path], options: DataOptions, num_points: int, callbacks: Callbacks
+) -> GraspExamples:
+    if not paths:
+        raise GrasptuneError("no dataset files given")
+    parts = []
+    for i, path in enumerate(paths):
+        if callbacks.on_file is not None:
+            callbacks.on_file(i, len(paths), str(path))
+        parts.append(
+            load_examples(
+                path,
+                labels=options.labels,
+                num_points=num_points,
+                max_grasps=options.max_grasps,
+                partial_views=options.partial_views,
+                seed=options.seed + i,
+            )
+        )
+    if callbacks.on_file is not None:
+        callbacks.on_file(len(paths), len(paths), "")
+    return GraspExamples.concatenate(parts)
+
+
+def _check_out(out: Path, overwrite: bool) -> None:
+    if out.exists() and not overwrite:
+        raise GrasptuneError(f"{out} exists; pass --overwrite to replace it")
+    if out.suffix != ".pt":
+        raise GrasptuneError(f"the model file must end in .pt, got {out}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+
+def _gripper_of(paths: Sequence[str | Path]) -> str:
+    from grasptune.io.dataset import read_gripper
+
+    names = {read_gripper(p).name for p in paths}
+    if len(names) > 1:
+        raise GrasptuneError(
+            f"the datasets were made for different grippers ({', '.join(sorted(names))}); "
+            "a model learns one gripper's closing regions"
+        )
+    return names.pop()
+
+
+def _versions() -> dict[str, str]:
+    import torch
+
+    return {"grasptune": __version__, "torch": torch.__version__}
+
+
+def train_model(
+    paths: Sequence[str | Path],
+    out: str | Path,
+    *,
+    model_config: ModelConfig | None = None,
+    train_config: TrainConfig | None = None,
+    data: DataOptions | None = None,
+    overwrite: bool = False,
+    callbacks: Callbacks | None = None,
+) -> StageResult:
+    """Train a model from scratch on the datasets ``paths`` (one per object)."""
+    import torch
+
+    model_config = model_config or ModelConfig()
+    train_config = train_config or TrainConfig()
+    data = data or DataOptions()
+    callbacks = callbacks or Callbacks()
+
+    out = Path(out)
+    _check_out(out, overwrite)
+    started = time.perf_counter()
+    gripper = _gripper_of(paths)
+    examples = _load_all(paths, data, train_config.train_points, callbacks)
+    rng = np.random.default_rng(data.seed)
+    train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+    key = fingerprint(
+        {
+            "stage": "train",
+            "sources": [s["sha256"] for s in examples.sources],
+            "data": asdict(data),
+            "model": asdict(model_config),
+            "train": config_dict(train_config),
+            "versions": _versions(),
+        }
+    )
+    torch.manual_seed(train_config.seed)
+    model = build_model(model_config)
+    history = fit(
+        model,
+        train,
+        {"val": val},
+        train_config,
+        out=out,
+        key=key,
+        on_batch=callbacks.on_batch,
+        on_epoch=callbacks.on_epoch,
+    )
+    box = _region_box(paths[0])
+    replay = make_replay(train, REPLAY_PER_OBJECT, box, rng)
+    meta = {
+        "kind": "base",
+        "gripper": gripper,
+        "objects": examples.names,
+        "sources": examples.sources,
+        "classes": list(CLASS_NAMES),
+        "class_counts": examples.class_counts(),
+        "data": asdict(data),
+        "train": config_dict(train_config),
+        "history": history,
+        "parameters": count_parameters(model),
+        "versions": _versions(),
+        "fingerprint": key,
+    }
+    wall = time.perf_counter() - started
+    meta["wall_s"] = wall
+    model.eval()
+    save_model(out, model, meta, {"replay": replay})
+    _drop_partial(out)
+    return StageResult(out, meta, wall, _resumed(history), history)
+
+
+def finetune_model(
+    paths: Sequence[str | Path],
+    out: str | Path,
+    *,
+    base: str | Path | None = None,
+    train_config: TrainConfig = FINETUNE_DEFAULTS,
+    data: DataOptions | None = None,
+    replay_paths: Sequence[str | Path] = (),
+    overwrite: bool = False,
+    callbacks: Callbacks | None = None,
+) -> StageResult:
+    """Fine-tune ``base`` (the shipped model when None) on a new object's datasets ``paths``.
+
+    The base model's replay set (or, with ``replay_paths``, examples from those datasets, 1,000
+    grasps each) is mixed one to one into every epoch; both the new data's and the replay's
+    validation metrics are reported per epoch.
+    """
+    data = data or DataOptions()
+    callbacks = callbacks or Callbacks()
+    out = Path(out)
+    _check_out(out, overwrite)
+    started = time.perf_counter()
+    parent = load_default_or(base)
+    model = parent.model
+    num_points = train_config.train_points
+    gripper = _gripper_of(paths)
+    if parent.meta.get("gripper") not in (None, gripper):
+        raise GrasptuneError(
+            f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the datasets are "
+            f"for '{gripper}'"
+        )
+    examples = _load_all(paths, data, num_points, callbacks)
+    rng = np.random.default_rng(data.seed)
+    train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+    if replay_paths:
+        replay_options = DataOptions(
+            labels="friction", max_grasps=1000, partial_views=data.partial_views, seed=data.seed
+        )
+        replay_all = _load_all(replay_paths, replay_options, num_points, Callbacks())
+    elif "replay" in parent.extra:
+        replay_all = replay_examples(parent.extra["replay"], num_points, rng)
+    else:
+        raise GrasptuneError(f"{parent.path} holds no replay set; pass --replay datasets")
+    replay_train, replay_val = split_validation(replay_all, 0.2, rng)
+    key = fingerprint(
+        {
+            "stage": "finetune",
+            "parent": file_sha256(parent.path),
+            "sources": [s["sha256"] for s in examples.sources],
+            "replay": [str(p) for p in replay_paths],
+            "data": asdict(data),
+            "train": config_dict(train_config),
+            "versions": _versions(),
+        }
+    )
+    history = fit(
+        model,
+        train,
+        {"val": val, "replay_val": replay_val},
+        train_config,
+        out=out,
+        key=key,
+        replay=replay_train,
+        on_batch=callbacks.on_batch,
+        on_epoch=callbacks.on_epoch,
+    )
+    box = _region_box(paths[0])
+    new_replay = make_replay(train, REPLAY_PER_OBJECT, box, rng)
+    replay = _merge_replay(parent.extra.get("replay"), new_replay)
+    meta = {
+        "kind": "finetuned",
+        "gripper": gripper,
+        "parent": {"path": str(parent.path), "sha256": file_sha256(parent.path)},
+        "parent_objects": parent.meta.get("objects", []),
+        "objects": examples.names,
+        "sources": examples.sources,
+        "classes": list(CLASS_NAMES),
+        "class_counts": examples.class_counts(),
+        "data": asdict(data),
+        "train": config_dict(train_config),
+        "history": history,
+        "parameters": count_parameters(model),
+        "versions": _versions(),
+        "fingerprint": key,
+    }
+    wall = time.perf_counter() - started
+    meta["wall_s"] = wall
+    model.eval()
+    save_model(out, model, meta, {"replay": replay})
+    _drop_partial(out)
+    return StageResult(out, meta, wall, _resumed(history), history)
+
+
+def _merge_replay(old: dict | None, new: dict) -> dict:
+    if old is None:
+        return new
+    shift = len(old["names"])
+    return {
+        "points_u8": np.concatenate([old["points_u8"], new["points_u8"]]),
+        "box": old["box"],
+        "labels": np.concatenate([old["labels"], new["labels"]]),
+        "source": np.concatenate([old["source"], new["source"] + shift]),
+        "names": list(old["names"]) + list(new["names"]),
+    }
+
+
+def _region_box(path: str | Path) -> np.ndarray:
+    from grasptune.io.dataset import read_gripper
+
+    return read_gripper(path).boxes().closing_region
+
+
+def _resumed(history: list[dict]) -> int:
+    return sum(1 for h in history if h.get("resumed"))
+
+
+def _drop_partial(out: Path) -> None:
+    from grasptune.learn.train import partial_path
+
+    partial_path(out).unlink(missing_ok=True)

@@ -1,0 +1,259 @@
+"""Training and fine-tuning of the grasp network, with per-epoch checkpoints that a re-run resumes.
+
+``train`` learns a base model from several objects' datasets (PointNetGPD's "open dataset" model:
+antipodal grasps with force-closure labels). ``finetune`` starts from a model and trains on a new
+object's data mixed one to one with a replay of the base model's data (kept in the model file), so
+that the other objects do not regress.
+
+Optimiser: Adam with a step decay, as PointNetGPD (lr 0.005 halved every 30 of 200 epochs); on
+this CPU the runs are a few epochs, so the defaults are lr 1e-3 halved every 3 epochs for training
+and 5e-4 halved every 2 for fine-tuning. The loss is class-weighted cross-entropy
+(:func:`grasptune.learn.data.class_weights`).
+
+Interruption: after every epoch the whole state (weights, optimiser, scheduler, history) is written
+to ``.<out>.partial.pt`` beside the output, keyed by a fingerprint of the data and settings; a
+re-run with the same inputs continues from the next epoch, and every epoch's randomness is seeded
+from (seed, epoch), so a resumed run ends where an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grasptune.errors import GrasptuneError
+from grasptune.learn.data import GraspExamples, class_weights
+from grasptune.learn.labels import BAD, CLASS_NAMES, GOOD, class_scores
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings.
+
+    Attributes:
+        epochs: passes over the training examples.
+        batch_size: examples per step.
+        learning_rate: Adam's initial step size.
+        decay_every: epochs between halvings of the learning rate.
+        weight_decay: Adam's L2 penalty.
+        seed: seeds shuffling, dropout and initialisation.
+        train_points: closing-region points per example while training. A region seen from one
+            view holds ~70 distinct points (95th percentile 136, mustard bottle), so the P = 750
+            the network scores are mostly repeats, which a max-pool ignores; training on 256
+            draws of the same points gives the same features 4× faster on this CPU (300 → 1,300
+            examples/s, P = 750 → 256, batch 64, 2 threads).
+        threads: torch threads (None: torch's default, the core count).
+    """
+
+    epochs: int = 6
+    batch_size: int = 64
+    learning_rate: float = 1e-3
+    decay_every: int = 3
+    weight_decay: float = 0.0
+    seed: int = 0
+    train_points: int = 256
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1:
+            raise GrasptuneError(f"epochs must be at least 1, got {self.epochs}")
+        if self.batch_size < 2:
+            raise GrasptuneError(f"batch size must be at least 2, got {self.batch_size}")
+        if not (self.learning_rate > 0 and np.isfinite(self.learning_rate)):
+            raise GrasptuneError(f"learning rate must be positive, got {self.learning_rate}")
+        if self.train_points < 16:
+            raise GrasptuneError(f"train_points must be at least 16, got {self.train_points}")
+        if self.decay_every < 1:
+            raise GrasptuneError(f"decay_every must be at least 1, got {self.decay_every}")
+
+
+ProgressFn = Callable[[int, int], None]
+"""``progress(done_batches, total_batches)`` within the current epoch."""
+EpochFn = Callable[[dict], None]
+"""Called with each epoch's metrics."""
+
+
+def predict_probabilities(model, points: np.ndarray, batch: int = 512) -> np.ndarray:
+    """Class probabilities of closing regions.
+
+    Args:
+        model: a :class:`~grasptune.learn.model.GraspPointNet`.
+        points: (M, P, 3) float, metres, grasp frame.
+        batch: regions per forward pass.
+
+    Returns:
+        (M, num_classes) float64.
+    """
+    import torch
+
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for start in range(0, len(points), batch):
+            x = torch.from_numpy(np.ascontiguousarray(points[start : start + batch], np.float32))
+            out.append(torch.softmax(model(x), dim=1).double().numpy())
+    if not out:
+        return np.zeros((0, model.config.num_classes))
+    return np.concatenate(out)
+
+
+def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None = None) -> dict:
+    """Validation metrics: loss, accuracy, balanced accuracy, and how the ranking separates good
+    from bad (share of truly bad among the top-scored tenth, and mean score per class)."""
+    if len(examples) == 0:
+        return {}
+    prob = predict_probabilities(model, examples.points)
+    labels = examples.labels
+    picked = prob[np.arange(len(labels)), labels]
+    w = np.ones(len(labels)) if weights is None else weights[labels]
+    loss = float(np.sum(-np.log(np.maximum(picked, 1e-12)) * w) / np.sum(w))
+    predicted = prob.argmax(axis=1)
+    recalls = [
+        float(np.mean(predicted[labels == c] == c))
+        for c in range(prob.shape[1])
+        if (labels == c).any()
+    ]
+    score = class_scores(prob)
+    top = np.argsort(-score)[: max(1, len(score) // 10)]
+    return {
+        "loss": loss,
+        "accuracy": float(np.mean(predicted == labels)),
+        "balanced_accuracy": float(np.mean(recalls)),
+        "top10_bad_rate": float(np.mean(labels[top] == BAD)),
+        "score_good": float(score[labels == GOOD].mean()) if (labels == GOOD).any() else None,
+        "score_bad": float(score[labels == BAD].mean()) if (labels == BAD).any() else None,
+    }
+
+
+def fingerprint(parts: dict[str, Any]) -> str:
+    """A short hash of everything a run's result depends on (sources, settings, versions)."""
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def partial_path(out: Path) -> Path:
+    return out.with_name(f".{out.name}.partial.pt")
+
+
+def fit(
+    model,
+    train: GraspExamples,
+    val: dict[str, GraspExamples],
+    config: TrainConfig,
+    *,
+    out: Path,
+    key: str,
+    replay: GraspExamples | None = None,
+    on_batch: ProgressFn | None = None,
+    on_epoch: EpochFn | None = None,
+) -> list[dict]:
+    """Train ``model`` in place; returns the per-epoch history.
+
+    Args:
+        model: the network (fresh or pre-trained).
+        train: the training examples.
+        val: named validation sets, each reported every epoch.
+        config: optimisation settings.
+        out: the model file the run will produce (its partial checkpoint sits beside it).
+        key: fingerprint of the run; a checkpoint with another key is ignored and replaced.
+        replay: examples mixed one to one into every epoch (drawn anew each epoch).
+        on_batch, on_epoch: progress callbacks.
+    """
+    import torch
+
+    if len(train) == 0:
+        raise GrasptuneError("no training examples (all regions were empty or too sparse)")
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    num_classes = model.config.num_classes
+    weights = class_weights(
+        train.labels if replay is None else np.concatenate([train.labels, replay.labels]),
+        num_classes,
+    )
+    loss_fn = torch.nn.CrossEntropyLoss(weight=torch.tensor(weights, dtype=torch.float32))
+    optimiser = torch.optim.Adam(
+        model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
+    )
+    scheduler = torch.optim.lr_scheduler.StepLR(optimiser, step_size=config.decay_every, gamma=0.5)
+    history: list[dict] = []
+    start_epoch = 0
+    checkpoint = partial_path(out)
+    if checkpoint.exists():
+        state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+        if state.get("key") == key:
+            model.load_state_dict(state["model"])
+            optimiser.load_state_dict(state["optimiser"])
+            scheduler.load_state_dict(state["scheduler"])
+            history = [{**h, "resumed": True} for h in state["history"]]
+            start_epoch = len(history)
+
+    for epoch in range(start_epoch, config.epochs):
+        started = time.perf_counter()
+        rng = np.random.default_rng([config.seed, epoch])
+        torch.manual_seed(config.seed * 1000 + epoch)
+        points, labels = train.points, train.labels
+        if replay is not None and len(replay):
+            take = rng.choice(len(replay), size=len(train), replace=len(replay) < len(train))
+            points = np.concatenate([points, replay.points[take]])
+            labels = np.concatenate([labels, replay.labels[take]])
+        order = rng.permutation(len(labels))
+        num_batches = len(order) // config.batch_size  # drop the ragged last batch (batch norm)
+        num_batches = max(num_batches, 1)
+        model.train()
+        total = 0.0
+        for b in range(num_batches):
+            index = order[b * config.batch_size : (b + 1) * config.batch_size]
+            x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
+            y = torch.from_numpy(labels[index])
+            loss = loss_fn(model(x), y)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach())
+            if on_batch is not None:
+                on_batch(b + 1, num_batches)
+        scheduler.step()
+        record: dict[str, Any] = {
+            "epoch": epoch + 1,
+            "train_loss": total / num_batches,
+            "learning_rate": optimiser.param_groups[0]["lr"],
+            "examples": len(labels),
+        }
+        for name, examples in val.items():
+            record[name] = evaluate_examples(model, examples, weights)
+        record["seconds"] = time.perf_counter() - started
+        history.append(record)
+        state = {
+            "key": key,
+            "model": model.state_dict(),
+            "optimiser": optimiser.state_dict(),
+            "scheduler": scheduler.state_dict(),
+            "history": history,
+        }
+        tmp = checkpoint.with_name(checkpoint.name + ".tmp")
+        torch.save(state, tmp)
+        tmp.replace(checkpoint)
+        if on_epoch is not None:
+            on_epoch(record)
+    return history
+
+
+def config_dict(config: TrainConfig) -> dict:
+    return {k: v for k, v in asdict(config).items() if k != "threads"}
+
+
+__all__ = [
+    "CLASS_NAMES",
+    "TrainConfig",
+    "evaluate_examples",
+    "fingerprint",
+    "fit",
+    "partial_path",
+    "predict_probabilities",
+]

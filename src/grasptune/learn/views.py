@@ -1,0 +1,131 @@
+"""Closing regions as a depth camera sees them: one side of the object, sparse and noisy.
+
+A dataset's closing regions come from a dense cloud over the whole mesh (``/grasps/closing_region``,
+1 mm spacing), but at grasp time the network sees the closing region cut from one depth view,
+voxelised at 3 mm (:mod:`grasptune.learn.online`). Trained on the first and run on the second, a
+network meets points it never saw. So training regions are rebuilt the way the camera would make
+them:
+
+1. the surface is sampled about ``spacing`` apart (3 mm, the online voxel size);
+2. each sample is visible from a view direction d when its outward normal faces d and a ray from
+   it along d leaves the mesh without hitting it (an orthographic camera far away along d; the real
+   one is 0.45–0.7 m away, so this slightly over-estimates what it sees at the silhouette);
+3. each grasp takes a random view among those on the palm's side of the object (d · approach < 0):
+   the online sampler builds hands that approach the surface the camera sees, turned by at most
+   90° about the curvature axis, so the camera is never behind the object from the hand's side;
+4. Gaussian noise of ``noise`` metres (1 mm: the D435-like sensor's axial σ at about 0.6 m,
+   ``reconstruct/sensor.py``) moves the visible points; then the region is cut and resampled as
+   the dataset's regions are.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from grasptune.geometry.closing_region import closing_regions
+from grasptune.geometry.point_grid import build_grid
+from grasptune.geometry.rotations import fibonacci_sphere
+from grasptune.geometry.surface import sample_even
+
+VIEW_SPACING = 0.003
+"""Surface sample spacing of the simulated view, metres (GPG's 3 mm voxels)."""
+VIEW_NOISE = 0.001
+"""Isotropic point noise, metres (axial σ of the D435-like sensor near 0.6 m)."""
+NUM_VIEWS = 32
+"""View directions over the sphere (a training object has no up)."""
+RAY_OFFSET = 1e-4
+"""Start of the visibility ray off the surface, metres (clears the sample's own face)."""
+FACING = 0.05
+"""A sample faces a view when n · d exceeds this (grazing points are not measured)."""
+
+
+class ViewRegions(NamedTuple):
+    """Closing regions from simulated single views.
+
+    Attributes:
+        points: (M, P, 3) float32, metres, grasp frame.
+        counts: (M,) int, visible points in each region before resampling.
+        view: (M,) int, the view direction each grasp used.
+    """
+
+    points: np.ndarray
+    counts: np.ndarray
+    view: np.ndarray
+
+
+def visibility(mesh, points: np.ndarray, normals: np.ndarray, directions: np.ndarray):
+    """Which surface points an orthographic camera along each direction sees.
+
+    Args:
+        mesh: ``trimesh.Trimesh``, metres.
+        points: (S, 3) surface points, metres, object frame.
+        normals: (S, 3) outward unit normals.
+        directions: (V, 3) unit vectors from the object towards each camera.
+
+    Returns:
+        (V, S) bool.
+    """
+    facing = normals @ directions.T > FACING  # (S, V)
+    seen = np.zeros((len(directions), len(points)), dtype=bool)
+    for v, d in enumerate(directions):  # V ray casts of all the facing points at once
+        candidates = np.flatnonzero(facing[:, v])
+        if len(candidates) == 0:
+            continue
+        origins = points[candidates] + RAY_OFFSET * normals[candidates]
+        rays = np.broadcast_to(d, origins.shape)
+        blocked = mesh.ray.intersects_any(origins, rays)
+        seen[v, candidates[~blocked]] = True
+    return seen
+
+
+def view_regions(
+    mesh,
+    poses: np.ndarray,
+    region_box: np.ndarray,
+    num_points: int,
+    rng: np.random.Generator,
+    spacing: float = VIEW_SPACING,
+    noise: float = VIEW_NOISE,
+    num_views: int = NUM_VIEWS,
+) -> ViewRegions:
+    """Closing regions of ``poses`` as single noisy views show them.
+
+    Args:
+        mesh: ``trimesh.Trimesh`` the grasps were made for, metres, object frame.
+        poses: (M, 4, 4) grasp poses in the object frame (columns x approach, y closing, z).
+        region_box: (2, 3) the closing region's (lo, hi) corners in the grasp frame, metres.
+        num_points: P per resampled region.
+        rng: draws the samples, the views, the noise and the resampling.
+        spacing: surface sample spacing, metres.
+        noise: point noise σ, metres.
+        num_views: view directions over the sphere.
+    """
+    samples = sample_even(mesh, spacing, rng)
+    directions = fibonacci_sphere(num_views)  # (V, 3)
+    seen = visibility(mesh, samples.points, samples.normals, directions)  # (V, S)
+    approach = poses[:, :3, 0]  # (M, 3)
+    behind_palm = approach @ directions.T < 0.0  # (M, V): camera on the palm's side
+    # Fall back to the best-placed view when none is strictly on the palm's side.
+    none = ~behind_palm.any(axis=1)
+    behind_palm[none, np.argmin(approach[none] @ directions.T, axis=1)] = True
+    weights = behind_palm / behind_palm.sum(axis=1, keepdims=True)
+    view = (weights.cumsum(axis=1) < rng.random((len(poses), 1))).sum(axis=1)
+    view = np.minimum(view, num_views - 1)
+
+    out = np.zeros((len(poses), num_points, 3), dtype=np.float32)
+    counts = np.zeros(len(poses), dtype=np.int64)
+    for v in np.unique(view):
+        mine = np.flatnonzero(view == v)
+        visible = samples.points[seen[v]]
+        if len(visible) == 0:
+            continue
+        visible = visible + rng.normal(0.0, noise, visible.shape)
+        grid = build_grid(visible, 0.01)
+        regions = closing_regions(
+            grid, poses[mine, :3, :3], poses[mine, :3, 3], region_box, num_points, rng
+        )
+        out[mine] = regions.points
+        counts[mine] = regions.counts
+    return ViewRegions(out, counts, view)
