@@ -259,9 +259,11 @@ def _print_simulate_summary(result, console) -> None:
     console.print("time: " + "  ".join(f"{k} {v:.2f}s" for k, v in result.timings.items()))
 
 
+from grasptune.learn.commands import register as register_learning  # noqa: E402
 from grasptune.reconstruct.commands import register  # noqa: E402
 
 register(app)
+register_learning(app)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,6 +13,11 @@ measured on this project's 2-core CPU:
   0.14 M parameters (0.6 MB) instead of 0.8 M, so it ships with the package;
 * no input transform network (STN3d): the points already arrive in the canonical grasp frame, so
   there is no pose for it to undo;
+* the points are divided by ``input_scale`` (4 cm, about half the opening) before the first
+  layer. In metres the first layer's outputs have a variance near 1e-4, and batch norm's running
+  variance starts at 1 and forgets it by 10 % a step: after the ~30 steps of a short fine-tune it
+  still carried 4 % of that start, 400× the real variance, and the model in eval mode predicted
+  one class. Scaled, the start is of the right size;
 * the per-point layers are ``Linear`` on ``(B·P, C)`` rows, the same arithmetic as PointNetGPD's
   1×1 ``Conv1d``, which ran 1.3–2× faster on this CPU.
 """
@@ -44,6 +49,7 @@ class ModelConfig:
         head_widths: widths of the fully connected layers after the max-pool.
         num_classes: grasp classes (3: bad, mid, good).
         dropout: dropout before the last layer, as PointNetGPD (0.3 there too).
+        input_scale: metres per network unit of the input points.
     """
 
     num_points: int = 750
@@ -51,6 +57,7 @@ class ModelConfig:
     head_widths: tuple[int, ...] = (256, 128)
     num_classes: int = 3
     dropout: float = 0.3
+    input_scale: float = 0.04
 
     def __post_init__(self) -> None:
         if self.num_points < 16:
@@ -59,6 +66,8 @@ class ModelConfig:
             raise GrasptuneError("layer widths must be positive")
         if self.num_classes < 2:
             raise GrasptuneError(f"num_classes must be at least 2, got {self.num_classes}")
+        if not self.input_scale > 0:
+            raise GrasptuneError(f"input_scale must be positive, got {self.input_scale}")
         if not 0.0 <= self.dropout < 1.0:
             raise GrasptuneError(f"dropout must be in [0, 1), got {self.dropout}")
 
@@ -70,6 +79,7 @@ class ModelConfig:
             head_widths=tuple(int(w) for w in data["head_widths"]),
             num_classes=int(data["num_classes"]),
             dropout=float(data["dropout"]),
+            input_scale=float(data["input_scale"]),
         )
 
 
@@ -102,7 +112,7 @@ def build_model(config: ModelConfig):
 
         def forward(self, points: torch.Tensor) -> torch.Tensor:
             batch, count, _ = points.shape
-            x = points.reshape(batch * count, 3)
+            x = points.reshape(batch * count, 3) / self.config.input_scale
             for layer, norm in zip(self.point_layers, self.point_norms):
                 x = torch.relu(norm(layer(x)))
             features = x.reshape(batch, count, -1).amax(dim=1)  # (B, C) max-pool over points

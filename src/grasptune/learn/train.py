@@ -132,6 +132,46 @@ def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None
     }
 
 
+RECALIBRATION_BATCHES = 32
+"""Training batches whose statistics batch norm keeps after each epoch."""
+
+
+def recalibrate_batch_norm(model, points: np.ndarray, batch_size: int, rng) -> None:
+    """Replace batch norm's running statistics by their exact average over training batches.
+
+    The running averages trail the weights they normalise (momentum 0.1): after the few hundred
+    steps of a short run they still mix in statistics of earlier weights, and the model in eval
+    mode then scores differently from the model that was trained ("precise BN", Wu & Johnson
+    2021). Recomputing them with the final weights over :data:`RECALIBRATION_BATCHES` batches
+    removes that lag.
+
+    Args:
+        model: the network; left in eval mode.
+        points: (N, P, 3) float32 training regions.
+        batch_size: regions per forward pass.
+        rng: draws the batches.
+    """
+    import torch
+
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    saved = [m.momentum for m in norms]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative average
+    model.train()
+    count = min(RECALIBRATION_BATCHES, max(1, len(points) // batch_size))
+    order = rng.permutation(len(points))
+    with torch.no_grad():
+        for b in range(count):
+            index = order[b * batch_size : (b + 1) * batch_size]
+            if len(index) < 2:
+                break
+            model(torch.from_numpy(np.ascontiguousarray(points[index], np.float32)))
+    for m, momentum in zip(norms, saved):
+        m.momentum = momentum
+    model.eval()
+
+
 def fingerprint(parts: dict[str, Any]) -> str:
     """A short hash of everything a run's result depends on (sources, settings, versions)."""
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
@@ -219,6 +259,7 @@ def fit(
             if on_batch is not None:
                 on_batch(b + 1, num_batches)
         scheduler.step()
+        recalibrate_batch_norm(model, points, config.batch_size, rng)
         record: dict[str, Any] = {
             "epoch": epoch + 1,
             "train_loss": total / num_batches,

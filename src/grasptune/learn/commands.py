@@ -1,0 +1,239 @@
+"""CLI verbs of the learning stage: ``train``, ``finetune``, ``evaluate``.
+
+:func:`register` adds them to the ``grasptune`` Typer app (``grasptune.cli`` calls it). Errors are
+:class:`~grasptune.errors.GrasptuneError` (one line, exit status 2, printed by ``cli.main``); an
+interrupt exits with 130 and keeps the last finished epoch's checkpoint, which a re-run continues.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from grasptune.console import progress_bar, stderr_console
+from grasptune.errors import GrasptuneError
+
+SCORERS = ("model", "force-closure", "force-closure-worst")
+
+
+def _epoch_line(record: dict) -> str:
+    parts = [f"epoch {record['epoch']}", f"train loss {record['train_loss']:.3f}"]
+    for name in ("val", "replay_val"):
+        metrics = record.get(name) or {}
+        if metrics:
+            parts.append(
+                f"{name} loss {metrics['loss']:.3f} acc {metrics['accuracy']:.3f} "
+                f"bal.acc {metrics['balanced_accuracy']:.3f} "
+                f"bad-in-top-10% {metrics['top10_bad_rate']:.3f}"
+            )
+    parts.append(f"{record['seconds']:.0f} s")
+    return " · ".join(parts)
+
+
+def _run_training(run, description: str):
+    """Run a training stage with a progress bar and one summary line per epoch."""
+    from grasptune.learn.stages import Callbacks
+
+    console = stderr_console()
+    with progress_bar(console) as bar:
+        task = bar.add_task("loading datasets", total=None)
+
+        def on_file(done: int, total: int, path: str) -> None:
+            bar.update(task, completed=done, total=total)
+
+        def on_batch(done: int, total: int) -> None:
+            bar.update(task, description=description, completed=done, total=total)
+
+        def on_epoch(record: dict) -> None:
+            console.print(_epoch_line(record))
+
+        try:
+            result = run(Callbacks(on_file=on_file, on_batch=on_batch, on_epoch=on_epoch))
+        except KeyboardInterrupt:
+            bar.stop()
+            print(
+                "grasptune: interrupted; finished epochs are kept and a re-run continues from them",
+                file=sys.stderr,
+            )
+            raise typer.Exit(130) from None
+    console.print(
+        f"wrote {result.out}: {len(result.meta['objects'])} object(s), "
+        f"{sum(result.meta['class_counts'].values())} grasps "
+        f"({', '.join(f'{k} {v}' for k, v in result.meta['class_counts'].items())}), "
+        f"{result.wall_s:.0f} s"
+    )
+    return result
+
+
+def register(app: typer.Typer) -> None:
+    """Add the learning verbs to ``app``."""
+
+    @app.command()
+    def train(
+        datasets: Annotated[list[Path], typer.Argument(help="Dataset files, one per object.")],
+        out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (.pt).")],
+        labels: Annotated[
+            str, typer.Option(help="auto (simulation when present), friction or sim.")
+        ] = "friction",
+        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 6,
+        learning_rate: Annotated[float, typer.Option(help="Adam's initial step size.")] = 1e-3,
+        batch_size: Annotated[int, typer.Option(help="Examples per step.")] = 64,
+        max_grasps: Annotated[
+            int | None, typer.Option(help="Per object, at most this many grasps.")
+        ] = None,
+        full_regions: Annotated[
+            bool, typer.Option(help="Train on the stored whole-mesh regions, not single views.")
+        ] = False,
+        seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+        overwrite: Annotated[bool, typer.Option(help="Replace an existing model file.")] = False,
+    ) -> None:
+        """Train a base model on several objects' datasets (PointNetGPD's open-dataset model)."""
+        from grasptune.learn.stages import DataOptions, train_model
+        from grasptune.learn.train import TrainConfig
+
+        config = TrainConfig(
+            epochs=epochs, learning_rate=learning_rate, batch_size=batch_size, seed=seed
+        )
+        data = DataOptions(
+            labels=labels, max_grasps=max_grasps, partial_views=not full_regions, seed=seed
+        )
+        _run_training(
+            lambda cb: train_model(
+                datasets,
+                out,
+                train_config=config,
+                data=data,
+                overwrite=overwrite,
+                callbacks=cb,
+            ),
+            "training",
+        )
+
+    @app.command()
+    def finetune(
+        datasets: Annotated[list[Path], typer.Argument(help="The new object's dataset(s).")],
+        out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (.pt).")],
+        base: Annotated[
+            Path | None, typer.Option(help="Model to start from (default: the shipped base).")
+        ] = None,
+        labels: Annotated[
+            str, typer.Option(help="auto (simulation when present), friction or sim.")
+        ] = "auto",
+        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 4,
+        learning_rate: Annotated[float, typer.Option(help="Adam's initial step size.")] = 5e-4,
+        replay: Annotated[
+            list[Path] | None,
+            typer.Option(help="Replay these datasets instead of the model's own replay set."),
+        ] = None,
+        max_grasps: Annotated[
+            int | None, typer.Option(help="Per object, at most this many grasps.")
+        ] = None,
+        seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+        overwrite: Annotated[bool, typer.Option(help="Replace an existing model file.")] = False,
+    ) -> None:
+        """Fine-tune a model on a new object, replaying the base data against forgetting."""
+        from grasptune.learn.stages import DataOptions, finetune_model
+        from grasptune.learn.train import TrainConfig
+
+        config = TrainConfig(epochs=epochs, learning_rate=learning_rate, decay_every=2, seed=seed)
+        data = DataOptions(labels=labels, max_grasps=max_grasps, seed=seed)
+        _run_training(
+            lambda cb: finetune_model(
+                datasets,
+                out,
+                base=base,
+                train_config=config,
+                data=data,
+                replay_paths=replay or (),
+                overwrite=overwrite,
+                callbacks=cb,
+            ),
+            "fine-tuning",
+        )
+
+    @app.command()
+    def evaluate(
+        objects: Annotated[list[Path], typer.Argument(help="Object meshes (or datasets).")],
+        model: Annotated[
+            Path | None, typer.Option(help="Model file (default: the shipped base model).")
+        ] = None,
+        trials: Annotated[int, typer.Option(help="Trials per object.")] = 30,
+        seed: Annotated[int, typer.Option(help="Random seed (poses, views, noise).")] = 0,
+        scorer: Annotated[
+            str,
+            typer.Option(
+                help="model, or a reference: force-closure (on the true mesh) or "
+                "force-closure-worst."
+            ),
+        ] = "model",
+        out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
+        as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+        details: Annotated[bool, typer.Option(help="Keep every trial in the JSON.")] = False,
+    ) -> None:
+        """Grasp success in simulation: table, random stable pose, one depth view, best grasp."""
+        from grasptune.learn.evaluate import (
+            EvaluateConfig,
+            ForceClosureScorer,
+            NetworkScorer,
+            evaluate_objects,
+        )
+        from grasptune.learn.stages import load_default_or
+
+        if scorer not in SCORERS:
+            raise GrasptuneError(f"--scorer must be one of {', '.join(SCORERS)}, got {scorer!r}")
+        config = EvaluateConfig(trials=trials, seed=seed)
+        if scorer == "model":
+            loaded = load_default_or(model)
+            chosen = NetworkScorer(loaded.model)
+            model_name = str(loaded.path)
+        else:
+            chosen = ForceClosureScorer(worst=scorer == "force-closure-worst")
+            model_name = scorer
+        console = stderr_console()
+        with progress_bar(console) as bar:
+            task = bar.add_task("grasping", total=len(objects) * trials)
+
+            def on_trial(name: str, trial: int, record: dict) -> None:
+                bar.update(task, advance=1, description=f"grasping {name}")
+
+            try:
+                results = evaluate_objects(objects, {"s": chosen}, config, on_trial=on_trial)
+            except KeyboardInterrupt:
+                bar.stop()
+                print("grasptune: interrupted", file=sys.stderr)
+                raise typer.Exit(130) from None
+        table = {"model": model_name, "trials": trials, "seed": seed, "objects": {}}
+        for name, by_scorer in results.items():
+            summary = dict(by_scorer["s"])
+            records = summary.pop("records")
+            if details:
+                summary["records"] = records
+            table["objects"][name] = summary
+        text = json.dumps(table, indent=2)
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text + "\n")
+        if as_json:
+            print(text)
+            return
+        from rich.table import Table
+
+        view = Table(title=f"grasp success in simulation · {model_name}")
+        for column in ("object", "successes", "rate", "95 % CI", "failures"):
+            view.add_column(column)
+        for name, s in table["objects"].items():
+            failures = ", ".join(f"{k} {v}" for k, v in s["reasons"].items() if k != "held")
+            view.add_row(
+                name,
+                f"{s['successes']}/{s['trials']}",
+                f"{s['success_rate']:.0%}",
+                f"{s['ci95'][0]:.0%}–{s['ci95'][1]:.0%}",
+                failures or "-",
+            )
+        from rich.console import Console
+
+        Console().print(view)

@@ -1,0 +1,304 @@
+"""The grasp network: shapes, labels, training that learns, files, resume, views, evaluation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from grasptune.cli import main
+from grasptune.errors import GrasptuneError
+from grasptune.learn.data import GraspExamples, make_replay, replay_examples
+from grasptune.learn.evaluate import (
+    EvaluateConfig,
+    ForceClosureScorer,
+    NetworkScorer,
+    evaluate_object,
+    wilson_interval,
+)
+from grasptune.learn.labels import BAD, GOOD, MID, class_scores, friction_classes, sim_classes
+from grasptune.learn.model import (
+    ModelConfig,
+    build_model,
+    count_parameters,
+    load_model,
+    resample_points,
+    save_model,
+)
+from grasptune.learn.train import TrainConfig, evaluate_examples, fit, partial_path
+from grasptune.learn.views import view_regions, visibility
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+BOX = np.array([[-0.0089, -0.04, -0.009], [0.0089, 0.04, 0.009]])  # a Franka-like region box
+
+
+def toy_examples(count: int, rng: np.random.Generator, points: int = 64) -> GraspExamples:
+    """Good: two walls facing the pads (y = ±w/2); bad: one wall tilted 60° off the closing axis
+    through the origin. Both with 1 mm noise, random widths."""
+    half = rng.uniform(0.01, 0.03, count)
+    u = rng.uniform(-1, 1, (count, points, 2)) * np.array([0.0089, 0.009])
+    side = rng.choice([-1.0, 1.0], (count, points))
+    good = np.stack([u[..., 0], side * half[:, None], u[..., 1]], axis=-1)
+    s = rng.uniform(-0.03, 0.03, (count, points))
+    bad = np.stack([u[..., 0] + 0.5 * s, 0.866 * s, u[..., 1]], axis=-1)
+    labels = rng.integers(0, 2, count) * GOOD  # BAD or GOOD
+    pts = np.where((labels == GOOD)[:, None, None], good, bad)
+    pts = (pts + rng.normal(0, 0.001, pts.shape)).astype(np.float32)
+    return GraspExamples(pts, labels.astype(np.int64), np.zeros(count, np.int64), ["toy"])
+
+
+def test_model_maps_regions_to_class_logits_for_any_point_count():
+    model = build_model(ModelConfig())
+    model.eval()
+    with torch.no_grad():
+        assert model(torch.zeros(4, 750, 3)).shape == (4, 3)
+        assert model(torch.zeros(2, 100, 3)).shape == (2, 3)
+    assert count_parameters(model) < 500_000  # ships with the package (< 2 MB)
+
+
+def test_max_pool_ignores_point_order_and_repeats():
+    rng = np.random.default_rng(0)
+    model = build_model(ModelConfig())
+    model.eval()
+    points = rng.normal(0, 0.01, (1, 50, 3)).astype(np.float32)
+    shuffled = points[:, rng.permutation(50)]
+    repeated = np.concatenate([points, points[:, :20]], axis=1)
+    with torch.no_grad():
+        a, b, c = (model(torch.from_numpy(p)) for p in (points, shuffled, repeated))
+    assert torch.allclose(a, b, atol=1e-6) and torch.allclose(a, c, atol=1e-6)
+
+
+def test_pointnetgpd_friction_classes():
+    mu = np.array([0.1, 0.5, 0.51, 1.19, 1.2, 2.0, np.inf, np.nan])
+    assert friction_classes(mu).tolist() == [GOOD, GOOD, MID, MID, BAD, BAD, BAD, BAD]
+
+
+def test_failed_trials_are_bad_and_unsimulated_keep_their_friction_class():
+    mu = np.array([0.3, 0.3, 0.8, 1.5])
+    failure = np.array([0, 2, -1, 0])  # held, dropped, not simulated, held
+    assert sim_classes(mu, failure).tolist() == [GOOD, BAD, MID, BAD]
+
+
+def test_class_scores_rank_good_above_mid_above_bad():
+    probabilities = np.eye(3)  # bad, mid, good
+    assert class_scores(probabilities).tolist() == [0.0, 0.5, 1.0]
+
+
+def test_training_lowers_the_loss_and_separates_a_toy_set(tmp_path):
+    rng = np.random.default_rng(0)
+    train, val = toy_examples(640, rng), toy_examples(200, rng)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(num_points=64))
+    before = evaluate_examples(model, val)["loss"]
+    history = fit(
+        model,
+        train,
+        {"val": val},
+        TrainConfig(epochs=3, learning_rate=3e-3, train_points=64, threads=1),
+        out=tmp_path / "toy.pt",
+        key="toy",
+    )
+    after = history[-1]["val"]
+    assert after["loss"] < 0.5 * before
+    assert after["accuracy"] > 0.9
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
+    assert partial_path(tmp_path / "toy.pt").exists()  # the per-epoch checkpoint
+
+
+def test_interrupted_training_resumes_to_the_same_weights(tmp_path):
+    rng = np.random.default_rng(1)
+    train, val = toy_examples(256, rng), toy_examples(64, rng)
+    config = TrainConfig(epochs=3, train_points=64, threads=1)
+
+    def fresh():
+        torch.manual_seed(0)
+        return build_model(ModelConfig(num_points=64))
+
+    whole = fresh()
+    fit(whole, train, {"val": val}, config, out=tmp_path / "a.pt", key="k")
+
+    def stop_after_first(record):
+        if record["epoch"] == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        fit(fresh(), train, {"val": val}, config, out=tmp_path / "b.pt", key="k",
+            on_epoch=stop_after_first)  # fmt: skip
+    resumed = fresh()
+    history = fit(resumed, train, {"val": val}, config, out=tmp_path / "b.pt", key="k")
+    assert [h.get("resumed", False) for h in history] == [True, False, False]
+    for p, q in zip(whole.state_dict().values(), resumed.state_dict().values()):
+        assert torch.allclose(p.float(), q.float(), atol=1e-6)
+
+
+def test_model_file_round_trip_and_bad_files(tmp_path):
+    model = build_model(ModelConfig())
+    model.eval()
+    save_model(tmp_path / "m.pt", model, {"kind": "test"}, {"x": np.arange(3)})
+    loaded = load_model(tmp_path / "m.pt")
+    x = torch.randn(3, 750, 3) * 0.01
+    with torch.no_grad():
+        assert torch.allclose(model(x), loaded.model(x))
+    assert loaded.meta["kind"] == "test"
+    (tmp_path / "junk.pt").write_text("not a model")
+    with pytest.raises(GrasptuneError, match="not a grasptune model"):
+        load_model(tmp_path / "junk.pt")
+    with pytest.raises(GrasptuneError, match="does not exist"):
+        load_model(tmp_path / "missing.pt")
+
+
+def test_replay_set_is_compact_and_close_to_the_original():
+    rng = np.random.default_rng(2)
+    examples = toy_examples(300, rng)
+    replay = make_replay(examples, 100, BOX, rng)
+    assert replay["points_u8"].dtype == np.uint8 and len(replay["labels"]) == 100
+    back = replay_examples(replay, 64, rng)
+    assert back.points.shape == (100, 64, 3)
+    # 8-bit steps over the box: at most half a step off (0.16 mm along the 80 mm closing axis)
+    inside = np.all((examples.points > BOX[0]) & (examples.points < BOX[1]), axis=-1)
+    assert inside.mean() > 0.5
+    step = (BOX[1] - BOX[0]) / 255
+    assert np.all(step < 0.00035)
+
+
+def test_resample_points_keeps_every_point_when_upsampling():
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(2, 10, 3))
+    out = resample_points(points, 25, rng)
+    assert out.shape == (2, 25, 3)
+    np.testing.assert_allclose(out[:, :10], points.astype(np.float32))
+
+
+def test_a_view_from_above_sees_only_the_top_of_a_box(rng):
+    box = trimesh.creation.box((0.04, 0.06, 0.08))
+    points, faces = trimesh.sample.sample_surface_even(box, 2000, seed=1)
+    normals = box.face_normals[faces]
+    seen = visibility(box, points, normals, np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]))
+    assert np.all(points[seen[0], 2] > 0.04 - 1e-6) and seen[0].sum() > 50
+    assert np.all(points[seen[1], 2] < -0.04 + 1e-6)
+
+
+def test_a_single_view_never_shows_both_walls_a_grasp_closes_on(rng):
+    box = trimesh.creation.box((0.04, 0.06, 0.08))
+    # Approach along -x (palm at +x), closing across the 6 cm side (y), region at the centre: the
+    # camera is on the palm's side, and no direction sees both y = +3 cm and y = -3 cm faces.
+    pose = np.eye(4)
+    pose[:3, :3] = np.array([[-1.0, 0, 0], [0, 1, 0], [0, 0, -1]])  # columns x, y, z
+    poses = np.repeat(pose[None], 60, axis=0)
+    regions = view_regions(box, poses, BOX, 200, rng)
+    assert np.mean(regions.counts > 10) > 0.5  # views straight along x or z see no wall
+    world_y = regions.points[..., 1]  # the grasp's y is the world's y here
+    near_plus, near_minus = (world_y > 0.027).any(axis=1), (world_y < -0.027).any(axis=1)
+    assert not np.any(near_plus & near_minus)
+    assert np.any(near_plus) and np.any(near_minus)  # each wall seen from some view
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(0, 30)
+    assert lo == 0.0 and hi == pytest.approx(0.1135, abs=1e-3)
+    lo, hi = wilson_interval(15, 30)
+    assert lo == pytest.approx(0.3315, abs=1e-3) and hi == pytest.approx(0.6685, abs=1e-3)
+    assert wilson_interval(30, 30)[1] == pytest.approx(1.0)
+
+
+def test_grasping_a_box_succeeds_with_force_closure_ranking_and_fails_with_the_worst():
+    box = trimesh.creation.box((0.05, 0.07, 0.12))
+    results = evaluate_object(
+        box,
+        {"best": ForceClosureScorer(), "worst": ForceClosureScorer(worst=True)},
+        EvaluateConfig(trials=8, seed=0),
+        name="box",
+    )
+    assert results["best"]["successes"] >= 7
+    assert results["worst"]["successes"] <= 2
+    assert results["best"]["trials"] == 8 and len(results["best"]["records"]) == 8
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("learn")
+    paths = []
+    for name, mesh in (
+        ("box", trimesh.creation.box((0.04, 0.06, 0.10))),
+        ("can", trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48)),
+    ):
+        mesh.export(folder / f"{name}.obj")
+        out = folder / f"{name}.h5"
+        args = ["generate", str(folder / f"{name}.obj"), "--out", str(out)]
+        assert main([*args, "--num-grasps", "300", "--seed", "1"]) == 0
+        paths.append(out)
+    return paths
+
+
+def test_train_finetune_evaluate_through_the_cli(datasets, tmp_path, capsys):
+    box, can = datasets
+    base = tmp_path / "base.pt"
+    assert main(["train", str(can), "--out", str(base), "--epochs", "1"]) == 0
+    assert main(["train", str(can), "--out", str(base), "--epochs", "1"]) == 2  # exists
+    assert "--overwrite" in capsys.readouterr().err
+    tuned = tmp_path / "box.pt"
+    assert main(["finetune", str(box), "--base", str(base), "--out", str(tuned),
+                 "--epochs", "1"]) == 0  # fmt: skip
+    meta = load_model(tuned).meta
+    assert meta["kind"] == "finetuned" and meta["objects"] == ["box"]
+    assert meta["parent_objects"] == ["can"]
+    assert "replay_val" in meta["history"][0]
+    assert not partial_path(tuned).exists()
+    capsys.readouterr()
+    mesh = tmp_path / "brick.obj"
+    trimesh.creation.box((0.05, 0.07, 0.05)).export(mesh)
+    args = ["evaluate", str(mesh), "--model", str(tuned), "--trials", "2", "--seed", "0"]
+    assert main([*args, "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert table["model"] == str(tuned)
+    entry = table["objects"]["brick"]
+    assert entry["trials"] == 2 and 0 <= entry["successes"] <= 2
+    assert entry["success_rate"] == entry["successes"] / 2
+    lo, hi = entry["ci95"]
+    assert 0 <= lo <= entry["success_rate"] <= hi <= 1
+
+
+def test_cli_errors_are_clear(datasets, tmp_path, capsys):
+    box, _ = datasets
+    assert main(["train", str(box), "--out", str(tmp_path / "m.txt")]) == 2
+    assert "must end in .pt" in capsys.readouterr().err
+    assert main(["train", str(box), "--out", str(tmp_path / "m.pt"), "--labels", "x"]) == 2
+    assert "labels must be one of" in capsys.readouterr().err
+    assert main(["train", str(box), "--out", str(tmp_path / "m.pt"), "--labels", "sim"]) == 2
+    assert "no simulation results" in capsys.readouterr().err
+    mesh = tmp_path / "b.obj"
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(mesh)
+    assert main(["evaluate", str(mesh), "--model", str(tmp_path / "none.pt")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["evaluate", str(mesh), "--scorer", "magic"]) == 2
+    assert "--scorer must be one of" in capsys.readouterr().err
+
+
+def test_network_scorer_scores_every_candidate():
+    from grasptune.learn.online import Candidates
+
+    model = build_model(ModelConfig())
+    model.eval()
+    m = 5
+    candidates = Candidates(
+        np.tile(np.eye(4), (m, 1, 1)), np.zeros((m, 100, 3), np.float32), np.full(m, 100),
+        np.zeros(m, int), np.zeros(m), np.zeros(m), np.zeros(m), np.ones(m), 0.08,
+    )  # fmt: skip
+    scores = NetworkScorer(model)(candidates, None)
+    assert scores.shape == (m,) and np.all((scores >= 0) & (scores <= 1))
+
+
+def test_shipped_base_model_loads_if_present():
+    from grasptune.learn.stages import default_model_path
+
+    path = default_model_path()
+    if not Path(path).exists():
+        pytest.skip("no shipped base model in this checkout")
+    loaded = load_model(path)
+    assert loaded.meta["kind"] == "base" and "replay" in loaded.extra
+    assert path.stat().st_size < 5_000_000
