@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench base-model clean
 
 # open3d-cpu (RGB-D reconstruction) needs Debian's libusb-1.0-0 at import time.
 $(STAMP): pyproject.toml
@@ -33,6 +33,21 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
 	$(BIN)/python benchmarks/simulation.py
+
+# The shipped base model (src/grasptune/models/base.pt): PointNetGPD's recipe on our objects, i.e.
+# antipodal grasps with force-closure labels on the shared objects except the five held out as
+# novel objects for the fine-tuning figures. About 4 min of generation and 15 min of training.
+SHARED ?= ../shared/objects
+NOVEL_OBJECTS := 006_mustard_bottle 010_potted_meat_can 048_hammer 061_foam_brick 065-a_cups
+BASE_OBJECTS := $(filter-out $(NOVEL_OBJECTS),$(basename $(notdir $(wildcard $(SHARED)/*.obj))))
+BASE_DATA := $(BASE_OBJECTS:%=build/base/%_antipodal.h5)
+
+build/base/%_antipodal.h5: $(SHARED)/%.obj | $(STAMP)
+	$(BIN)/grasptune generate $< --method antipodal --num-grasps 6500 --seed 0 --out $@ --overwrite
+
+base-model: $(BASE_DATA)
+	$(BIN)/grasptune train $(BASE_DATA) --labels friction --epochs 6 --seed 0 \
+		--out src/grasptune/models/base.pt --overwrite
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info

@@ -279,18 +279,29 @@ def test_cli_errors_are_clear(datasets, tmp_path, capsys):
     assert "--scorer must be one of" in capsys.readouterr().err
 
 
-def test_network_scorer_scores_every_candidate():
+def test_network_scorer_equals_the_network_on_the_full_750_points():
     from grasptune.learn.online import Candidates
+    from grasptune.learn.train import predict_probabilities
 
+    rng = np.random.default_rng(4)
+    torch.manual_seed(0)
     model = build_model(ModelConfig())
     model.eval()
-    m = 5
+    m = 300
+    counts = rng.integers(18, 400, m)
+    distinct = rng.normal(0, 0.01, (m, 750, 3)).astype(np.float32)
+    # as closing_regions lays them out: n distinct points first, then repeats of them
+    repeats = rng.integers(0, counts[:, None], (m, 750))
+    index = np.where(np.arange(750) < counts[:, None], np.arange(750), repeats)
+    points = np.take_along_axis(distinct, index[..., None], axis=1)
     candidates = Candidates(
-        np.tile(np.eye(4), (m, 1, 1)), np.zeros((m, 100, 3), np.float32), np.full(m, 100),
-        np.zeros(m, int), np.zeros(m), np.zeros(m), np.zeros(m), np.ones(m), 0.08,
+        np.tile(np.eye(4), (m, 1, 1)), points, counts, np.zeros(m, int), np.zeros(m),
+        np.zeros(m), np.zeros(m), np.ones(m), 0.08,
     )  # fmt: skip
-    scores = NetworkScorer(model)(candidates, None)
-    assert scores.shape == (m,) and np.all((scores >= 0) & (scores <= 1))
+    scores = NetworkScorer(model, group=64)(candidates, None)
+    full = class_scores(predict_probabilities(model, points))
+    np.testing.assert_allclose(scores, full, atol=1e-5)
+    assert np.all((scores >= 0) & (scores <= 1))
 
 
 def test_shipped_base_model_loads_if_present():

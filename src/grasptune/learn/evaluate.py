@@ -60,11 +60,19 @@ class Scorer(Protocol):
 
 
 class NetworkScorer:
-    """The grasp network's expected class value ``p_good + 0.5·p_mid`` per candidate."""
+    """The grasp network's expected class value ``p_good + 0.5·p_mid`` per candidate.
 
-    def __init__(self, model, name: str = "model"):
+    Exactly the network's output on the P = 750 resampled regions, computed faster: a region
+    with n < P distinct points holds them in its first n columns and repeats after
+    (:func:`grasptune.geometry.closing_region.closing_regions`), and repeats change neither the
+    max-pool nor the per-point layers, so regions are scored in groups of similar n on their
+    first ``max(n)`` columns only (online regions hold 20–200 points: 4–30× less work).
+    """
+
+    def __init__(self, model, name: str = "model", group: int = 128):
         self.model = model
         self.name = name
+        self.group = group
 
     def __call__(self, candidates: Candidates, context: TrialContext) -> np.ndarray:
         from grasptune.learn.labels import class_scores
@@ -75,7 +83,15 @@ class NetworkScorer:
         wanted = self.model.config.num_points
         if points.shape[1] != wanted:
             points = resample_points(points, wanted, np.random.default_rng(0))
-        return class_scores(predict_probabilities(self.model, points))
+        counts = np.clip(np.asarray(candidates.counts), 1, wanted)
+        order = np.argsort(counts, kind="stable")
+        scores = np.empty(len(points))
+        for start in range(0, len(order), self.group):
+            index = order[start : start + self.group]
+            columns = int(counts[index].max())
+            probabilities = predict_probabilities(self.model, points[index, :columns])
+            scores[index] = class_scores(probabilities)
+        return scores
 
 
 def true_min_friction(candidates: Candidates, context: TrialContext) -> np.ndarray:
