@@ -313,3 +313,21 @@ def test_shipped_base_model_loads_if_present():
     loaded = load_model(path)
     assert loaded.meta["kind"] == "base" and "replay" in loaded.extra
     assert path.stat().st_size < 5_000_000
+
+
+def test_collision_negatives_all_collide_with_the_object(franka, rng):
+    from grasptune.geometry.collision import collides_oracle
+    from grasptune.learn.data import collision_negatives
+
+    box = trimesh.creation.box((0.04, 0.06, 0.10))
+    # Grasps closing across the 4 cm side at the box centre: collision-free.
+    pose = np.eye(4)
+    pose[:3, :3] = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])  # x along +y, y along +x
+    pose[:3, 3] = [0.0, -0.01, 0.0]
+    poses = np.repeat(pose[None], 50, axis=0)
+    dense = trimesh.sample.sample_surface_even(box, 20000, seed=0)[0]
+    boxes = franka.boxes().collision
+    assert not collides_oracle(dense, poses[:1, :3, :3], poses[:1, :3, 3], boxes).any()
+    negatives = collision_negatives(box, poses, franka, 30, rng)
+    assert 10 <= len(negatives) <= 30
+    assert collides_oracle(dense, negatives[:, :3, :3], negatives[:, :3, 3], boxes).all()

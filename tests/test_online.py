@@ -20,6 +20,7 @@ from grasptune.learn.online import (
 )
 from grasptune.reconstruct.plan import look_at
 from grasptune.reconstruct.sensor import DEPTH_UNIT, get_sensor
+from grasptune.sim.tabletop import APPROACH_DISTANCE
 
 BOX_EXTENTS = (0.06, 0.08, 0.10)
 TARGET = np.array([0.0, 0.0, 0.05])
@@ -128,6 +129,9 @@ def test_sampler_finds_grasps_that_miss_the_table_and_the_cloud(box_views, box_c
             corners = np.where(pick, hi, lo)  # (8, 3) grasp frame
             world = origins[:, None, :] + np.einsum("mij,cj->mci", rotations, corners)
             assert world[..., 2].min() >= 0.0
+            # ... and at the pre-grasp pose the hand comes in from, 10 cm back along -x.
+            start = world - APPROACH_DISTANCE * rotations[:, None, :, 0]
+            assert start[..., 2].min() >= 0.0
         # Cloud: no point strictly inside the palm or a finger (the slow reference).
         assert not collides_oracle(cloud.points, rotations, origins, boxes.collision).any()
         # Closing regions: the points lie in the closing-region box, enough of them.

@@ -22,6 +22,12 @@ from grasptune.learn.views import view_regions
 MIN_REGION_POINTS = 10
 """Regions with fewer visible points are not used: too little for the network to judge, and the
 online sampler does not propose them either."""
+NEGATIVE_FRACTION = 0.25
+"""Colliding hands added per dataset, as a share of its grasps (see :func:`collision_negatives`)."""
+NEGATIVE_SHIFT = (0.01, 0.035)
+"""Range of the sideways shift along the closing axis that makes a negative, metres."""
+NEGATIVE_SAMPLE_SPACING = 0.002
+"""Surface sample spacing for the negatives' collision test, metres."""
 REPLAY_POINTS = 256
 """Points kept per replay region (resampled back to P when used)."""
 
@@ -82,6 +88,46 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+def collision_negatives(
+    mesh, poses: np.ndarray, gripper, count: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Hands that collide with the object, made by shifting dataset grasps sideways.
+
+    A camera sees one side of the object, so the online sampler proposes hands whose far finger
+    ends up inside the object's hidden side: their visible closing region (one wall beside one
+    pad) looks like that of a good grasp whose other wall is hidden. The datasets hold only
+    collision-free grasps, so without these negatives the network never learns that such a
+    region is a gamble. Each negative is a dataset grasp moved along its closing axis by
+    :data:`NEGATIVE_SHIFT` (either way) and along its approach by ±1 cm, kept when a palm or
+    finger box then holds a surface point of the object; its class is bad.
+
+    Args:
+        mesh: ``trimesh.Trimesh``, metres, object frame.
+        poses: (N, 4, 4) the dataset's grasp poses, object frame.
+        gripper: the dataset's :class:`~grasptune.gripper.GripperSpec`.
+        count: negatives wanted (fewer when not enough shifts collide).
+        rng: draws the grasps and shifts.
+
+    Returns:
+        (M, 4, 4) colliding poses, M <= count.
+    """
+    from grasptune.geometry.collision import collides
+    from grasptune.geometry.point_grid import build_grid
+    from grasptune.geometry.surface import sample_even
+
+    if count <= 0 or len(poses) == 0:
+        return np.zeros((0, 4, 4))
+    tries = 2 * count
+    chosen = poses[rng.integers(0, len(poses), tries)].copy()
+    side = rng.choice([-1.0, 1.0], tries) * rng.uniform(*NEGATIVE_SHIFT, tries)
+    forward = rng.uniform(-0.01, 0.01, tries)
+    chosen[:, :3, 3] += side[:, None] * chosen[:, :3, 1] + forward[:, None] * chosen[:, :3, 0]
+    samples = sample_even(mesh, NEGATIVE_SAMPLE_SPACING, rng)
+    grid = build_grid(samples.points, 0.005)
+    hit = collides(grid, chosen[:, :3, :3], chosen[:, :3, 3], gripper.boxes().collision)
+    return chosen[hit][:count]
+
+
 def load_examples(
     path: str | Path,
     *,
@@ -90,6 +136,7 @@ def load_examples(
     max_grasps: int | None = None,
     partial_views: bool = True,
     seed: int = 0,
+    negatives: bool = True,
 ) -> GraspExamples:
     """Examples of one dataset file.
 
@@ -100,6 +147,8 @@ def load_examples(
         max_grasps: keep a random subset of at most this many grasps.
         partial_views: regions as a single camera view sees them (else the stored regions).
         seed: seeds the subset, the views and the resampling.
+        negatives: add colliding hands (:func:`collision_negatives`), :data:`NEGATIVE_FRACTION`
+            of the grasps, with class bad.
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
 
@@ -126,23 +175,35 @@ def load_examples(
     if max_grasps is not None and len(index) > max_grasps:
         index = np.sort(rng.choice(index, size=max_grasps, replace=False))
     poses = scores["poses"][index]
+    classes = classes[index]
+    num_negatives = 0
+    if negatives:
+        extra = collision_negatives(
+            mesh, poses, gripper, round(NEGATIVE_FRACTION * len(poses)), rng
+        )
+        num_negatives = len(extra)
+        poses = np.concatenate([poses, extra])
+        classes = np.concatenate([classes, np.full(num_negatives, BAD, dtype=np.int64)])
     if partial_views:
         regions = view_regions(mesh, poses, gripper.boxes().closing_region, num_points, rng)
         points, counts = regions.points, regions.counts
     else:
         from grasptune.io.dataset import read_grasps
 
+        if num_negatives:
+            raise GrasptuneError("collision negatives need partial views (their regions are cut)")
         _, stored = read_grasps(path)
         points = resample_points(stored.points[index], num_points, rng)
         counts = stored.counts[index]
     keep = counts >= MIN_REGION_POINTS
-    labels_kept = classes[index][keep]
+    labels_kept = classes[keep]
     info = {
         "file": str(path),
         "sha256": file_sha256(path),
         "labels": source,
         "partial_views": partial_views,
         "grasps": int(keep.sum()),
+        "collision_negatives": int(keep[len(keep) - num_negatives :].sum()),
         "dropped_sparse": int((~keep).sum()),
         "classes": {n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(labels_kept, minlength=3))},
     }

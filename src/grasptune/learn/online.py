@@ -39,7 +39,9 @@ Pipeline and parameters (each with its source):
    * ``num_angles`` = 8 hand orientations about the curvature axis over [−π/2, π/2] (GPG
      ``num_orientations`` 8): approach x = −normal turned by the angle about the curvature axis,
      z = curvature axis, y = z × x (⊥ both; right-handed, z = x × y);
-   * ``num_offsets`` = 5 finger placements along y, the sample point anywhere from 5 mm inside one
+   * ``num_offsets`` = 7 finger placements along y (12 mm apart for the Franka; with 5, 18 mm
+     apart, a centred hand on a 75 mm brick was missing and only hands against one side were
+     left), the sample point anywhere from 5 mm inside one
      finger to 5 mm inside the other (GPG's finger placements across the hand);
    * each hand starts backed off (the sample point ``start_clearance`` = 5 mm beyond the
      fingertips) and is pushed along x in ``depth_step`` = 5 mm steps (GPG's deepening step) until
@@ -85,6 +87,7 @@ from grasptune.reconstruct.capture import Plane
 from grasptune.reconstruct.plan import look_at
 from grasptune.reconstruct.render import Renderer, TableScene
 from grasptune.reconstruct.sensor import DEPTH_UNIT, SensorModel, get_sensor
+from grasptune.sim.tabletop import APPROACH_DISTANCE
 
 #: Camera distance to the target, metres: a head camera over a table or a wrist camera above it.
 VIEW_DISTANCE = (0.45, 0.7)
@@ -413,7 +416,7 @@ def sample_candidates(
     rng: np.random.Generator,
     num_samples: int = 100,
     num_angles: int = 8,
-    num_offsets: int = 5,
+    num_offsets: int = 7,
     depth_step: float = 0.005,
     start_clearance: float = 0.005,
     min_bite: float = 0.005,
@@ -423,6 +426,7 @@ def sample_candidates(
     num_points: int = DEFAULT_REGION_POINTS,
     table_z: float | None = None,
     deduplicate_poses: bool = True,
+    approach_distance: float = APPROACH_DISTANCE,
 ) -> Candidates:
     """GPG's hand search on a scene cloud (module docstring, step 4).
 
@@ -443,6 +447,11 @@ def sample_candidates(
         num_points: P, points per resampled closing region.
         table_z: the table height, metres; default ``cloud.table_z``.
         deduplicate_poses: remove near-identical hands (5 mm, 15°).
+        approach_distance: the hand comes in from this far back along −x (the pre-grasp pose
+            of :func:`grasptune.sim.tabletop.execute_grasp`); a hand whose boxes would go below
+            the table anywhere on that straight path is dropped. The corners move linearly, so
+            checking the path's start is enough (its end is the kept pose). Without this, hands
+            that approach from below the table's level are proposed and cannot be executed.
 
     Returns:
         :class:`Candidates`, possibly empty (M = 0) when no hand fits.
@@ -528,6 +537,10 @@ def sample_candidates(
     found = np.flatnonzero(np.isfinite(best_depth))
     rotations, depth_of = rotations[found], best_depth[found]
     origins = base[found] + depth_of[:, None] * rotations[:, :, 0]
+    start = origins - approach_distance * rotations[:, :, 0]
+    reachable = _corner_heights(rotations, start, collision) >= table_z + table_clearance
+    found, rotations, depth_of = found[reachable], rotations[reachable], depth_of[reachable]
+    origins = origins[reachable]
     regions = closing_regions(grid, rotations, origins, region_box, num_points, rng)
     keep = np.arange(len(found))
     if deduplicate_poses and len(found) > 1:

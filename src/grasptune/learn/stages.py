@@ -81,12 +81,15 @@ class DataOptions:
         labels: ``auto``, ``friction`` or ``sim`` (:mod:`grasptune.learn.labels`).
         max_grasps: per object, a random subset of at most this many grasps (None: all).
         partial_views: regions as one depth view sees them (:mod:`grasptune.learn.views`).
+        negatives: add colliding hands as bad examples
+            (:func:`grasptune.learn.data.collision_negatives`).
         seed: seeds subsets, views and resampling.
     """
 
     labels: str = "auto"
     max_grasps: int | None = None
     partial_views: bool = True
+    negatives: bool = True
     seed: int = 0
 
 
@@ -117,6 +120,7 @@ def _load_all(
                 num_points=num_points,
                 max_grasps=options.max_grasps,
                 partial_views=options.partial_views,
+                negatives=options.negatives and options.partial_views,
                 seed=options.seed + i,
             )
         )
