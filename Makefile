@@ -21,6 +21,11 @@ demo: $(STAMP)
 		--num-grasps 6500 --seed 0 --out out/006_mustard_bottle.h5 --overwrite
 	$(BIN)/grasptune simulate out/006_mustard_bottle.h5 --force-limit 25 --workers 2
 	$(BIN)/grasptune info out/006_mustard_bottle.h5
+	$(BIN)/grasptune finetune out/006_mustard_bottle.h5 --out out/006_mustard_bottle.pt --overwrite
+	$(BIN)/grasptune evaluate examples/006_mustard_bottle.obj --trials 10 --seed 0 \
+		--out out/evaluate_base.json
+	$(BIN)/grasptune evaluate examples/006_mustard_bottle.obj --trials 10 --seed 0 \
+		--model out/006_mustard_bottle.pt --out out/evaluate_finetuned.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

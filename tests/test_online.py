@@ -147,10 +147,13 @@ def test_sampler_finds_grasps_that_miss_the_table_and_the_cloud(box_views, box_c
 
 def test_sampler_closes_across_box_faces(box_candidates):
     """Closing axes cluster on the box's face normals, and some close across the 6 cm side."""
+    closing = np.abs(np.concatenate([found.poses[:, :3, 1] for found in box_candidates]))
+    nearest = np.degrees(np.arccos(np.clip(closing.max(axis=1), 0.0, 1.0)))
+    # A uniformly random axis is within 15 deg of one of the 3 face normals (box faces are along
+    # the world axes) with probability 3 (1 - cos 15 deg) = 0.10.
+    assert np.mean(nearest < 15.0) > 0.15
     for found in box_candidates:
-        closing = np.abs(found.poses[:, :3, 1])  # box faces are along the world axes
-        nearest = np.degrees(np.arccos(np.clip(closing.max(axis=1), 0.0, 1.0)))
-        assert np.median(nearest) < 30.0  # a uniformly random axis has a median near 40 deg
+        closing = np.abs(found.poses[:, :3, 1])
         across = closing[:, 0] > np.cos(np.radians(15.0))
         assert across.sum() >= 20
         # Those reach over the whole 6 cm width: the region spans most of it.

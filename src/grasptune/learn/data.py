@@ -99,7 +99,9 @@ def collision_negatives(
     collision-free grasps, so without these negatives the network never learns that such a
     region is a gamble. Each negative is a dataset grasp moved along its closing axis by
     :data:`NEGATIVE_SHIFT` (either way) and along its approach by ±1 cm, kept when a palm or
-    finger box then holds a surface point of the object; its class is bad.
+    finger box then holds a surface point of the object; its class is bad. (The caller then
+    keeps only those whose collision its view does not show, as the online sampler would have
+    rejected the others.)
 
     Args:
         mesh: ``trimesh.Trimesh``, metres, object frame.
@@ -179,14 +181,24 @@ def load_examples(
     num_negatives = 0
     if negatives:
         extra = collision_negatives(
-            mesh, poses, gripper, round(NEGATIVE_FRACTION * len(poses)), rng
+            mesh, poses, gripper, round(4 * NEGATIVE_FRACTION * len(poses)), rng
         )
         num_negatives = len(extra)
         poses = np.concatenate([poses, extra])
         classes = np.concatenate([classes, np.full(num_negatives, BAD, dtype=np.int64)])
     if partial_views:
-        regions = view_regions(mesh, poses, gripper.boxes().closing_region, num_points, rng)
+        boxes = gripper.boxes()
+        regions = view_regions(
+            mesh, poses, boxes.closing_region, num_points, rng, collision_boxes=boxes.collision
+        )
         points, counts = regions.points, regions.counts
+        # Negatives the view shows colliding would never be proposed online: drop them, and
+        # keep at most NEGATIVE_FRACTION of the grasps.
+        hidden = np.flatnonzero(~regions.visible_collision[len(index) :]) + len(index)
+        hidden = hidden[: round(NEGATIVE_FRACTION * len(index))]
+        chosen = np.concatenate([np.arange(len(index)), hidden])
+        points, counts, classes = points[chosen], counts[chosen], classes[chosen]
+        num_negatives = len(hidden)
     else:
         from grasptune.io.dataset import read_grasps
 

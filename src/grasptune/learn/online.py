@@ -82,6 +82,7 @@ from grasptune.geometry.dedup import deduplicate
 from grasptune.geometry.point_grid import build_grid
 from grasptune.geometry.rotations import poses_from
 from grasptune.gripper import GripperSpec
+from grasptune.learn.views import MAX_APPROACH_VIEW_ANGLE
 from grasptune.reconstruct.camera import D435_COLOUR_640, Intrinsics, pixel_rays
 from grasptune.reconstruct.capture import Plane
 from grasptune.reconstruct.plan import look_at
@@ -427,6 +428,7 @@ def sample_candidates(
     table_z: float | None = None,
     deduplicate_poses: bool = True,
     approach_distance: float = APPROACH_DISTANCE,
+    max_view_angle: float = MAX_APPROACH_VIEW_ANGLE,
 ) -> Candidates:
     """GPG's hand search on a scene cloud (module docstring, step 4).
 
@@ -452,6 +454,12 @@ def sample_candidates(
             the table anywhere on that straight path is dropped. The corners move linearly, so
             checking the path's start is enough (its end is the kept pose). Without this, hands
             that approach from below the table's level are proposed and cannot be executed.
+        max_view_angle: largest angle between the approach and the camera's viewing direction
+            at the grasp, radians (80°). GPG's rotations about the curvature axis reach 90° from
+            the normal, so at the silhouette a hand may come in from the object's far side,
+            where its fingers meet faces the camera never saw (on the foam brick 6 of 10 picks
+            of an early model were such hands, all blocked). The training views obey the same
+            limit (:data:`grasptune.learn.views.MAX_APPROACH_VIEW_ANGLE`).
 
     Returns:
         :class:`Candidates`, possibly empty (M = 0) when no hand fits.
@@ -539,6 +547,9 @@ def sample_candidates(
     origins = base[found] + depth_of[:, None] * rotations[:, :, 0]
     start = origins - approach_distance * rotations[:, :, 0]
     reachable = _corner_heights(rotations, start, collision) >= table_z + table_clearance
+    viewing = origins - cloud.camera
+    viewing /= np.linalg.norm(viewing, axis=1, keepdims=True)
+    reachable &= np.einsum("mi,mi->m", rotations[:, :, 0], viewing) >= np.cos(max_view_angle)
     found, rotations, depth_of = found[reachable], rotations[reachable], depth_of[reachable]
     origins = origins[reachable]
     regions = closing_regions(grid, rotations, origins, region_box, num_points, rng)

@@ -10,9 +10,11 @@ them:
 2. each sample is visible from a view direction d when its outward normal faces d and a ray from
    it along d leaves the mesh without hitting it (an orthographic camera far away along d; the real
    one is 0.45–0.7 m away, so this slightly over-estimates what it sees at the silhouette);
-3. each grasp takes a random view among those on the palm's side of the object (d · approach < 0):
-   the online sampler builds hands that approach the surface the camera sees, turned by at most
-   90° about the curvature axis, so the camera is never behind the object from the hand's side;
+3. each grasp takes a random view among those on the palm's side of the object, with the
+   approach within :data:`MAX_APPROACH_VIEW_ANGLE` of the viewing direction (−d): the online
+   sampler keeps only hands that come in from the camera's side in the same way
+   (:func:`grasptune.learn.online.sample_candidates`), since a hand coming from behind the
+   object would meet surfaces nobody has seen;
 4. Gaussian noise of ``noise`` metres (1 mm: the D435-like sensor's axial σ at about 0.6 m,
    ``reconstruct/sensor.py``) moves the visible points; then the region is cut and resampled as
    the dataset's regions are.
@@ -37,6 +39,8 @@ NUM_VIEWS = 32
 """View directions over the sphere (a training object has no up)."""
 RAY_OFFSET = 1e-4
 """Start of the visibility ray off the surface, metres (clears the sample's own face)."""
+MAX_APPROACH_VIEW_ANGLE = np.deg2rad(80.0)
+"""Largest angle between a hand's approach and the camera's viewing direction at the grasp."""
 FACING = 0.05
 """A sample faces a view when n · d exceeds this (grazing points are not measured)."""
 
@@ -48,11 +52,15 @@ class ViewRegions(NamedTuple):
         points: (M, P, 3) float32, metres, grasp frame.
         counts: (M,) int, visible points in each region before resampling.
         view: (M,) int, the view direction each grasp used.
+        visible_collision: (M,) bool, a palm or finger box holds a visible point (only when
+            collision boxes were given; else all False). The online sampler would never propose
+            such a hand.
     """
 
     points: np.ndarray
     counts: np.ndarray
     view: np.ndarray
+    visible_collision: np.ndarray
 
 
 def visibility(mesh, points: np.ndarray, normals: np.ndarray, directions: np.ndarray):
@@ -89,6 +97,7 @@ def view_regions(
     spacing: float = VIEW_SPACING,
     noise: float = VIEW_NOISE,
     num_views: int = NUM_VIEWS,
+    collision_boxes: np.ndarray | None = None,
 ) -> ViewRegions:
     """Closing regions of ``poses`` as single noisy views show them.
 
@@ -101,12 +110,17 @@ def view_regions(
         spacing: surface sample spacing, metres.
         noise: point noise σ, metres.
         num_views: view directions over the sphere.
+        collision_boxes: (B, 2, 3) the gripper's palm and finger boxes, grasp frame: when given,
+            each hand is also tested against its view's visible points.
     """
+    from grasptune.geometry.collision import collides
+
     samples = sample_even(mesh, spacing, rng)
     directions = fibonacci_sphere(num_views)  # (V, 3)
     seen = visibility(mesh, samples.points, samples.normals, directions)  # (V, S)
     approach = poses[:, :3, 0]  # (M, 3)
-    behind_palm = approach @ directions.T < 0.0  # (M, V): camera on the palm's side
+    # (M, V): camera on the palm's side, approach near the viewing direction -d
+    behind_palm = approach @ directions.T < -np.cos(MAX_APPROACH_VIEW_ANGLE)
     # Fall back to the best-placed view when none is strictly on the palm's side.
     none = ~behind_palm.any(axis=1)
     behind_palm[none, np.argmin(approach[none] @ directions.T, axis=1)] = True
@@ -116,6 +130,7 @@ def view_regions(
 
     out = np.zeros((len(poses), num_points, 3), dtype=np.float32)
     counts = np.zeros(len(poses), dtype=np.int64)
+    visible_collision = np.zeros(len(poses), dtype=bool)
     for v in np.unique(view):
         mine = np.flatnonzero(view == v)
         visible = samples.points[seen[v]]
@@ -128,4 +143,8 @@ def view_regions(
         )
         out[mine] = regions.points
         counts[mine] = regions.counts
-    return ViewRegions(out, counts, view)
+        if collision_boxes is not None:
+            visible_collision[mine] = collides(
+                grid, poses[mine, :3, :3], poses[mine, :3, 3], collision_boxes
+            )
+    return ViewRegions(out, counts, view, visible_collision)
