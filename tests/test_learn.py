@@ -331,3 +331,21 @@ def test_collision_negatives_all_collide_with_the_object(franka, rng):
     negatives = collision_negatives(box, poses, franka, 30, rng)
     assert 10 <= len(negatives) <= 30
     assert collides_oracle(dense, negatives[:, :3, :3], negatives[:, :3, 3], boxes).all()
+
+
+def test_finetune_and_evaluate_default_to_the_shipped_model(datasets, tmp_path, capsys):
+    from grasptune.learn.stages import default_model_path
+
+    if not default_model_path().exists():
+        pytest.skip("no shipped base model in this checkout")
+    box, _ = datasets
+    out = tmp_path / "box.pt"
+    assert main(["finetune", str(box), "--out", str(out), "--epochs", "1"]) == 0
+    meta = load_model(out).meta
+    assert Path(meta["parent"]["path"]) == default_model_path()
+    assert "061_foam_brick" not in meta["parent_objects"]  # held out as a novel object
+    capsys.readouterr()
+    mesh = tmp_path / "brick.obj"
+    trimesh.creation.box((0.05, 0.07, 0.05)).export(mesh)
+    assert main(["evaluate", str(mesh), "--trials", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["model"] == str(default_model_path())
