@@ -51,7 +51,7 @@ build/base/%_antipodal.h5: $(SHARED)/%.obj | $(STAMP)
 	$(BIN)/grasptune generate $< --method antipodal --num-grasps 6500 --seed 0 --out $@ --overwrite
 
 base-model: $(BASE_DATA)
-	$(BIN)/grasptune train $(BASE_DATA) --labels friction --epochs 6 --seed 0 \
+	$(BIN)/grasptune train $(BASE_DATA) --labels friction --max-grasps 3000 --epochs 5 --seed 0 \
 		--out src/grasptune/models/base.pt --overwrite
 
 clean:

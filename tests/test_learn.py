@@ -238,12 +238,12 @@ def datasets(tmp_path_factory):
 def test_train_finetune_evaluate_through_the_cli(datasets, tmp_path, capsys):
     box, can = datasets
     base = tmp_path / "base.pt"
-    assert main(["train", str(can), "--out", str(base), "--epochs", "1"]) == 0
-    assert main(["train", str(can), "--out", str(base), "--epochs", "1"]) == 2  # exists
+    fast = ["--epochs", "1", "--scene-views", "2"]
+    assert main(["train", str(can), "--out", str(base), *fast]) == 0
+    assert main(["train", str(can), "--out", str(base), *fast]) == 2  # exists
     assert "--overwrite" in capsys.readouterr().err
     tuned = tmp_path / "box.pt"
-    assert main(["finetune", str(box), "--base", str(base), "--out", str(tuned),
-                 "--epochs", "1"]) == 0  # fmt: skip
+    assert main(["finetune", str(box), "--base", str(base), "--out", str(tuned), *fast]) == 0
     meta = load_model(tuned).meta
     assert meta["kind"] == "finetuned" and meta["objects"] == ["box"]
     assert meta["parent_objects"] == ["can"]
@@ -265,7 +265,7 @@ def test_train_finetune_evaluate_through_the_cli(datasets, tmp_path, capsys):
 
 def test_cli_errors_are_clear(datasets, tmp_path, capsys):
     box, _ = datasets
-    assert main(["train", str(box), "--out", str(tmp_path / "m.txt")]) == 2
+    assert main(["train", str(box), "--out", str(tmp_path / "m.txt")]) == 2  # before any work
     assert "must end in .pt" in capsys.readouterr().err
     assert main(["train", str(box), "--out", str(tmp_path / "m.pt"), "--labels", "x"]) == 2
     assert "labels must be one of" in capsys.readouterr().err
@@ -340,7 +340,9 @@ def test_finetune_and_evaluate_default_to_the_shipped_model(datasets, tmp_path, 
         pytest.skip("no shipped base model in this checkout")
     box, _ = datasets
     out = tmp_path / "box.pt"
-    assert main(["finetune", str(box), "--out", str(out), "--epochs", "1"]) == 0
+    assert (
+        main(["finetune", str(box), "--out", str(out), "--epochs", "1", "--scene-views", "1"]) == 0
+    )
     meta = load_model(out).meta
     assert Path(meta["parent"]["path"]) == default_model_path()
     assert "061_foam_brick" not in meta["parent_objects"]  # held out as a novel object
@@ -349,3 +351,14 @@ def test_finetune_and_evaluate_default_to_the_shipped_model(datasets, tmp_path, 
     trimesh.creation.box((0.05, 0.07, 0.05)).export(mesh)
     assert main(["evaluate", str(mesh), "--trials", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["model"] == str(default_model_path())
+
+
+def test_scene_examples_label_hidden_collisions_bad(franka, rng):
+    from grasptune.learn.scenes import scene_examples
+
+    brick = trimesh.creation.box((0.05, 0.075, 0.05))
+    points, labels, info = scene_examples(brick, franka, 3, 128, rng)
+    assert points.shape == (len(labels), 128, 3) and info["scene_candidates"] == len(labels)
+    assert 0 < info["scene_hidden"] < len(labels)  # some hands hit the hidden side
+    assert np.sum(labels == BAD) >= info["scene_hidden"]
+    assert np.any(labels == GOOD)  # a box has force-closed, collision-free hands too

@@ -16,6 +16,7 @@ import typer
 
 from grasptune.console import progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
+from grasptune.learn.scenes import SCENE_VIEWS
 
 SCORERS = ("model", "force-closure", "force-closure-worst")
 
@@ -79,7 +80,7 @@ def register(app: typer.Typer) -> None:
         labels: Annotated[
             str, typer.Option(help="auto (simulation when present), friction or sim.")
         ] = "friction",
-        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 6,
+        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 5,
         learning_rate: Annotated[float, typer.Option(help="Adam's initial step size.")] = 1e-3,
         batch_size: Annotated[int, typer.Option(help="Examples per step.")] = 64,
         max_grasps: Annotated[
@@ -88,6 +89,9 @@ def register(app: typer.Typer) -> None:
         full_regions: Annotated[
             bool, typer.Option(help="Train on the stored whole-mesh regions, not single views.")
         ] = False,
+        scene_views: Annotated[
+            int, typer.Option(help="Simulated table views per object, labelled by the mesh.")
+        ] = SCENE_VIEWS,
         seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
         overwrite: Annotated[bool, typer.Option(help="Replace an existing model file.")] = False,
     ) -> None:
@@ -99,7 +103,11 @@ def register(app: typer.Typer) -> None:
             epochs=epochs, learning_rate=learning_rate, batch_size=batch_size, seed=seed
         )
         data = DataOptions(
-            labels=labels, max_grasps=max_grasps, partial_views=not full_regions, seed=seed
+            labels=labels,
+            max_grasps=max_grasps,
+            partial_views=not full_regions,
+            scene_views=0 if full_regions else scene_views,
+            seed=seed,
         )
         _run_training(
             lambda cb: train_model(
@@ -123,7 +131,7 @@ def register(app: typer.Typer) -> None:
         labels: Annotated[
             str, typer.Option(help="auto (simulation when present), friction or sim.")
         ] = "auto",
-        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 4,
+        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 3,
         learning_rate: Annotated[float, typer.Option(help="Adam's initial step size.")] = 5e-4,
         replay: Annotated[
             list[Path] | None,
@@ -132,6 +140,9 @@ def register(app: typer.Typer) -> None:
         max_grasps: Annotated[
             int | None, typer.Option(help="Per object, at most this many grasps.")
         ] = None,
+        scene_views: Annotated[
+            int, typer.Option(help="Simulated table views of the object, labelled by its mesh.")
+        ] = SCENE_VIEWS,
         seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
         overwrite: Annotated[bool, typer.Option(help="Replace an existing model file.")] = False,
     ) -> None:
@@ -140,7 +151,7 @@ def register(app: typer.Typer) -> None:
         from grasptune.learn.train import TrainConfig
 
         config = TrainConfig(epochs=epochs, learning_rate=learning_rate, decay_every=2, seed=seed)
-        data = DataOptions(labels=labels, max_grasps=max_grasps, seed=seed)
+        data = DataOptions(labels=labels, max_grasps=max_grasps, scene_views=scene_views, seed=seed)
         _run_training(
             lambda cb: finetune_model(
                 datasets,

@@ -139,6 +139,7 @@ def load_examples(
     partial_views: bool = True,
     seed: int = 0,
     negatives: bool = True,
+    scene_views: int = 0,
 ) -> GraspExamples:
     """Examples of one dataset file.
 
@@ -151,6 +152,8 @@ def load_examples(
         seed: seeds the subset, the views and the resampling.
         negatives: add colliding hands (:func:`collision_negatives`), :data:`NEGATIVE_FRACTION`
             of the grasps, with class bad.
+        scene_views: add the online candidates of this many simulated views of the object,
+            labelled by the true mesh (:func:`grasptune.learn.scenes.scene_examples`).
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
 
@@ -209,6 +212,16 @@ def load_examples(
         counts = stored.counts[index]
     keep = counts >= MIN_REGION_POINTS
     labels_kept = classes[keep]
+    points = points[keep]
+    scene_info: dict = {}
+    if scene_views > 0:
+        from grasptune.learn.scenes import scene_examples
+
+        scene_points, scene_labels, scene_info = scene_examples(
+            mesh, gripper, scene_views, num_points, rng
+        )
+        points = np.concatenate([points, scene_points])
+        labels_kept = np.concatenate([labels_kept, scene_labels])
     info = {
         "file": str(path),
         "sha256": file_sha256(path),
@@ -217,10 +230,11 @@ def load_examples(
         "grasps": int(keep.sum()),
         "collision_negatives": int(keep[len(keep) - num_negatives :].sum()),
         "dropped_sparse": int((~keep).sum()),
+        **scene_info,
         "classes": {n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(labels_kept, minlength=3))},
     }
     return GraspExamples(
-        points[keep], labels_kept, np.zeros(int(keep.sum()), dtype=np.int64), [name], [info]
+        points, labels_kept, np.zeros(len(labels_kept), dtype=np.int64), [name], [info]
     )
 
 

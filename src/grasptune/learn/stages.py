@@ -37,13 +37,14 @@ from grasptune.learn.model import (
     load_model,
     save_model,
 )
+from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.learn.train import EpochFn, ProgressFn, TrainConfig, config_dict, fingerprint, fit
 
 REPLAY_PER_OBJECT = 100
 """Grasps per object kept in a model file for replay."""
 VALIDATION_FRACTION = 0.1
 """Share of each object's grasps held out for the per-epoch validation metrics."""
-FINETUNE_DEFAULTS = TrainConfig(epochs=4, learning_rate=5e-4, decay_every=2)
+FINETUNE_DEFAULTS = TrainConfig(epochs=3, learning_rate=5e-4, decay_every=2)
 """Fine-tuning starts from trained weights: fewer epochs, half the step size."""
 
 
@@ -83,6 +84,8 @@ class DataOptions:
         partial_views: regions as one depth view sees them (:mod:`grasptune.learn.views`).
         negatives: add colliding hands as bad examples
             (:func:`grasptune.learn.data.collision_negatives`).
+        scene_views: simulated tabletop views per object whose online candidates, labelled by
+            the true mesh, join the examples (:mod:`grasptune.learn.scenes`).
         seed: seeds subsets, views and resampling.
     """
 
@@ -90,6 +93,7 @@ class DataOptions:
     max_grasps: int | None = None
     partial_views: bool = True
     negatives: bool = True
+    scene_views: int = SCENE_VIEWS
     seed: int = 0
 
 
@@ -121,6 +125,7 @@ def _load_all(
                 max_grasps=options.max_grasps,
                 partial_views=options.partial_views,
                 negatives=options.negatives and options.partial_views,
+                scene_views=options.scene_views,
                 seed=options.seed + i,
             )
         )
@@ -262,7 +267,11 @@ def finetune_model(
     train, val = split_validation(examples, VALIDATION_FRACTION, rng)
     if replay_paths:
         replay_options = DataOptions(
-            labels="friction", max_grasps=1000, partial_views=data.partial_views, seed=data.seed
+            labels="friction",
+            max_grasps=1000,
+            partial_views=data.partial_views,
+            scene_views=0,
+            seed=data.seed,
         )
         replay_all = _load_all(replay_paths, replay_options, num_points, Callbacks())
     elif "replay" in parent.extra:

@@ -52,7 +52,7 @@ class TrainConfig:
         threads: torch threads (None: torch's default, the core count).
     """
 
-    epochs: int = 6
+    epochs: int = 5
     batch_size: int = 64
     learning_rate: float = 1e-3
     decay_every: int = 3

@@ -1,0 +1,93 @@
+"""Training examples from simulated tabletop views: the online candidates, labelled by the truth.
+
+The dataset's grasps are made on the whole mesh, so every one of them is collision-free, and
+their single-view regions (:mod:`grasptune.learn.views`) only approximate what the online
+sampler proposes. At grasp time the sampler sees one side of the object and proposes hands whose
+far finger may end inside the hidden side: with the first models, 24 of 30 picks on the mustard
+bottle lying on its side were such hands, all ``blocked``. Their regions look like good grasps
+seen from one side, and nothing in the datasets says how often that gamble loses on this object.
+
+So the object's own mesh (which the user has: it is what the grasps were generated from) is also
+put on the virtual table in random stable poses, seen by the same camera, and the online sampler
+runs on each view exactly as in :mod:`grasptune.learn.evaluate`. Every candidate is labelled by
+the truth: a palm or finger box that holds a point of the true mesh (2 mm surface samples) makes
+it bad; otherwise its class comes from force closure on the true mesh
+(:func:`grasptune.learn.evaluate.true_min_friction`, the friction classes of
+:mod:`grasptune.learn.labels`). The examples come with the regions the network will see, in the
+proportions it will see them.
+
+These examples are the same for every kind of dataset (the ablation of fine-tuning data compares
+the datasets' grasps and labels on top of them); ``--scene-views 0`` turns them off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from grasptune.learn.labels import BAD, friction_classes
+
+SCENE_VIEWS = 12
+"""Simulated views per object (about 500 candidates each: ~6,000 examples per object, as many as its dataset)."""
+TRUTH_SPACING = 0.002
+"""Surface sample spacing of the true mesh for the collision labels, metres."""
+
+
+def scene_examples(
+    mesh, gripper, num_views: int, num_points: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Online candidates on ``num_views`` simulated views of ``mesh``, labelled by the truth.
+
+    Args:
+        mesh: ``trimesh.Trimesh``, metres, object frame.
+        gripper: the :class:`~grasptune.gripper.GripperSpec`.
+        num_views: views (each a new random stable pose and camera).
+        num_points: P per returned region.
+        rng: draws poses, cameras, noise and the sampler's choices.
+
+    Returns:
+        points (N, P, 3) float32 in the grasp frame, labels (N,) int64, and counts by kind.
+    """
+    from grasptune.errors import GrasptuneError
+    from grasptune.geometry.collision import collides
+    from grasptune.geometry.point_grid import build_grid
+    from grasptune.geometry.surface import sample_even
+    from grasptune.learn.evaluate import TrialContext, true_min_friction
+    from grasptune.learn.model import resample_points
+    from grasptune.learn.online import (
+        capture_cloud,
+        preprocess_cloud,
+        sample_candidates,
+        table_scene,
+        view_camera,
+    )
+    from grasptune.reconstruct.render import Renderer
+    from grasptune.sim.tabletop import sample_resting_pose
+
+    surface = sample_even(mesh, TRUTH_SPACING, rng).points
+    boxes = gripper.boxes().collision
+    points, labels = [], []
+    collided = 0
+    for _ in range(num_views):
+        pose = sample_resting_pose(mesh, rng)
+        scene = table_scene(mesh.vertices, mesh.faces, pose)
+        camera = view_camera(scene.vertices.mean(axis=0), rng)
+        try:
+            cloud = preprocess_cloud(capture_cloud(scene, camera, rng, renderer=Renderer(scene)))
+            candidates = sample_candidates(cloud, gripper, rng)
+        except GrasptuneError:
+            continue  # nothing in view or no hand fits: this view adds nothing
+        if len(candidates) == 0:
+            continue
+        truth = build_grid(surface @ pose[:3, :3].T + pose[:3, 3], 0.005)
+        hit = collides(truth, candidates.poses[:, :3, :3], candidates.poses[:, :3, 3], boxes)
+        mu = true_min_friction(candidates, TrialContext(mesh, pose, gripper.max_opening))
+        classes = friction_classes(mu)
+        classes[hit] = BAD
+        collided += int(hit.sum())
+        points.append(resample_points(candidates.points, num_points, rng))
+        labels.append(classes)
+    if not points:
+        return np.zeros((0, num_points, 3), np.float32), np.zeros(0, np.int64), {}
+    labels_all = np.concatenate(labels)
+    info = {"scene_views": num_views, "scene_candidates": len(labels_all), "scene_hidden": collided}
+    return np.concatenate(points), labels_all, info
