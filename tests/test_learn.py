@@ -207,7 +207,8 @@ def test_wilson_interval_known_values():
 
 
 def test_grasping_a_box_succeeds_with_force_closure_ranking_and_fails_with_the_worst():
-    box = trimesh.creation.box((0.05, 0.07, 0.12))
+    # 4 x 5 x 10 cm: in every resting pose some side fits the 8 cm opening with room to spare
+    box = trimesh.creation.box((0.04, 0.05, 0.10))
     results = evaluate_object(
         box,
         {"best": ForceClosureScorer(), "worst": ForceClosureScorer(worst=True)},

@@ -49,10 +49,31 @@ def box_views():
 
 @pytest.fixture(scope="module")
 def box_candidates(box_views, franka):
+    """GPG's hands on each view, without the hidden-finger test (tested on its own below)."""
     return [
-        sample_candidates(cloud, franka, np.random.default_rng(10 + i))
+        sample_candidates(cloud, franka, np.random.default_rng(10 + i), max_hidden_points=None)
         for i, (_, _, cloud, _) in enumerate(box_views)
     ]
+
+
+def test_hidden_finger_test_drops_hands_that_enter_the_unseen_box(box_views, franka):
+    from grasptune.learn.online import hidden_finger_points
+
+    dense = trimesh.sample.sample_surface_even(box_mesh(), 30000, seed=0)[0]
+    boxes = franka.boxes().collision
+    for i, (_, _, cloud, _) in enumerate(box_views):
+        every = sample_candidates(
+            cloud, franka, np.random.default_rng(10 + i), max_hidden_points=None
+        )
+        seen = sample_candidates(cloud, franka, np.random.default_rng(10 + i))
+        assert 0 < len(seen) < len(every)
+        rot, org = seen.poses[:, :3, :3], seen.poses[:, :3, 3]
+        assert hidden_finger_points(cloud, rot, org, franka).max() == 0
+        # Hands that collide with the true box (its hidden sides included): far fewer kept.
+        hit_all = collides_oracle(dense, every.poses[:, :3, :3], every.poses[:, :3, 3], boxes)
+        hit_seen = collides_oracle(dense, rot, org, boxes)
+        assert hit_all.mean() > 0.1
+        assert hit_seen.mean() < 0.5 * hit_all.mean()
 
 
 def test_view_camera_looks_at_the_target_from_the_band():
@@ -162,7 +183,9 @@ def test_sampler_closes_across_box_faces(box_candidates):
 
 
 def test_sampler_is_deterministic(box_views, box_candidates, franka):
-    again = sample_candidates(box_views[0][2], franka, np.random.default_rng(10))
+    again = sample_candidates(
+        box_views[0][2], franka, np.random.default_rng(10), max_hidden_points=None
+    )
     np.testing.assert_array_equal(again.poses, box_candidates[0].poses)
     np.testing.assert_array_equal(again.points, box_candidates[0].points)
 

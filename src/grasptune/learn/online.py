@@ -140,6 +140,10 @@ class SceneCloud:
         target: (3,) float64, the centre of the workspace box the cloud was cropped to.
         table_z: height of the table plane, metres.
         voxel: voxel size the cloud was downsampled at, metres (0: raw back-projected pixels).
+        depth: (H, W) float64 measured depth image, metres, 0 where invalid (None when the
+            cloud did not come from :func:`capture_cloud`).
+        intrinsics: the camera of ``depth``.
+        camera_to_world: (4, 4) its pose, OpenCV frame.
     """
 
     points: np.ndarray
@@ -148,6 +152,9 @@ class SceneCloud:
     target: np.ndarray
     table_z: float = 0.0
     voxel: float = 0.0
+    depth: np.ndarray | None = None
+    intrinsics: Intrinsics | None = None
+    camera_to_world: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.points)
@@ -326,7 +333,69 @@ def capture_cloud(
             f"{np.round(target, 3).tolist()} ({int(valid.sum())} valid depth pixels in all); "
             "point the camera at the object (see view_camera)"
         )
-    return SceneCloud(points, None, camera_to_world[:3, 3].copy(), target, table_z, 0.0)
+    return SceneCloud(
+        points,
+        None,
+        camera_to_world[:3, 3].copy(),
+        target,
+        table_z,
+        0.0,
+        view.depth.astype(np.float64) * DEPTH_UNIT,
+        intrinsics,
+        camera_to_world.copy(),
+    )
+
+
+OCCLUSION_MARGIN = 0.01
+"""Depth behind the measured surface beyond which a point counts as hidden by it, metres (well
+over the sensor's 1–2 mm noise at 0.45–0.7 m, and over the 3 mm voxels)."""
+FINGER_FACE_SAMPLES = (6, 3)
+"""Points over each finger's inner face along x (palm face to tip) and z (across the pad)."""
+
+
+def hidden_finger_points(
+    cloud: SceneCloud, rotations: np.ndarray, origins: np.ndarray, gripper: GripperSpec
+) -> np.ndarray:
+    """How many points of the fingers' inner faces lie in space the camera could not see.
+
+    A point is hidden when it projects onto a valid depth pixel and lies more than
+    :data:`OCCLUSION_MARGIN` behind the surface measured there: something the camera saw is in
+    front of it, and what is behind that is unknown (most often the rest of the object).
+
+    Args:
+        cloud: from :func:`capture_cloud` (it keeps the depth image).
+        rotations: (M, 3, 3) hands in the world.
+        origins: (M, 3) their grasp origins, metres, world.
+        gripper: the hand.
+
+    Returns:
+        (M, 2) int, hidden inner-face points of the −y and +y fingers.
+    """
+    if cloud.depth is None or cloud.intrinsics is None or cloud.camera_to_world is None:
+        raise GrasptuneError("this cloud has no depth image (make it with capture_cloud)")
+    nx, nz = FINGER_FACE_SAMPLES
+    xs = np.linspace(gripper.finger_base_x, gripper.pad_length / 2, nx)
+    zs = np.linspace(-gripper.pad_width / 2, gripper.pad_width / 2, nz)
+    grid_x, grid_z = (a.ravel() for a in np.meshgrid(xs, zs, indexing="ij"))
+    half = gripper.max_opening / 2
+    faces = []
+    for side in (-1.0, 1.0):
+        faces.append(np.stack([grid_x, np.full_like(grid_x, side * half), grid_z], axis=-1))
+    local = np.stack(faces)  # (2, K, 3) grasp frame
+    world = origins[:, None, None] + np.einsum("mij,fkj->mfki", rotations, local)  # (M,2,K,3)
+    pose = cloud.camera_to_world
+    camera = (world - pose[:3, 3]) @ pose[:3, :3]  # (M, 2, K, 3) camera frame
+    k = cloud.intrinsics
+    z = camera[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.round(k.fx * camera[..., 0] / z + k.cx).astype(np.int64)
+        v = np.round(k.fy * camera[..., 1] / z + k.cy).astype(np.int64)
+    height, width = cloud.depth.shape
+    inside = (z > 0) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    measured = np.zeros(z.shape)
+    measured[inside] = cloud.depth[v[inside], u[inside]]
+    hidden = inside & (measured > 0) & (z > measured + OCCLUSION_MARGIN)
+    return hidden.sum(axis=-1)
 
 
 def _drop_isolated(points: np.ndarray) -> np.ndarray:
@@ -429,6 +498,7 @@ def sample_candidates(
     deduplicate_poses: bool = True,
     approach_distance: float = APPROACH_DISTANCE,
     max_view_angle: float = MAX_APPROACH_VIEW_ANGLE,
+    max_hidden_points: int | None = 0,
 ) -> Candidates:
     """GPG's hand search on a scene cloud (module docstring, step 4).
 
@@ -460,6 +530,14 @@ def sample_candidates(
             where its fingers meet faces the camera never saw (on the foam brick 6 of 10 picks
             of an early model were such hands, all blocked). The training views obey the same
             limit (:data:`grasptune.learn.views.MAX_APPROACH_VIEW_ANGLE`).
+        max_hidden_points: most points of a finger's inner face (of 18) that may lie in space
+            the camera could not see (:func:`hidden_finger_points`); None turns the test off,
+            and so does a cloud without a depth image. The cloud test only knows the surfaces
+            the camera saw, so a finger may end inside the object's hidden side: measured over
+            8 views each of the foam brick, mustard bottle and potted meat can, 25–37 % of
+            the hands did, and requiring both inner faces in seen space kept 6–9 % of those
+            against 40–74 % of the collision-free, force-closed (μ ≤ 0.5 on the true mesh)
+            hands, with such a hand left in every view that had one.
 
     Returns:
         :class:`Candidates`, possibly empty (M = 0) when no hand fits.
@@ -550,6 +628,9 @@ def sample_candidates(
     viewing = origins - cloud.camera
     viewing /= np.linalg.norm(viewing, axis=1, keepdims=True)
     reachable &= np.einsum("mi,mi->m", rotations[:, :, 0], viewing) >= np.cos(max_view_angle)
+    if max_hidden_points is not None and cloud.depth is not None and reachable.any():
+        hidden = hidden_finger_points(cloud, rotations[reachable], origins[reachable], gripper)
+        reachable[np.flatnonzero(reachable)[hidden.max(axis=1) > max_hidden_points]] = False
     found, rotations, depth_of = found[reachable], rotations[reachable], depth_of[reachable]
     origins = origins[reachable]
     regions = closing_regions(grid, rotations, origins, region_box, num_points, rng)

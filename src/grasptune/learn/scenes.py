@@ -27,7 +27,8 @@ import numpy as np
 from grasptune.learn.labels import BAD, friction_classes
 
 SCENE_VIEWS = 12
-"""Simulated views per object (about 500 candidates each: ~6,000 examples per object, as many as its dataset)."""
+"""Simulated views per object (about 500 candidates each: ~6,000 examples per object, as many
+as its dataset)."""
 TRUTH_SPACING = 0.002
 """Surface sample spacing of the true mesh for the collision labels, metres."""
 
