@@ -41,7 +41,7 @@ bench: $(STAMP)
 
 # The shipped base model (src/grasptune/models/base.pt): PointNetGPD's recipe on our objects, i.e.
 # antipodal grasps with force-closure labels on the shared objects except the five held out as
-# novel objects for the fine-tuning figures. About 4 min of generation and 15 min of training.
+# novel objects for the fine-tuning figures. About 5 min of generation and 14 min of training.
 SHARED ?= ../shared/objects
 NOVEL_OBJECTS := 006_mustard_bottle 010_potted_meat_can 048_hammer 061_foam_brick 065-a_cups
 BASE_OBJECTS := $(filter-out $(NOVEL_OBJECTS),$(basename $(notdir $(wildcard $(SHARED)/*.obj))))
