@@ -16,6 +16,11 @@ if "NUMBA_CACHE_DIR" not in _os.environ and not _os.access(_os.path.dirname(__fi
         _tempfile.gettempdir(), f"grasptune-numba-{_os.getuid()}"
     )
 
+# open3d-cpu loads an older TBB than numba's TBB threading layer accepts, so numba warned "TBB
+# threading layer is disabled" on every command that touches both; try OpenMP, then numba's own
+# work queue, before TBB (a user's own setting wins).
+_os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
+
 from grasptune.errors import GrasptuneError
 
 __all__ = ["GrasptuneError", "__version__"]
