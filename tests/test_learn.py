@@ -363,3 +363,27 @@ def test_scene_examples_label_hidden_collisions_bad(franka, rng):
     assert 0 < info["scene_hidden"] < len(labels)  # some hands hit the hidden side
     assert np.sum(labels == BAD) >= info["scene_hidden"]
     assert np.any(labels == GOOD)  # a box has force-closed, collision-free hands too
+
+
+def test_datasets_of_two_grippers_cannot_train_one_model(datasets, tmp_path, capsys):
+    box, _ = datasets
+    mesh = tmp_path / "small.obj"
+    trimesh.creation.box((0.03, 0.04, 0.06)).export(mesh)
+    other = tmp_path / "small.h5"
+    args = ["generate", str(mesh), "--out", str(other), "--gripper", "robotiq_2f85"]
+    assert main([*args, "--num-grasps", "50"]) == 0
+    capsys.readouterr()
+    assert main(["train", str(box), str(other), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "different grippers" in capsys.readouterr().err
+
+
+def test_finetune_can_replay_given_datasets(datasets, tmp_path):
+    box, can = datasets
+    base = tmp_path / "base.pt"
+    fast = ["--epochs", "1", "--scene-views", "0"]
+    assert main(["train", str(can), "--out", str(base), *fast]) == 0
+    out = tmp_path / "tuned.pt"
+    args = ["finetune", str(box), "--base", str(base), "--out", str(out), "--replay", str(can)]
+    assert main([*args, *fast]) == 0
+    history = load_model(out).meta["history"]
+    assert history[0]["replay_val"]["loss"] > 0
