@@ -96,6 +96,12 @@ class DataOptions:
     scene_views: int = SCENE_VIEWS
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        if self.max_grasps is not None and self.max_grasps < 1:
+            raise GrasptuneError(f"max_grasps must be at least 1, got {self.max_grasps}")
+        if self.scene_views < 0:
+            raise GrasptuneError(f"scene_views must be 0 or more, got {self.scene_views}")
+
 
 @dataclass
 class StageResult:
