@@ -231,3 +231,31 @@ def test_interrupt_during_the_write_leaves_no_file(box_file, tmp_path, capsys, m
     code, _, err = run_cli(["generate", box_file, "--num-grasps", 50, "--out", out], capsys)
     assert code == 130 and "interrupted" in err
     assert list(tmp_path.iterdir()) == [box_file]  # neither the dataset nor a temporary file
+
+
+def test_max_friction_option_and_the_reconstruction_sidecar(tmp_path, capsys):
+    mesh = tmp_path / "can.obj"
+    trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48).export(mesh)
+    base = ["generate", str(mesh), "--num-grasps", "300", "--seed", "1"]
+    assert main([*base, "--out", str(tmp_path / "a.h5"), "--max-friction", "0.5"]) == 0
+    grasps, _ = read_grasps(tmp_path / "a.h5")
+    assert grasps.min_friction.max() <= 0.5 + 1e-9
+    # A reconstruction's sidecar sets the limit when the option is not given ...
+    (tmp_path / "can.reconstruction.json").write_text(
+        json.dumps({"grasp_generation": {"max_friction": 1.0}})
+    )
+    capsys.readouterr()
+    assert main([*base, "--out", str(tmp_path / "b.h5")]) == 0
+    assert "max friction 1 from the reconstruction's sidecar" in capsys.readouterr().err
+    grasps, _ = read_grasps(tmp_path / "b.h5")
+    assert grasps.min_friction.max() <= 1.0 + 1e-9 and grasps.min_friction.max() > 0.5
+    # ... the option overrides it, and a broken sidecar or a bad value is a clear error.
+    assert main([*base, "--out", str(tmp_path / "c.h5"), "--max-friction", "2"]) == 0
+    assert read_grasps(tmp_path / "c.h5")[0].min_friction.max() > 1.0
+    (tmp_path / "can.reconstruction.json").write_text("{not json")
+    capsys.readouterr()
+    assert main([*base, "--out", str(tmp_path / "d.h5")]) == 2
+    assert "grasp_generation.max_friction" in capsys.readouterr().err
+    assert main([*base, "--out", str(tmp_path / "e.h5"), "--max-friction", "3"]) == 2
+    assert "--max-friction must be between" in capsys.readouterr().err
+    assert not (tmp_path / "d.h5").exists() and not (tmp_path / "e.h5").exists()

@@ -44,11 +44,30 @@ def generate(
     rolls: Annotated[int, typer.Option(help="Rolls about each approach, even.")] = 64,
     dedup_distance: Annotated[float, typer.Option(help="Duplicate tolerance, mm.")] = 5.0,
     dedup_angle: Annotated[float, typer.Option(help="Duplicate tolerance, degrees.")] = 10.0,
+    max_friction: Annotated[
+        float | None,
+        typer.Option(
+            help="Keep grasps force-closed at this mu or less (default 2.0, or the value a "
+            "reconstruction's sidecar recommends)."
+        ),
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Generate force-closed, collision-free, distinct grasps for one object."""
-    from grasptune.pipeline import GenerateConfig
+    from grasptune.constants import MAX_LABELLED_FRICTION
+    from grasptune.pipeline import GenerateConfig, sidecar_max_friction
     from grasptune.pipeline import generate as run_generate
+
+    console = stderr_console()
+    if max_friction is None:
+        max_friction = sidecar_max_friction(object_path)
+        if max_friction is not None:
+            console.print(
+                f"note: max friction {max_friction:g} from the reconstruction's sidecar "
+                "(pass --max-friction to override)"
+            )
+        else:
+            max_friction = MAX_LABELLED_FRICTION
 
     config = GenerateConfig(
         gripper=gripper,
@@ -62,8 +81,8 @@ def generate(
         num_rolls=rolls,
         dedup_distance=dedup_distance / 1000.0,
         dedup_angle_deg=dedup_angle,
+        max_friction=max_friction,
     )
-    console = stderr_console()
     with progress_bar(console) as bar:
         task = bar.add_task(f"{method} grasps", total=num_grasps)
 

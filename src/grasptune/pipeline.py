@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from grasptune.constants import DEFAULT_REGION_POINTS, DEFAULT_SPACING
+from grasptune.constants import DEFAULT_REGION_POINTS, DEFAULT_SPACING, MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 
 METHODS = ("orientation", "antipodal")
@@ -50,6 +50,9 @@ class GenerateConfig:
     num_rolls: int = 64
     dedup_distance: float = 0.005
     dedup_angle_deg: float = 10.0
+    max_friction: float = MAX_LABELLED_FRICTION
+    """Keep grasps force-closed at this μ or less (PointNetGPD's sweep tops at 2.0; a
+    reconstruction's sidecar recommends 1.6, see :func:`sidecar_max_friction`)."""
 
     def __post_init__(self) -> None:
         """Check every option, naming it as the command line does (lengths in mm there)."""
@@ -65,6 +68,7 @@ class GenerateConfig:
         _within("--dedup-angle", self.dedup_angle_deg, 0.01, 90.0, "degrees")
         _within("--directions", self.num_directions, 1, 65_536)
         _within("--rolls", self.num_rolls, 2, 1024)
+        _within("--max-friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
         if self.num_rolls % 2:
             raise GrasptuneError(
                 f"--rolls must be even (so the set holds each grasp's 180° flip), got "
@@ -101,6 +105,35 @@ class GenerateResult:
     timings: dict
     min_friction: np.ndarray
     exhausted: bool
+
+
+def sidecar_max_friction(object_path: str | Path) -> float | None:
+    """The friction limit a reconstruction recommends for its mesh, or None.
+
+    ``grasptune reconstruct`` writes ``<mesh>.reconstruction.json`` beside the mesh with
+    ``grasp_generation.max_friction`` (normals of a fused surface are a few degrees off, so grasps
+    that need friction near 2 often fail on the real object). A sidecar that cannot be read or
+    holds no usable value is an error, not silently ignored.
+    """
+    import json
+
+    from grasptune.reconstruct.output import sidecar_path
+
+    side = sidecar_path(object_path)
+    if not side.is_file():
+        return None
+    try:
+        value = json.loads(side.read_text())["grasp_generation"]["max_friction"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise GrasptuneError(
+            f"{side} has no readable grasp_generation.max_friction ({error}); fix or remove it, "
+            "or pass --max-friction"
+        ) from None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise GrasptuneError(
+            f"{side}: grasp_generation.max_friction must be a number, got {value!r}"
+        )
+    return float(value)
 
 
 def check_output_path(out: str | Path, overwrite: bool) -> Path:
@@ -149,11 +182,14 @@ def generate(
     gripper = load_gripper(config.gripper)
     sampling = SamplingOptions(
         spacing=config.spacing,
+        max_friction=config.max_friction,
         dedup_distance=config.dedup_distance,
         dedup_angle=float(np.deg2rad(config.dedup_angle_deg)),
     )
     orientation = OrientationOptions(
-        num_directions=config.num_directions, num_rolls=config.num_rolls
+        num_directions=config.num_directions,
+        num_rolls=config.num_rolls,
+        normal_filter_friction=config.max_friction,
     )
     antipodal = AntipodalOptions()
     surface_rng, sampler_rng, region_rng = (

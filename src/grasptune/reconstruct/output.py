@@ -32,7 +32,7 @@ SIDECAR_SUFFIX = ".reconstruction.json"
 #: 4–6° at the contacts), and near μ = 2 one degree is Δμ ≈ 0.09 (dμ/dα = 1 + μ²): about 40 % of
 #: the grasps needing 1.8–2.0 on a reconstruction fail on the true mesh. With 1.6, 84 % of the
 #: grasps hold on the truth against 80 % with 2.0 (mean of the 20 shared YCB scans,
-#: ``benchmarks/reconstruction.py``). ``generate`` does not read the sidecar yet.
+#: ``benchmarks/reconstruction.py``). ``grasptune generate`` reads it from the sidecar.
 RECOMMENDED_MAX_FRICTION = 1.6
 
 
