@@ -389,3 +389,19 @@ def test_finetune_can_replay_given_datasets(datasets, tmp_path):
     assert main([*args, *fast]) == 0
     history = load_model(out).meta["history"]
     assert history[0]["replay_val"]["loss"] > 0
+
+
+def test_interrupted_training_command_exits_130_and_says_a_rerun_continues(
+    datasets, tmp_path, capsys, monkeypatch
+):
+    import grasptune.learn.stages as stages
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(stages, "fit", interrupted)
+    box, _ = datasets
+    out = tmp_path / "m.pt"
+    assert main(["train", str(box), "--out", str(out), "--scene-views", "0"]) == 130
+    assert "re-run continues" in capsys.readouterr().err
+    assert not out.exists()

@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from grasptune.console import progress_bar, stderr_console
+from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
 
 app = typer.Typer(
@@ -89,17 +89,9 @@ def generate(
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        try:
+        with exit_on_interrupt(bar, "interrupted; nothing was written"):
             result = run_generate(object_path, out, config, progress, overwrite=overwrite)
-        except KeyboardInterrupt:
-            bar.stop()
-            _interrupted()
     _print_generate_summary(result, console)
-
-
-def _interrupted() -> None:
-    print("grasptune: interrupted; nothing was written", file=sys.stderr)
-    raise typer.Exit(130)
 
 
 def _print_generate_summary(result, console) -> None:
@@ -242,17 +234,10 @@ def simulate(
             rate = (done - base) / (now - first) if now > first else 0.0
             bar.update(task, completed=done, total=total, rate=f"{rate:.0f} trials/s")
 
-        try:
+        with exit_on_interrupt(bar, "interrupted; finished chunks are kept and a re-run continues"):
             result = run_simulate(
                 dataset, config, progress, overwrite=overwrite, status=console.print
             )
-        except KeyboardInterrupt:
-            bar.stop()
-            print(
-                "grasptune: interrupted; finished chunks are kept and a re-run continues from them",
-                file=sys.stderr,
-            )
-            raise typer.Exit(130) from None
     _print_simulate_summary(result, console)
 
 

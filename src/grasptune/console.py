@@ -5,6 +5,9 @@ Progress goes to stderr and is drawn only on a terminal, so piped output and log
 
 from __future__ import annotations
 
+import sys
+from contextlib import contextmanager
+
 
 def stderr_console():
     """A rich console on stderr, without syntax highlighting."""
@@ -22,3 +25,21 @@ def progress_bar(console, *, rate: bool = False):
         columns.append("[cyan]{task.fields[rate]}")
     columns.append(TimeElapsedColumn())
     return Progress(*columns, console=console, transient=True, disable=not console.is_terminal)
+
+
+@contextmanager
+def exit_on_interrupt(bar, message: str = "interrupted"):
+    """Turn Ctrl-C inside the block into one stderr line and exit status 130.
+
+    Args:
+        bar: the running progress bar, stopped first so the line is not drawn over.
+        message: what the user should know (e.g. that finished work is kept).
+    """
+    import typer
+
+    try:
+        yield
+    except KeyboardInterrupt:
+        bar.stop()
+        print(f"grasptune: {message}", file=sys.stderr)
+        raise typer.Exit(130) from None

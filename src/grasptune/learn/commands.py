@@ -8,17 +8,32 @@ interrupt exits with 130 and keeps the last finished epoch's checkpoint, which a
 from __future__ import annotations
 
 import json
-import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from grasptune.console import progress_bar, stderr_console
+from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
 from grasptune.learn.scenes import SCENE_VIEWS
+from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
+
+TRAIN_DEFAULTS = TrainConfig()
 
 SCORERS = ("model", "force-closure", "force-closure-worst")
+
+# Options both training verbs take (their defaults differ, so they are given at each verb).
+OutOption = Annotated[Path, typer.Option("--out", "-o", help="Model file to write (.pt).")]
+LabelsOption = Annotated[str, typer.Option(help="auto (simulation when present), friction or sim.")]
+EpochsOption = Annotated[int, typer.Option(help="Passes over the data.")]
+RateOption = Annotated[float, typer.Option(help="Adam's initial step size.")]
+MaxGraspsOption = Annotated[int | None, typer.Option(help="Per object, at most this many grasps.")]
+SceneViewsOption = Annotated[
+    int, typer.Option(help="Simulated table views per object, labelled by its mesh.")
+]
+SeedOption = Annotated[int, typer.Option(help="Random seed.")]
+OverwriteOption = Annotated[bool, typer.Option(help="Replace an existing model file.")]
 
 
 def _epoch_line(record: dict) -> str:
@@ -52,15 +67,8 @@ def _run_training(run, description: str):
         def on_epoch(record: dict) -> None:
             console.print(_epoch_line(record))
 
-        try:
+        with exit_on_interrupt(bar, "interrupted; finished epochs are kept and a re-run continues"):
             result = run(Callbacks(on_file=on_file, on_batch=on_batch, on_epoch=on_epoch))
-        except KeyboardInterrupt:
-            bar.stop()
-            print(
-                "grasptune: interrupted; finished epochs are kept and a re-run continues from them",
-                file=sys.stderr,
-            )
-            raise typer.Exit(130) from None
     console.print(
         f"wrote {result.out}: {len(result.meta['objects'])} object(s), "
         f"{sum(result.meta['class_counts'].values())} grasps "
@@ -76,31 +84,30 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def train(
         datasets: Annotated[list[Path], typer.Argument(help="Dataset files, one per object.")],
-        out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (.pt).")],
-        labels: Annotated[
-            str, typer.Option(help="auto (simulation when present), friction or sim.")
-        ] = "friction",
-        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 5,
-        learning_rate: Annotated[float, typer.Option(help="Adam's initial step size.")] = 1e-3,
-        batch_size: Annotated[int, typer.Option(help="Examples per step.")] = 64,
-        max_grasps: Annotated[
-            int | None, typer.Option(help="Per object, at most this many grasps.")
-        ] = None,
+        out: OutOption,
+        labels: LabelsOption = "friction",
+        epochs: EpochsOption = TRAIN_DEFAULTS.epochs,
+        learning_rate: RateOption = TRAIN_DEFAULTS.learning_rate,
+        batch_size: Annotated[int, typer.Option(help="Examples per step.")] = (
+            TRAIN_DEFAULTS.batch_size
+        ),
+        max_grasps: MaxGraspsOption = None,
         full_regions: Annotated[
             bool, typer.Option(help="Train on the stored whole-mesh regions, not single views.")
         ] = False,
-        scene_views: Annotated[
-            int, typer.Option(help="Simulated table views per object, labelled by the mesh.")
-        ] = SCENE_VIEWS,
-        seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
-        overwrite: Annotated[bool, typer.Option(help="Replace an existing model file.")] = False,
+        scene_views: SceneViewsOption = SCENE_VIEWS,
+        seed: SeedOption = 0,
+        overwrite: OverwriteOption = False,
     ) -> None:
         """Train a base model on several objects' datasets (PointNetGPD's open-dataset model)."""
         from grasptune.learn.stages import DataOptions, train_model
-        from grasptune.learn.train import TrainConfig
 
-        config = TrainConfig(
-            epochs=epochs, learning_rate=learning_rate, batch_size=batch_size, seed=seed
+        config = replace(
+            TRAIN_DEFAULTS,
+            epochs=epochs,
+            learning_rate=learning_rate,
+            batch_size=batch_size,
+            seed=seed,
         )
         data = DataOptions(
             labels=labels,
@@ -124,33 +131,26 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def finetune(
         datasets: Annotated[list[Path], typer.Argument(help="The new object's dataset(s).")],
-        out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (.pt).")],
+        out: OutOption,
         base: Annotated[
             Path | None, typer.Option(help="Model to start from (default: the shipped base).")
         ] = None,
-        labels: Annotated[
-            str, typer.Option(help="auto (simulation when present), friction or sim.")
-        ] = "auto",
-        epochs: Annotated[int, typer.Option(help="Passes over the data.")] = 3,
-        learning_rate: Annotated[float, typer.Option(help="Adam's initial step size.")] = 5e-4,
+        labels: LabelsOption = "auto",
+        epochs: EpochsOption = FINETUNE_DEFAULTS.epochs,
+        learning_rate: RateOption = FINETUNE_DEFAULTS.learning_rate,
         replay: Annotated[
             list[Path] | None,
             typer.Option(help="Replay these datasets instead of the model's own replay set."),
         ] = None,
-        max_grasps: Annotated[
-            int | None, typer.Option(help="Per object, at most this many grasps.")
-        ] = None,
-        scene_views: Annotated[
-            int, typer.Option(help="Simulated table views of the object, labelled by its mesh.")
-        ] = SCENE_VIEWS,
-        seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
-        overwrite: Annotated[bool, typer.Option(help="Replace an existing model file.")] = False,
+        max_grasps: MaxGraspsOption = None,
+        scene_views: SceneViewsOption = SCENE_VIEWS,
+        seed: SeedOption = 0,
+        overwrite: OverwriteOption = False,
     ) -> None:
         """Fine-tune a model on a new object, replaying the base data against forgetting."""
         from grasptune.learn.stages import DataOptions, finetune_model
-        from grasptune.learn.train import TrainConfig
 
-        config = TrainConfig(epochs=epochs, learning_rate=learning_rate, decay_every=2, seed=seed)
+        config = replace(FINETUNE_DEFAULTS, epochs=epochs, learning_rate=learning_rate, seed=seed)
         data = DataOptions(labels=labels, max_grasps=max_grasps, scene_views=scene_views, seed=seed)
         _run_training(
             lambda cb: finetune_model(
@@ -211,12 +211,8 @@ def register(app: typer.Typer) -> None:
             def on_trial(name: str, trial: int, record: dict) -> None:
                 bar.update(task, advance=1, description=f"grasping {name}")
 
-            try:
+            with exit_on_interrupt(bar):
                 results = evaluate_objects(objects, {"s": chosen}, config, on_trial=on_trial)
-            except KeyboardInterrupt:
-                bar.stop()
-                print("grasptune: interrupted", file=sys.stderr)
-                raise typer.Exit(130) from None
         table = {"model": model_name, "trials": trials, "seed": seed, "objects": {}}
         for name, by_scorer in results.items():
             summary = dict(by_scorer["s"])

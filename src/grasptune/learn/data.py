@@ -159,6 +159,8 @@ def load_examples(
 
     if labels not in LABEL_SOURCES:
         raise GrasptuneError(f"labels must be one of {', '.join(LABEL_SOURCES)}, got {labels!r}")
+    if negatives and not partial_views:
+        raise GrasptuneError("collision negatives need partial views (their regions are cut)")
     path = Path(path)
     rng = np.random.default_rng(seed)
     scores = read_scores(path)
@@ -205,8 +207,6 @@ def load_examples(
     else:
         from grasptune.io.dataset import read_grasps
 
-        if num_negatives:
-            raise GrasptuneError("collision negatives need partial views (their regions are cut)")
         _, stored = read_grasps(path)
         points = resample_points(stored.points[index], num_points, rng)
         counts = stored.counts[index]
@@ -227,7 +227,7 @@ def load_examples(
         "sha256": file_sha256(path),
         "labels": source,
         "partial_views": partial_views,
-        "grasps": int(keep.sum()),
+        "grasps": int(keep[: len(index)].sum()),
         "collision_negatives": int(keep[len(keep) - num_negatives :].sum()),
         "dropped_sparse": int((~keep).sum()),
         **scene_info,
@@ -299,7 +299,6 @@ def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:
 
 
 __all__ = [
-    "BAD",
     "GraspExamples",
     "class_weights",
     "load_examples",

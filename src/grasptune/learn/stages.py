@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -38,14 +38,20 @@ from grasptune.learn.model import (
     save_model,
 )
 from grasptune.learn.scenes import SCENE_VIEWS
-from grasptune.learn.train import EpochFn, ProgressFn, TrainConfig, config_dict, fingerprint, fit
+from grasptune.learn.train import (
+    FINETUNE_DEFAULTS,
+    EpochFn,
+    ProgressFn,
+    TrainConfig,
+    config_dict,
+    fingerprint,
+    fit,
+)
 
 REPLAY_PER_OBJECT = 100
 """Grasps per object kept in a model file for replay."""
 VALIDATION_FRACTION = 0.1
 """Share of each object's grasps held out for the per-epoch validation metrics."""
-FINETUNE_DEFAULTS = TrainConfig(epochs=3, learning_rate=5e-4, decay_every=2)
-"""Fine-tuning starts from trained weights: fewer epochs, half the step size."""
 
 
 def default_model_path() -> Path:
@@ -103,15 +109,20 @@ class DataOptions:
             raise GrasptuneError(f"scene_views must be 0 or more, got {self.scene_views}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class StageResult:
-    """What a stage wrote: the model file, its description, the wall time."""
+    """What a stage wrote: the model file and its description (``meta``, as stored in it)."""
 
     out: Path
     meta: dict[str, Any]
-    wall_s: float
-    resumed_epochs: int = 0
-    history: list[dict] = field(default_factory=list)
+
+    @property
+    def history(self) -> list[dict]:
+        return self.meta["history"]
+
+    @property
+    def wall_s(self) -> float:
+        return self.meta["wall_s"]
 
 
 def _load_all(
@@ -148,16 +159,17 @@ def _check_out(out: Path, overwrite: bool) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
 
 
-def _gripper_of(paths: Sequence[str | Path]) -> str:
+def _gripper_of(paths: Sequence[str | Path]):
+    """The one :class:`~grasptune.gripper.GripperSpec` all datasets were made for."""
     from grasptune.io.dataset import read_gripper
 
-    names = {read_gripper(p).name for p in paths}
-    if len(names) > 1:
+    grippers = {spec.name: spec for spec in (read_gripper(p) for p in paths)}
+    if len(grippers) > 1:
         raise GrasptuneError(
-            f"the datasets were made for different grippers ({', '.join(sorted(names))}); "
+            f"the datasets were made for different grippers ({', '.join(sorted(grippers))}); "
             "a model learns one gripper's closing regions"
         )
-    return names.pop()
+    return next(iter(grippers.values()))
 
 
 def _versions() -> dict[str, str]:
@@ -213,28 +225,11 @@ def train_model(
         on_batch=callbacks.on_batch,
         on_epoch=callbacks.on_epoch,
     )
-    box = _region_box(paths[0])
-    replay = make_replay(train, REPLAY_PER_OBJECT, box, rng)
-    meta = {
-        "kind": "base",
-        "gripper": gripper,
-        "objects": examples.names,
-        "sources": examples.sources,
-        "classes": list(CLASS_NAMES),
-        "class_counts": examples.class_counts(),
-        "data": asdict(data),
-        "train": config_dict(train_config),
-        "history": history,
-        "parameters": count_parameters(model),
-        "versions": _versions(),
-        "fingerprint": key,
-    }
-    wall = time.perf_counter() - started
-    meta["wall_s"] = wall
-    model.eval()
-    save_model(out, model, meta, {"replay": replay})
-    _drop_partial(out)
-    return StageResult(out, meta, wall, _resumed(history), history)
+    replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
+    lineage = {"kind": "base"}
+    return _write_stage(
+        out, model, lineage, gripper, examples, data, train_config, history, key, replay, started
+    )
 
 
 def finetune_model(
@@ -263,10 +258,10 @@ def finetune_model(
     model = parent.model
     num_points = train_config.train_points
     gripper = _gripper_of(paths)
-    if parent.meta.get("gripper") not in (None, gripper):
+    if parent.meta.get("gripper") not in (None, gripper.name):
         raise GrasptuneError(
             f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the datasets are "
-            f"for '{gripper}'"
+            f"for '{gripper.name}'"
         )
     examples = _load_all(paths, data, num_points, callbacks)
     rng = np.random.default_rng(data.seed)
@@ -307,14 +302,35 @@ def finetune_model(
         on_batch=callbacks.on_batch,
         on_epoch=callbacks.on_epoch,
     )
-    box = _region_box(paths[0])
-    new_replay = make_replay(train, REPLAY_PER_OBJECT, box, rng)
-    replay = _merge_replay(parent.extra.get("replay"), new_replay)
-    meta = {
+    new_replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
+    lineage = {
         "kind": "finetuned",
-        "gripper": gripper,
         "parent": {"path": str(parent.path), "sha256": file_sha256(parent.path)},
         "parent_objects": parent.meta.get("objects", []),
+    }
+    replay = _merge_replay(parent.extra.get("replay"), new_replay)
+    return _write_stage(
+        out, model, lineage, gripper, examples, data, train_config, history, key, replay, started
+    )
+
+
+def _write_stage(
+    out: Path,
+    model,
+    lineage: dict,
+    gripper,
+    examples: GraspExamples,
+    data: DataOptions,
+    train_config: TrainConfig,
+    history: list[dict],
+    key: str,
+    replay: dict,
+    started: float,
+) -> StageResult:
+    """Describe the run, write the model file with its replay set, drop the checkpoint."""
+    meta = {
+        **lineage,
+        "gripper": gripper.name,
         "objects": examples.names,
         "sources": examples.sources,
         "classes": list(CLASS_NAMES),
@@ -325,13 +341,12 @@ def finetune_model(
         "parameters": count_parameters(model),
         "versions": _versions(),
         "fingerprint": key,
+        "wall_s": time.perf_counter() - started,
     }
-    wall = time.perf_counter() - started
-    meta["wall_s"] = wall
     model.eval()
     save_model(out, model, meta, {"replay": replay})
     _drop_partial(out)
-    return StageResult(out, meta, wall, _resumed(history), history)
+    return StageResult(out, meta)
 
 
 def _merge_replay(old: dict | None, new: dict) -> dict:
@@ -345,16 +360,6 @@ def _merge_replay(old: dict | None, new: dict) -> dict:
         "source": np.concatenate([old["source"], new["source"] + shift]),
         "names": list(old["names"]) + list(new["names"]),
     }
-
-
-def _region_box(path: str | Path) -> np.ndarray:
-    from grasptune.io.dataset import read_gripper
-
-    return read_gripper(path).boxes().closing_region
-
-
-def _resumed(history: list[dict]) -> int:
-    return sum(1 for h in history if h.get("resumed"))
 
 
 def _drop_partial(out: Path) -> None:

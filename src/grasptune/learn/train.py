@@ -24,12 +24,14 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from grasptune.errors import GrasptuneError
-from grasptune.learn.data import GraspExamples, class_weights
+
+if TYPE_CHECKING:
+    from grasptune.learn.data import GraspExamples
 from grasptune.learn.labels import BAD, CLASS_NAMES, GOOD, class_scores
 
 
@@ -73,6 +75,9 @@ class TrainConfig:
         if self.decay_every < 1:
             raise GrasptuneError(f"decay_every must be at least 1, got {self.decay_every}")
 
+
+FINETUNE_DEFAULTS = TrainConfig(epochs=3, learning_rate=5e-4, decay_every=2)
+"""Fine-tuning starts from trained weights: fewer epochs, half the step size."""
 
 ProgressFn = Callable[[int, int], None]
 """``progress(done_batches, total_batches)`` within the current epoch."""
@@ -206,6 +211,8 @@ def fit(
         on_batch, on_epoch: progress callbacks.
     """
     import torch
+
+    from grasptune.learn.data import class_weights
 
     if len(train) == 0:
         raise GrasptuneError("no training examples (all regions were empty or too sparse)")

@@ -7,14 +7,13 @@ parses its options, calls one library function and reports; errors are
 
 from __future__ import annotations
 
-import sys
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from grasptune.console import progress_bar, stderr_console
+from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
 
 
@@ -26,12 +25,8 @@ def _progress(console, description: str, total: int):
         def update(done: int, count: int) -> None:
             bar.update(task, completed=done, total=count)
 
-        try:
+        with exit_on_interrupt(bar):
             yield update
-        except KeyboardInterrupt:
-            bar.stop()
-            print("grasptune: interrupted", file=sys.stderr)
-            raise typer.Exit(130) from None
 
 
 def _vector(text: str, option: str) -> tuple[float, float, float]:
