@@ -453,12 +453,12 @@ def local_frames(cloud: SceneCloud, sample_index: np.ndarray, radius: float = FR
     points, normals = cloud.points, cloud.normals
     samples = points[sample_index]
     neighbours = cKDTree(points).query_ball_point(samples, radius)
-    sizes = np.fromiter((len(n) for n in neighbours), dtype=np.int64, count=len(samples))
-    flat = np.fromiter((j for n in neighbours for j in n), dtype=np.int64, count=int(sizes.sum()))
+    sizes = np.fromiter(map(len, neighbours), dtype=np.int64, count=len(samples))
+    flat = np.concatenate(neighbours).astype(np.int64)  # every sample is its own neighbour
     owner = np.repeat(np.arange(len(samples)), sizes)
     outer = normals[flat, :, None] * normals[flat, None, :]  # (K, 3, 3)
     matrix = np.zeros((len(samples), 3, 3))
-    np.add.at(matrix, owner, outer)
+    np.add.at(matrix, owner, outer)  # (S, 3, 3): Σ nnᵀ per sample
     _, vectors = np.linalg.eigh(matrix)  # ascending eigenvalues, eigenvectors in columns
     normal, curvature = vectors[:, :, 2], vectors[:, :, 0]
     towards = cloud.camera - samples

@@ -43,10 +43,12 @@ import numpy as np
 import trimesh
 
 from grasptune.errors import GrasptuneError
+from grasptune.geometry.rotations import frames_from_approach_closing
 from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions, decompose
 from grasptune.sim.protocol import DEFAULT_DENSITY, SimProtocol
 from grasptune.sim.scene import ObjectInertia, Scene, build_scene, object_inertia
+from grasptune.sim.trial import min_jerk
 
 # --- table -------------------------------------------------------------------------------------
 
@@ -85,6 +87,10 @@ SETTLE_TIME = 2.0
 
 #: Where the hand waits while the object settles: this far above the origin, metres.
 HAND_PARK_HEIGHT = 1.0
+#: ... and its rotation: approaching along world −z, closing along world y.
+PARK_ROTATION = frames_from_approach_closing(
+    np.array([[0.0, 0.0, -1.0]]), np.array([[0.0, 1.0, 0.0]])
+)[0]
 
 # --- the pick -------------------------------------------------------------------------------------
 
@@ -171,10 +177,6 @@ class TabletopScene:
     def model(self):
         """``mujoco.MjModel``."""
         return self.scene.model
-
-    @property
-    def xml(self) -> str:
-        return self.scene.xml
 
 
 def _table_xml(protocol: SimProtocol) -> str:
@@ -329,7 +331,6 @@ class _Sim:
         self.right_v = model.joint("right").dofadr[0]
         self.mocap = model.body("target").mocapid[0]
         self.touch = [model.sensor(n).adr[0] for n in ("left_touch", "right_touch")]
-        self.com = tabletop.scene.inertia.com
 
     def place_object(self, pose: np.ndarray) -> None:
         self.data.qpos[self.obj_q : self.obj_q + 3] = pose[:3, 3]
@@ -394,11 +395,6 @@ class _Sim:
         return int(sum(w.number for w in self.data.warning))
 
 
-def _min_jerk(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
-
-
 def _lowest_point(tabletop: TabletopScene, pose: np.ndarray) -> float:
     return float((tabletop.part_points @ pose[:3, :3].T)[:, 2].min() + pose[2, 3])
 
@@ -431,7 +427,7 @@ def settle(
     sim = _Sim(tabletop, data)
     pose[2, 3] += SETTLE_CLEARANCE - _lowest_point(tabletop, pose)
     sim.place_object(pose)
-    sim.place_hand(np.array([0.0, 0.0, HAND_PARK_HEIGHT]), _quat(_top_down()))
+    sim.place_hand(np.array([0.0, 0.0, HAND_PARK_HEIGHT]), _quat(PARK_ROTATION))
     dt = tabletop.model.opt.timestep
     quiet_steps = max(1, round(SETTLE_QUIET / dt))
     min_steps = round(SETTLE_MIN_TIME / dt)
@@ -451,12 +447,6 @@ def settle(
             break
     mujoco.mj_kinematics(sim.model, sim.data)
     return sim.object_pose()
-
-
-def _top_down() -> np.ndarray:
-    """Grasp-frame rotation approaching along world −z, closing along world y."""
-    x, y = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
-    return np.column_stack([x, y, np.cross(x, y)])
 
 
 def pregrasp_pose(
@@ -528,7 +518,7 @@ def execute_grasp(
     # 2. Approach along x, minimum-jerk.
     approach_time = approach_distance / APPROACH_SPEED
     for i in range(round(approach_time / dt)):
-        s = _min_jerk((i + 1) * dt / approach_time)
+        s = min_jerk((i + 1) * dt / approach_time)
         d.mocap_pos[sim.mocap] = pre + s * (grasp - pre)
         if step():
             return outcome("unstable")
@@ -564,7 +554,7 @@ def execute_grasp(
     lift_steps = round(LIFT_TIME / dt)
     up = np.array([0.0, 0.0, lift_height])
     for i in range(lift_steps + round(HOLD_TIME / dt)):
-        d.mocap_pos[sim.mocap] = grasp + up * _min_jerk((i + 1) / lift_steps)
+        d.mocap_pos[sim.mocap] = grasp + up * min_jerk((i + 1) / lift_steps)
         if step():
             return outcome("unstable", push=push)
         if sim.travel() >= gripper.max_opening - CLOSED_MARGIN:

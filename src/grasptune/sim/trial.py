@@ -163,12 +163,13 @@ def initial_states(scene: Scene, layout: Layout, setup: TrialSetup) -> np.ndarra
 def hand_motion(t: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Lift (metres, +z) and turn (radians about world x) at move-phase time ``t`` (any shape)."""
     p = scene.protocol
-    lift = p.lift_height * _min_jerk(t / p.lift_time)
-    turn = p.turn_angle * _min_jerk((t - p.lift_time) / p.turn_time)
+    lift = p.lift_height * min_jerk(t / p.lift_time)
+    turn = p.turn_angle * min_jerk((t - p.lift_time) / p.turn_time)
     return lift, turn
 
 
-def _min_jerk(s: np.ndarray) -> np.ndarray:
+def min_jerk(s: np.ndarray) -> np.ndarray:
+    """Minimum-jerk profile 10s³ − 15s⁴ + 6s⁵ of the phase s (clipped to [0, 1]): 0 → 1."""
     s = np.clip(s, 0.0, 1.0)
     return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
 
