@@ -38,6 +38,7 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
 	$(BIN)/python benchmarks/simulation.py
+	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/finetune.py --trials 30
 
 # The shipped base model (src/grasptune/models/base.pt): PointNetGPD's recipe on our objects, i.e.

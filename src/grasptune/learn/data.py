@@ -292,7 +292,7 @@ def replay_examples(replay: dict, num_points: int, rng: np.random.Generator) -> 
 
 def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:
     """Inverse-frequency class weights, normalised to mean 1 over the examples (good grasps are
-    rarer than bad ones: 8 % against 52 % on the mustard bottle)."""
+    the rarest class: the shipped base model's examples are 13 % good, 62 % bad)."""
     counts = np.bincount(labels, minlength=num_classes).astype(float)
     weights = np.where(counts > 0, len(labels) / np.maximum(counts, 1) / num_classes, 0.0)
     return weights

@@ -66,7 +66,8 @@ class NetworkScorer:
     with n < P distinct points holds them in its first n columns and repeats after
     (:func:`grasptune.geometry.closing_region.closing_regions`), and repeats change neither the
     max-pool nor the per-point layers, so regions are scored in groups of similar n on their
-    first ``max(n)`` columns only (online regions hold 20–200 points: 4–30× less work).
+    first ``max(n)`` columns only (a single-view region holds 18–139 distinct points, 5th to
+    95th percentile in ``benchmarks/learning.py``, so most of the 750 are repeats).
     """
 
     def __init__(self, model, name: str = "model", group: int = 128):

@@ -8,8 +8,9 @@ Layout as PointNetGPD's ``pointnet.py`` classifier: a shared per-point MLP with 
 max-pool over the points, then fully connected layers with batch norm and dropout. Refinements,
 measured on this project's 2-core CPU:
 
-* per-point widths 64-128-256 instead of 64-128-1024 and a 256-128 head instead of 512-256: the
-  1024-wide layer trained 55 grasps/s against 300/s here (P = 750, batch 64), and the model is
+* per-point widths 64-128-256 instead of 64-128-1024 and a 256-128 head instead of 512-256: with
+  PointNetGPD's widths and layers the classifier trained 39 examples/s against 241/s for ours
+  (P = 750, batch 64, 2 threads; ``benchmarks/learning.py``), and the model is
   0.14 M parameters (0.6 MB) instead of 0.8 M, so it ships with the package;
 * no input transform network (STN3d): the points already arrive in the canonical grasp frame, so
   there is no pose for it to undo;
@@ -19,7 +20,7 @@ measured on this project's 2-core CPU:
   still carried 4 % of that start, 400× the real variance, and the model in eval mode predicted
   one class. Scaled, the start is of the right size;
 * the per-point layers are ``Linear`` on ``(B·P, C)`` rows, the same arithmetic as PointNetGPD's
-  1×1 ``Conv1d``, which ran 1.3–2× faster on this CPU.
+  1×1 ``Conv1d``, which ran 1.1–1.9× faster on this CPU (``benchmarks/learning.py``).
 """
 
 from __future__ import annotations

@@ -527,17 +527,17 @@ def sample_candidates(
         max_view_angle: largest angle between the approach and the camera's viewing direction
             at the grasp, radians (80°). GPG's rotations about the curvature axis reach 90° from
             the normal, so at the silhouette a hand may come in from the object's far side,
-            where its fingers meet faces the camera never saw (on the foam brick 6 of 10 picks
-            of an early model were such hands, all blocked). The training views obey the same
+            where its fingers meet faces the camera never saw. The training views obey the same
             limit (:data:`grasptune.learn.views.MAX_APPROACH_VIEW_ANGLE`).
         max_hidden_points: most points of a finger's inner face (of 18) that may lie in space
             the camera could not see (:func:`hidden_finger_points`); None turns the test off,
             and so does a cloud without a depth image. The cloud test only knows the surfaces
             the camera saw, so a finger may end inside the object's hidden side: measured over
-            8 views each of the foam brick, mustard bottle and potted meat can, 25–37 % of
+            8 views each of the foam brick, mustard bottle and potted meat can, 32–38 % of
             the hands did, and requiring both inner faces in seen space kept 6–9 % of those
             against 40–74 % of the collision-free, force-closed (μ ≤ 0.5 on the true mesh)
-            hands, with such a hand left in every view that had one.
+            hands, with such a hand left in every view that had one
+            (``benchmarks/learning.py``).
 
     Returns:
         :class:`Candidates`, possibly empty (M = 0) when no hand fits.

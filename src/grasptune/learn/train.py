@@ -47,10 +47,10 @@ class TrainConfig:
         weight_decay: Adam's L2 penalty.
         seed: seeds shuffling, dropout and initialisation.
         train_points: closing-region points per example while training. A region seen from one
-            view holds ~70 distinct points (95th percentile 136, mustard bottle), so the P = 750
-            the network scores are mostly repeats, which a max-pool ignores; training on 256
-            draws of the same points gives the same features 4× faster on this CPU (300 → 1,300
-            examples/s, P = 750 → 256, batch 64, 2 threads).
+            view holds 72 distinct points on the median (95th percentile 139, mustard bottle), so
+            the P = 750 the network scores are mostly repeats, which a max-pool ignores;
+            training on 256 draws of the same points gives the same features 3.6× faster on this
+            CPU (241 → 857 examples/s, batch 64, 2 threads; ``benchmarks/learning.py``).
         threads: torch threads (None: torch's default, the core count).
     """
 
