@@ -153,17 +153,21 @@ def test_model_file_round_trip_and_bad_files(tmp_path):
 
 
 def test_replay_set_is_compact_and_close_to_the_original():
+    from grasptune.learn.data import REPLAY_POINTS
+
     rng = np.random.default_rng(2)
     examples = toy_examples(300, rng)
     replay = make_replay(examples, 100, BOX, rng)
     assert replay["points_u8"].dtype == np.uint8 and len(replay["labels"]) == 100
-    back = replay_examples(replay, 64, rng)
-    assert back.points.shape == (100, 64, 3)
-    # 8-bit steps over the box: at most half a step off (0.16 mm along the 80 mm closing axis)
-    inside = np.all((examples.points > BOX[0]) & (examples.points < BOX[1]), axis=-1)
-    assert inside.mean() > 0.5
-    step = (BOX[1] - BOX[0]) / 255
-    assert np.all(step < 0.00035)
+    assert replay_examples(replay, 64, rng).points.shape == (100, 64, 3)
+    # Every grasp kept (per_object >= count): the 64 originals come back first, each within
+    # half an 8-bit step of the box (0.16 mm along the 80 mm closing axis) once clipped to it.
+    whole = make_replay(examples, 300, BOX, rng)
+    back = replay_examples(whole, REPLAY_POINTS, rng).points[:, :64]
+    np.testing.assert_array_equal(whole["labels"], examples.labels)
+    half_step = (BOX[1] - BOX[0]) / 255 / 2
+    expected = np.clip(examples.points, BOX[0], BOX[1])
+    assert np.all(np.abs(back - expected) <= half_step + 1e-7)
 
 
 def test_resample_points_keeps_every_point_when_upsampling():
