@@ -1,0 +1,1 @@
+"""``grasptune run``: every stage for one object, in one resumable run folder."""
