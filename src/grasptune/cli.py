@@ -265,9 +265,11 @@ def _print_simulate_summary(result, console) -> None:
 
 from grasptune.learn.commands import register as register_learning  # noqa: E402
 from grasptune.reconstruct.commands import register  # noqa: E402
+from grasptune.workflow.commands import register as register_run  # noqa: E402
 
 register(app)
 register_learning(app)
+register_run(app)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -204,8 +204,14 @@ def evaluate_object(
     *,
     name: str = "object",
     on_trial: TrialFn | None = None,
+    completed: dict[str, list[dict]] | None = None,
 ) -> dict[str, dict]:
     """Run ``config.trials`` trials of every scorer on one object, paired (same poses, views).
+
+    Args:
+        completed: per scorer, the records of trials 0 … k−1 from an interrupted run (the same
+            k for every scorer); those trials are not run again. Trial t is seeded by
+            ``(seed, t)`` alone, so resuming gives the records an uninterrupted run would.
 
     Returns:
         scorer name → {trials, successes, success_rate, ci95, reasons, records, seconds}.
@@ -223,9 +229,14 @@ def evaluate_object(
 
     gripper = load_gripper(config.gripper)
     sim = TabletopSim(mesh, gripper, density=config.density)
-    records: dict[str, list[dict]] = {s: [] for s in scorers}
-    seconds = dict.fromkeys(scorers, 0.0)
-    for trial in range(config.trials):
+    completed = completed or {}
+    records: dict[str, list[dict]] = {s: list(completed.get(s, [])) for s in scorers}
+    done = {len(r) for r in records.values()}
+    if len(done) != 1 or done.pop() > config.trials:
+        raise GrasptuneError("the completed trials must be the same first trials for every scorer")
+    first = len(next(iter(records.values())))
+    seconds = {s: float(sum(r["seconds"] for r in records[s])) for s in scorers}
+    for trial in range(first, config.trials):
         started = time.perf_counter()
         rng = np.random.default_rng([config.seed, trial])
         pose = sim.sample_pose(rng)
