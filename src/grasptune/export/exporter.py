@@ -1,0 +1,347 @@
+"""The export stage: a grasptune dataset → a GraspNet, ACRONYM or PointNetGPD file.
+
+Scores (``scores``):
+
+* ``auto``: the simulation's rescored quality when the dataset holds a simulation result (the
+  newest, or the one named by ``sim``), otherwise force closure;
+* ``force-closure``: only the static annotation;
+* ``sim``: the simulation's results (an error when there are none).
+
+Per format:
+
+* **GraspNet** score column: the simulation's ``score`` (0 for failed and for unsimulated grasps),
+  or GraspNet's force-closure score ``1.1 − μ`` as the dataset stores it
+  (``scores/force_closure/graspnet_score``: μ the smallest of GraspNet's sweep 0.2 … 1.2 at which
+  the grasp is force-closed, 0 where none is). Width = contact distance; height = the pad width;
+  depth from :func:`~grasptune.export.formats.graspnet_depth`; object id = ``object_id``.
+* **ACRONYM** ``grasps/qualities/flex/object_in_gripper``: whether the simulated trial held (the
+  four ``object_motion_during_*`` arrays are the simulation's close shift and rotation and the
+  slip and its rotation during the move, metres and radians, NaN for unsimulated grasps); without
+  a simulation, 1 where the minimal friction is below 1.2 (PointNetGPD's "bad" threshold, as
+  :mod:`grasptune.learn.labels` uses it), and no motion arrays. The group's attributes say
+  which: these numbers come from MuJoCo or force closure, not from NVIDIA FleX; the key names
+  are ACRONYM's so that its tools read them. ``grasps/qualities/grasptune/`` holds the static
+  scores (and the simulation's score and failure codes).
+* **PointNetGPD** friction level (``grasps[:, 10]``): the PointNetGPD sweep label; grasps not
+  force-closed at μ = 2.0 are left out, as PointNetGPD's generator never writes them; with a
+  simulation, a grasp whose trial failed gets the sweep's worst level 2.0 (bad in both of
+  PointNetGPD's class splits), the rule grasptune's own training uses.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grasptune import __version__
+from grasptune.constants import MAX_LABELLED_FRICTION
+from grasptune.errors import GrasptuneError
+from grasptune.export import files, formats
+
+FORMATS = ("graspnet", "acronym", "pointnetgpd")
+SCORE_SOURCES = ("auto", "force-closure", "sim")
+SUFFIXES = {"graspnet": ".npy", "acronym": ".h5", "pointnetgpd": ".npz"}
+#: GraspNet stores the object id as a float32; ids above 2**24 would not survive.
+MAX_OBJECT_ID = 2**24
+#: μ at or above which the ACRONYM force-closure proxy calls a grasp a failure
+#: (PointNetGPD's bad class; ``grasptune.learn.labels.BAD_FRICTION``).
+FAILURE_FRICTION = 1.2
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export_dataset` wrote."""
+
+    out: Path
+    format: str
+    num_grasps: int
+    score_source: str
+    """``force-closure`` or ``sim:<protocol>``."""
+    notes: tuple[str, ...]
+
+
+def export_dataset(
+    dataset: str | Path,
+    out: str | Path,
+    fmt: str,
+    *,
+    scores: str = "auto",
+    sim: str | None = None,
+    object_id: int = 0,
+    base_offset: float | None = None,
+    overwrite: bool = False,
+) -> ExportResult:
+    """Convert one dataset file to ``fmt`` and write it to ``out`` atomically.
+
+    Args:
+        dataset: a grasptune dataset (.h5).
+        out: the file to write; its suffix must be the format's (.npy, .h5, .npz).
+        fmt: ``graspnet``, ``acronym`` or ``pointnetgpd``.
+        scores: ``auto``, ``force-closure`` or ``sim`` (module docstring).
+        sim: name of the simulation result to use (default: the newest).
+        object_id: GraspNet's object id column.
+        base_offset: ACRONYM only: hand base → grasp origin, metres (default from the gripper,
+            :func:`~grasptune.export.formats.hand_base_offset`).
+        overwrite: replace an existing ``out``.
+    """
+    from grasptune.io.dataset import read_grasps, read_gripper, read_sim, sim_groups
+    from grasptune.pipeline import check_output_path
+
+    dataset, out = Path(dataset), Path(out)
+    _check_options(fmt, scores, sim, object_id, base_offset, out)
+    grasps, regions = read_grasps(dataset)  # checks that the dataset is one
+    if out.exists() and out.resolve() == dataset.resolve():
+        raise GrasptuneError(f"--out {out} is the dataset itself; give another file name")
+    check_output_path(out, overwrite)
+    gripper = read_gripper(dataset)
+    stored = _stored_arrays(dataset)
+
+    names = sim_groups(dataset)
+    source = scores if scores != "auto" else ("sim" if names or sim else "force-closure")
+    result = None
+    if source == "sim":
+        if not names:
+            raise GrasptuneError(
+                f"{dataset} holds no simulation results; run grasptune simulate first, "
+                "or export with --scores force-closure"
+            )
+        result = read_sim(dataset, sim)
+    label = f"sim:{result['name']}" if result else "force-closure"
+    notes: list[str] = []
+    if result is not None:
+        unsimulated = int((result["failure"] < 0).sum())
+        if unsimulated:
+            notes.append(
+                f"{unsimulated} grasp(s) were not simulated (past simulate --limit): "
+                "not held, score 0"
+            )
+
+    if fmt == "graspnet":
+        score = result["score"] if result else stored["graspnet_score"]
+        depth = formats.graspnet_depth(gripper.finger_length, gripper.pad_length)
+        rows = formats.to_graspnet(
+            grasps.poses,
+            grasps.widths,
+            score,
+            depth=depth,
+            height=gripper.pad_width,
+            object_id=object_id,
+        )
+        files.write_graspnet(out, rows)
+        count = len(rows)
+    elif fmt == "acronym":
+        offset = (
+            base_offset
+            if base_offset is not None
+            else formats.hand_base_offset(
+                gripper.name, gripper.finger_length, gripper.pad_length, gripper.palm_depth
+            )
+        )
+        _write_acronym(out, dataset, grasps, gripper, stored, result, offset)
+        notes.append(f"hand base {offset * 1000:.1f} mm behind the grasp point")
+        count = len(grasps)
+    else:
+        count, dropped = _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result)
+        if dropped:
+            notes.append(
+                f"{dropped} grasp(s) not force-closed at mu = 2.0 left out "
+                "(PointNetGPD's generator never writes them)"
+            )
+    return ExportResult(out, fmt, count, label, tuple(notes))
+
+
+def _check_options(fmt, scores, sim, object_id, base_offset, out: Path) -> None:
+    if fmt not in FORMATS:
+        raise GrasptuneError(f"unknown format {fmt!r}; use one of: {', '.join(FORMATS)}")
+    if scores not in SCORE_SOURCES:
+        raise GrasptuneError(f"--scores must be one of {', '.join(SCORE_SOURCES)}, got {scores!r}")
+    if sim is not None and scores == "force-closure":
+        raise GrasptuneError(
+            "--sim picks simulation results; it cannot go with --scores force-closure"
+        )
+    suffix = SUFFIXES[fmt]
+    if out.suffix.lower() != suffix:
+        raise GrasptuneError(
+            f"--format {fmt} writes a {suffix} file; give --out a name ending in {suffix} "
+            f"(got {out.name})"
+        )
+    if isinstance(object_id, bool) or not 0 <= int(object_id) < MAX_OBJECT_ID:
+        raise GrasptuneError(f"--object-id must be in [0, {MAX_OBJECT_ID}), got {object_id}")
+    if base_offset is not None:
+        if fmt != "acronym":
+            raise GrasptuneError("--base-offset applies to --format acronym only")
+        if not (math.isfinite(base_offset) and 0 <= base_offset <= 1.0):
+            raise GrasptuneError(
+                f"--base-offset must be between 0 and 1000 mm, got {base_offset * 1000:g} mm"
+            )
+
+
+def _decode(value):
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _stored_arrays(dataset: Path) -> dict[str, Any]:
+    """What the readers of :mod:`grasptune.io.dataset` do not return: /object attributes and the
+    stored sweep labels (the file was already checked by ``read_grasps``)."""
+    import h5py
+
+    from grasptune.constants import GRASPNET_FRICTION_SWEEP, POINTNETGPD_FRICTION_SWEEP
+    from grasptune.geometry.force_closure import graspnet_score, sweep_labels
+
+    with h5py.File(dataset, "r") as f:
+        fc = f["scores/force_closure"]
+        mu = fc["min_friction"][()]
+        out = {
+            "object": {k: _decode(v) for k, v in f["object"].attrs.items()},
+            "pointnetgpd": fc["pointnetgpd"][()],
+            "asymmetry_weight": f["scores/asymmetry/weight"][()],
+        }
+        if "graspnet_score" in fc:
+            out["graspnet_score"] = fc["graspnet_score"][()]
+        else:  # written by every generate; derived the same way if a file lacks it
+            out["graspnet_score"] = graspnet_score(sweep_labels(mu, GRASPNET_FRICTION_SWEEP))
+        if "pointnetgpd" not in fc:  # pragma: no cover - a required member
+            out["pointnetgpd"] = sweep_labels(mu, POINTNETGPD_FRICTION_SWEEP)
+    return out
+
+
+def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> None:
+    obj_attrs = stored["object"]
+    obj: dict[str, Any] = {
+        "file": str(obj_attrs.get("source", "")),
+        "scale": float(obj_attrs.get("unit_scale", 1.0)),
+        "volume": float(obj_attrs.get("volume", np.nan)),
+        "com": np.asarray(obj_attrs.get("com", np.full(3, np.nan)), dtype=float),
+    }
+    ours: dict[str, np.ndarray] = {
+        "min_friction": grasps.min_friction,
+        "graspnet_score": stored["graspnet_score"],
+        "asymmetry_weight": stored["asymmetry_weight"],
+    }
+    if result is not None:
+        held = result["held"].astype(np.int64)
+        flex = {
+            "object_in_gripper": held,
+            "object_motion_during_closing_linear": result["close_shift"],
+            "object_motion_during_closing_angular": result["close_rotation"],
+            "object_motion_during_shaking_linear": result["slip"],
+            "object_motion_during_shaking_angular": result["slip_rotation"],
+        }
+        flex_attrs = {
+            "source": f"grasptune simulate, protocol '{result['name']}' (MuJoCo, not NVIDIA "
+            "FleX; the key names are ACRONYM's so that its tools read them)",
+            "units": "linear: metres, angular: radians; NaN where a grasp was not simulated",
+            "shaking": "the simulation's move phase (lift and turn): slip and slip rotation "
+            "of the object relative to the hand",
+        }
+        attrs = result["attrs"]
+        for key in ("mass", "density", "friction"):
+            if attrs.get(key) is not None:
+                obj[key] = float(attrs[key])
+        if attrs.get("com") is not None:
+            obj["com"] = np.asarray(attrs["com"], dtype=float)
+        if attrs.get("inertia") is not None:
+            obj["inertia"] = np.asarray(attrs["inertia"], dtype=float)
+        ours["sim_score"] = result["score"]
+        ours["sim_failure"] = result["failure"]
+    else:
+        mu = grasps.min_friction
+        flex = {"object_in_gripper": (np.isfinite(mu) & (mu < FAILURE_FRICTION)).astype(np.int64)}
+        flex_attrs = {
+            "source": "grasptune force closure, no simulation (not NVIDIA FleX): 1 where the "
+            f"minimal friction coefficient is below {FAILURE_FRICTION} (PointNetGPD's bad "
+            "threshold); the key name is ACRONYM's so that its tools read it",
+        }
+    files.write_acronym(
+        out,
+        formats.to_acronym(grasps.poses, offset),
+        qualities={"flex": flex, "grasptune": ours},
+        quality_attrs={
+            "flex": flex_attrs,
+            "grasptune": {"min_friction": "smallest mu at which the grasp is force-closed"},
+        },
+        obj=obj,
+        gripper_type=gripper.name,
+        gripper_configuration=np.array([gripper.max_opening / 2]),
+        extras={"widths": grasps.widths, "contacts": grasps.contacts},
+        extra_attrs={
+            "base_offset": float(offset),
+            "frame": "ACRONYM gripper frame: origin at the hand base, z approach, x closing "
+            "axis, y = z x x; grasp origin at base_offset metres along +z",
+            "gripper_configuration": "each finger's opening from the centre line, metres "
+            "(half the maximum opening)",
+            "dataset": str(dataset),
+            "scores": "sim:" + result["name"] if result else "force-closure",
+            "gripper_spec": gripper.to_dict(),
+            "object_name": str(obj_attrs.get("name", "")),
+            "object_sha256": str(obj_attrs.get("sha256", "")),
+            "code_version": __version__,
+        },
+    )
+
+
+def _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result) -> tuple[int, int]:
+    level = np.asarray(stored["pointnetgpd"], dtype=float)
+    keep = level > 0
+    if result is not None:
+        level = np.where(result["failure"] > 0, MAX_LABELLED_FRICTION, level)
+    index = np.flatnonzero(keep)
+    rows = formats.to_pointnetgpd(grasps.poses[index], gripper.max_opening, level[index], 0.0)
+    arrays: dict[str, np.ndarray] = {
+        "grasps": rows,
+        "points": formats.to_pointnetgpd_points(regions.points[index]).astype(np.float32),
+        "counts": regions.counts[index],
+        "widths": grasps.widths[index],
+        "min_friction": grasps.min_friction[index],
+        "index": index.astype(np.int64),
+    }
+    if result is not None:
+        arrays["sim_held"] = result["held"][index]
+        arrays["sim_score"] = result["score"][index]
+        arrays["sim_failure"] = result["failure"][index]
+    meta = {
+        "format": "pointnetgpd",
+        "grasps_columns": "center(3) axis(3) open_width approach_angle jaw_width min_width "
+        "level_score refine_score",
+        "level_score": "PointNetGPD sweep label (smallest of 0.4 ... 2.0 at which the grasp is "
+        "force-closed)" + ("; 2.0 where the simulated trial failed" if result else ""),
+        "refine_score": "0: no Ferrari-Canny quality (PointNetGPD adds it x 0.01 as a tie-break)",
+        "points_frame": "rows approach, binormal, binormal x approach (PointNetGPD's local "
+        "frame: grasptune's z negated), metres, origin at the grasp point",
+        "closing_region": "grasptune's: the gripper's pad box, not PointNetGPD's w/4 crop",
+        "dataset": str(dataset),
+        "object": str(stored["object"].get("name", "")),
+        "gripper": gripper.name,
+        "scores": "sim:" + result["name"] if result else "force-closure",
+        "code_version": __version__,
+    }
+    arrays["meta"] = np.array(json.dumps(meta))
+    files.write_pointnetgpd(out, arrays)
+    return len(index), int((~keep).sum())
+
+
+def read_exported_grasps(path: str | Path, fmt: str) -> tuple[np.ndarray, np.ndarray]:
+    """The grasptune poses (N, 4, 4) and widths (N,) of an exported file (round trips).
+
+    PointNetGPD exports hold only the grasps they kept (their ``index`` array names the rows).
+    """
+    if fmt == "graspnet":
+        unpacked = formats.from_graspnet(files.read_graspnet(path))
+        return unpacked.poses, unpacked.widths
+    if fmt == "acronym":
+        data = files.read_acronym(path)
+        offset = float(data["grasptune_attrs"]["base_offset"])
+        return formats.from_acronym(data["transforms"], offset), data["grasptune"]["widths"]
+    if fmt == "pointnetgpd":
+        arrays = files.read_pointnetgpd(path)
+        return formats.from_pointnetgpd(arrays["grasps"]), arrays["widths"]
+    raise GrasptuneError(f"unknown format {fmt!r}; use one of: {', '.join(FORMATS)}")
