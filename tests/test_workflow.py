@@ -192,3 +192,25 @@ def test_layout_names_every_file_after_the_object(tmp_path):
     layout = RunLayout(tmp_path, "drill")
     assert layout.dataset.name == "drill.h5" and layout.baseline.name == "drill_antipodal.h5"
     assert layout.relative(layout.model) == "drill.pt"
+
+
+def test_a_capture_folder_is_reconstructed_then_run_and_evaluated_on_the_true_mesh(tmp_path):
+    box = tmp_path / "box_true.obj"
+    trimesh.creation.box((0.05, 0.04, 0.07)).export(box)
+    plan, captures = tmp_path / "plan.json", tmp_path / "crate"
+    size = ["--width", "200", "--height", "150"]
+    assert main(["capture-plan", "--views", "12", "--object-distance", "0.3", *size,
+                 "--out", str(plan)]) == 0  # fmt: skip
+    assert main(["render-capture", str(box), "--plan", str(plan), "--out", str(captures)]) == 0
+    hooks = Recorder()
+    summary = run_object(captures, tmp_path / "run", replace(SMALL, baseline=False), hooks)
+    assert [name for name, _ in hooks.finished][:2] == ["reconstruct", "generate"]
+    assert "baseline" not in summary["stages"] and summary["baseline"] is None
+    assert summary["object"] == "crate" and summary["input"]["kind"] == "captures"
+    mesh = trimesh.load(tmp_path / "run" / summary["files"]["mesh"])
+    assert mesh.is_watertight
+    assert summary["reconstruction"]["frames"] == 12
+    assert (tmp_path / "run" / "crate.reconstruction.json").is_file()
+    assert Path(summary["evaluation"]["object"]) == box.resolve()
+    assert "true mesh" in summary["evaluation"]["object_why"]
+    assert summary["num_grasps"] == 150
