@@ -496,3 +496,15 @@ def test_cli_bad_input(run, dataset, tmp_path):
     code, out, err = run("export", copy, "-f", "acronym", "-o", copy, "--overwrite")
     assert one_line_error(code, out, err) and "is the dataset itself" in err
     assert read_grasps(copy)[0].poses.shape == (N_GRASPS, 4, 4)
+
+
+def test_cli_interrupt_exits_130_and_writes_nothing(run, dataset, tmp_path, monkeypatch):
+    import grasptune.export.exporter as exporter
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(exporter, "export_dataset", interrupted)
+    code, _, err = run("export", dataset, "-f", "graspnet", "-o", tmp_path / "a.npy")
+    assert code == 130 and "interrupted; nothing was written" in err
+    assert list(tmp_path.iterdir()) == []

@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from grasptune.console import stderr_console
+from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 
 
 def register(app: typer.Typer) -> None:
@@ -51,17 +51,20 @@ def register(app: typer.Typer) -> None:
         """Convert a dataset's grasps to GraspNet, ACRONYM or PointNetGPD files."""
         from grasptune.export.exporter import export_dataset
 
-        result = export_dataset(
-            dataset,
-            out,
-            fmt,
-            scores=scores,
-            sim=sim,
-            object_id=object_id,
-            base_offset=None if base_offset is None else base_offset / 1000.0,
-            overwrite=overwrite,
-        )
         console = stderr_console()
+        with progress_bar(console) as bar:
+            bar.add_task(f"export {fmt}", total=None)
+            with exit_on_interrupt(bar, "interrupted; nothing was written"):
+                result = export_dataset(
+                    dataset,
+                    out,
+                    fmt,
+                    scores=scores,
+                    sim=sim,
+                    object_id=object_id,
+                    base_offset=None if base_offset is None else base_offset / 1000.0,
+                    overwrite=overwrite,
+                )
         for note in result.notes:
             console.print(f"note: {note}")
         console.print(
