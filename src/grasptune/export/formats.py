@@ -24,7 +24,8 @@ Layout facts, each with the public file it was read from:
   ``translation + depth · approach`` (``center = [depth, 0, 0]`` in the gripper frame).
   ``graspnetAPI/utils/utils.py`` ``plot_gripper_pro_max`` draws the same model: finger boxes from
   ``−depth_base − finger_width`` to ``depth`` along the approach, so ``depth`` is where the
-  fingertips end, ahead of the translation point (a surface point in GraspNet's labels).
+  fingertips end, ahead of the translation point (the labels' grasp point, ``points`` in
+  ``docs/source/grasp_format.rst``).
 * ``graspnetAPI/graspnet.py`` ``loadGrasp``: ``score = 1.1 − μ`` and the height column is the
   constant ``GRASP_HEIGHT = 0.02`` (its evaluation reads a fixed 0.02 height and ignores the
   column).
