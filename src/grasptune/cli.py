@@ -263,6 +263,7 @@ def _print_simulate_summary(result, console) -> None:
     console.print("time: " + "  ".join(f"{k} {v:.2f}s" for k, v in result.timings.items()))
 
 
+from grasptune.export.commands import register as register_export  # noqa: E402
 from grasptune.learn.commands import register as register_learning  # noqa: E402
 from grasptune.reconstruct.commands import register  # noqa: E402
 from grasptune.workflow.commands import register as register_run  # noqa: E402
@@ -270,6 +271,7 @@ from grasptune.workflow.commands import register as register_run  # noqa: E402
 register(app)
 register_learning(app)
 register_run(app)
+register_export(app)
 
 
 def main(argv: list[str] | None = None) -> int:
