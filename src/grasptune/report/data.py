@@ -259,3 +259,53 @@ def read_dataset(path: Path, *, sim_group: str | None, geometry: bool) -> Datase
         gripper=gripper,
         sim=sim,
     )
+
+
+def funnel_stages(funnel: dict[str, Any]) -> list[tuple[str, int]]:
+    """(label, candidates left) after each step of a generation funnel, in order."""
+    tried = int(funnel.get("tried", 0))
+    steps = [("tried", tried)]
+    left = tried
+    for name, removed in (funnel.get("removed") or {}).items():
+        left -= int(removed)
+        steps.append((f"after {name.replace('_', ' ')}", left))
+    if "distinct" in funnel and int(funnel["distinct"]) != left:  # else the last step says it
+        steps.append(("distinct", int(funnel["distinct"])))
+    if "kept" in funnel:
+        steps.append(("kept", int(funnel["kept"])))
+    return steps
+
+
+def method_funnels(run: RunData) -> list[tuple[str, dict]]:
+    """(label, funnel) of the orientation method and, when there is one, the baseline."""
+    out = []
+    funnel = run.summary.get("funnel") or (run.dataset.info["funnel"] if run.dataset else None)
+    if funnel:
+        out.append(("orientation (this run)", funnel))
+    base = (run.summary.get("baseline") or {}).get("funnel") or (
+        run.baseline.info["funnel"] if run.baseline else None
+    )
+    if base:
+        out.append(("antipodal baseline", base))
+    return out
+
+
+def generation_seconds(run: RunData) -> dict[str, tuple[float, int]]:
+    """Generation wall time and grasp count: ``{"orientation": (s, n), "antipodal": (s, n)}``."""
+    out: dict[str, tuple[float, int]] = {}
+    summary = run.summary
+    gen = summary.get("generate") or {}
+    n = summary.get("num_grasps") or (len(run.dataset) if run.dataset else 0)
+    seconds = gen.get("wall_s")
+    if seconds is None and run.dataset is not None:
+        seconds = run.dataset.info["wall_s"].get("generate")
+    if seconds is not None and n:
+        out["orientation"] = (float(seconds), int(n))
+    base = summary.get("baseline") or {}
+    seconds = base.get("wall_s")
+    n = base.get("num_grasps") or (len(run.baseline) if run.baseline else 0)
+    if seconds is None and run.baseline is not None:
+        seconds = run.baseline.info["wall_s"].get("generate")
+    if seconds is not None and n:
+        out["antipodal"] = (float(seconds), int(n))
+    return out

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import io
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from matplotlib import rc_context
 from matplotlib.figure import Figure as MplFigure
 
 from grasptune.constants import POINTNETGPD_FRICTION_SWEEP
-from grasptune.report.data import RunData
+from grasptune.report.data import RunData, funnel_stages, generation_seconds, method_funnels
 
 METHOD_COLOUR, BASELINE_COLOUR = "#1f77b4", "#ff7f0e"
 HELD_COLOUR, FAILED_COLOUR = "#2ca02c", "#d62728"
@@ -147,41 +146,14 @@ def score_figure(run: RunData) -> Figure | None:
     return Figure("scores", _svg(fig, "scores"), caption)
 
 
-def funnel_stages(funnel: dict[str, Any]) -> list[tuple[str, int]]:
-    """(label, candidates left) after each step of a generation funnel, in order."""
-    tried = int(funnel.get("tried", 0))
-    steps = [("tried", tried)]
-    left = tried
-    for name, removed in (funnel.get("removed") or {}).items():
-        left -= int(removed)
-        steps.append((f"after {name.replace('_', ' ')}", left))
-    if "distinct" in funnel and int(funnel["distinct"]) != left:  # else the last step says it
-        steps.append(("distinct", int(funnel["distinct"])))
-    if "kept" in funnel:
-        steps.append(("kept", int(funnel["kept"])))
-    return steps
-
-
-def _method_funnels(run: RunData) -> list[tuple[str, dict, str]]:
-    out = []
-    funnel = run.summary.get("funnel") or (run.dataset.info["funnel"] if run.dataset else None)
-    if funnel:
-        out.append(("orientation (this run)", funnel, METHOD_COLOUR))
-    base = (run.summary.get("baseline") or {}).get("funnel") or (
-        run.baseline.info["funnel"] if run.baseline else None
-    )
-    if base:
-        out.append(("antipodal baseline", base, BASELINE_COLOUR))
-    return out
-
-
 def funnel_figure(run: RunData) -> Figure | None:
     """Candidates left after each filter of generation, for the method and the baseline."""
-    funnels = _method_funnels(run)
+    funnels = method_funnels(run)
     if not funnels:
         return None
     fig, axes = _new(5.2 * len(funnels), 3.6, 1, len(funnels))
-    for ax, (label, funnel, colour) in zip(axes.flat, funnels):
+    colours = (METHOD_COLOUR, BASELINE_COLOUR)
+    for ax, (label, funnel), colour in zip(axes.flat, funnels, colours):
         steps = funnel_stages(funnel)
         names = [s for s, _ in steps][::-1]
         values = [max(v, 0) for _, v in steps][::-1]
@@ -198,27 +170,6 @@ def funnel_figure(run: RunData) -> Figure | None:
         "duplicates, and kept: the requested number)."
     )
     return Figure("funnel", _svg(fig, "funnel"), caption)
-
-
-def generation_seconds(run: RunData) -> dict[str, tuple[float, int]]:
-    """Generation wall time and grasp count: ``{"orientation": (s, n), "antipodal": (s, n)}``."""
-    out: dict[str, tuple[float, int]] = {}
-    summary = run.summary
-    gen = summary.get("generate") or {}
-    n = summary.get("num_grasps") or (len(run.dataset) if run.dataset else 0)
-    seconds = gen.get("wall_s")
-    if seconds is None and run.dataset is not None:
-        seconds = run.dataset.info["wall_s"].get("generate")
-    if seconds is not None and n:
-        out["orientation"] = (float(seconds), int(n))
-    base = summary.get("baseline") or {}
-    seconds = base.get("wall_s")
-    n = base.get("num_grasps") or (len(run.baseline) if run.baseline else 0)
-    if seconds is None and run.baseline is not None:
-        seconds = run.baseline.info["wall_s"].get("generate")
-    if seconds is not None and n:
-        out["antipodal"] = (float(seconds), int(n))
-    return out
 
 
 def timings_figure(run: RunData) -> Figure | None:

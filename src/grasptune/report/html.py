@@ -16,15 +16,12 @@ from typing import Any
 from grasptune import __version__
 from grasptune.errors import GrasptuneError
 from grasptune.report import DEFAULT_MAX_GRASPS
-from grasptune.report.data import RunData, load_run
-from grasptune.report.figures import (
-    Figure,
-    funnel_figure,
+from grasptune.report.data import (
+    RunData,
     funnel_stages,
     generation_seconds,
-    score_figure,
-    timings_figure,
-    training_figure,
+    load_run,
+    method_funnels,
 )
 from grasptune.workflow.layout import STAGES, RunLayout
 
@@ -91,11 +88,7 @@ def render_report(run: RunData, max_grasps: int = DEFAULT_MAX_GRASPS) -> str:
 
     ds = run.dataset
     view = build_view(ds, max_grasps) if ds is not None and len(ds) else None
-    figures = {
-        f.key: f
-        for f in (score_figure(run), funnel_figure(run), timings_figure(run), training_figure(run))
-        if f is not None
-    }
+    figures, figure_note = _figures(run)
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -103,7 +96,7 @@ def render_report(run: RunData, max_grasps: int = DEFAULT_MAX_GRASPS) -> str:
         f"<title>grasptune report: {_e(run.name)}</title>",
         f"<style>{CSS}</style></head><body>",
         _header(run),
-        _missing(run),
+        _missing(run, figure_note),
         _headline(run),
         _evaluation(run),
         _view_section(run, view),
@@ -181,10 +174,22 @@ def _header(run: RunData) -> str:
     )
 
 
-def _missing(run: RunData) -> str:
-    if not run.missing:
+def _figures(run: RunData) -> tuple[dict[str, Any], str | None]:
+    """The static figures by key, or none and a note when matplotlib is not installed."""
+    try:
+        from grasptune.report import figures as f
+    except ImportError as exc:  # matplotlib is a dev extra so far
+        return {}, f"No static figures: they need matplotlib ({exc}; pip install matplotlib)."
+    made = (f.score_figure(run), f.funnel_figure(run), f.timings_figure(run))
+    made += (f.training_figure(run),)
+    return {fig.key: fig for fig in made if fig is not None}, None
+
+
+def _missing(run: RunData, extra: str | None = None) -> str:
+    notes = [*run.missing, *([extra] if extra else [])]
+    if not notes:
         return ""
-    items = "".join(f"<li>{_e(m)}</li>" for m in run.missing)
+    items = "".join(f"<li>{_e(m)}</li>" for m in notes)
     return (
         f'<section class="missing" id="missing"><b>Not in this run yet</b><ul>{items}</ul>'
         "</section>"
@@ -342,7 +347,7 @@ def _view_section(run: RunData, view) -> str:
     )
 
 
-def _figure_section(key: str, title: str, figure: Figure | None, empty: str) -> str:
+def _figure_section(key: str, title: str, figure, empty: str) -> str:
     head = f'<section id="{key}"><h2>{_e(title)}</h2>'
     if figure is None:
         return head + f"<p>{_e(empty)}</p></section>"
@@ -354,16 +359,14 @@ def _figure_section(key: str, title: str, figure: Figure | None, empty: str) -> 
 
 
 def _funnel_table(run: RunData) -> str:
-    from grasptune.report.figures import _method_funnels
-
-    funnels = _method_funnels(run)
+    funnels = method_funnels(run)
     if not funnels:
         return ""
-    stages = [dict(funnel_stages(f)) for _, f, _ in funnels]
+    stages = [dict(funnel_stages(f)) for _, f in funnels]
     names: list[str] = []
     for st in stages:
         names += [k for k in st if k not in names]
-    head = "".join(f"<th>{_e(label)}</th>" for label, _, _ in funnels)
+    head = "".join(f"<th>{_e(label)}</th>" for label, _ in funnels)
     rows = "".join(
         f"<tr><td>{_e(name)}</td>"
         + "".join(f"<td>{st[name]:,}</td>" if name in st else "<td>–</td>" for st in stages)
