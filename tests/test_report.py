@@ -462,42 +462,41 @@ def test_report_in_headless_chromium(report):
                 "() => !!document.querySelector('#view3d canvas').getContext('webgl')"
                 " || !!document.querySelector('#view3d canvas')"
             )
-            assert drawn_counts() == (int(simulated.sum()), int((~simulated).sum()))
-            assert page.get_attribute("#view3d", "data-drawn") == str(len(stage))
             figures = page.locator("figure.mpl svg")
             assert figures.count() == 4
             assert all(figures.nth(i).bounding_box()["width"] > 300 for i in range(4))
 
-            view = page.locator("#view3d")
-            ink_all, image_all = _ink(view.screenshot())
-
-            def set_min(value: float) -> None:
-                before = page.get_attribute("#view3d", "data-drawn")
-                page.fill("#f-min", str(value))
+            def expect(coloured: int, grey: int) -> None:
+                """Wait until the view shows these numbers of grasps, then check its traces."""
                 page.wait_for_function(
-                    f"() => document.getElementById('view3d').dataset.drawn !== '{before}'",
+                    "([c, n]) => { const d = document.getElementById('view3d').dataset;"
+                    " return d.coloured === c && d.drawn === n; }",
+                    arg=[str(coloured), str(coloured + grey)],
                     timeout=10_000,
                 )
+                assert drawn_counts() == (coloured, grey)
 
-            set_min(0.5)  # coloured by the rescored quality: simulated grasps scoring >= 0.5
+            held = stage == 0
+            expect(int(held.sum()), 0)  # the view opens on the held grasps
+            page.select_option("#f-stage", "all")
+            expect(int(simulated.sum()), int((~simulated).sum()))  # the rest grey
+            view = page.locator("#view3d")
+            page.wait_for_timeout(300)
+            ink_all, image_all = _ink(view.screenshot())
+
+            page.fill("#f-min", "0.5")  # coloured by the rescored quality: simulated, >= 0.5
             expected = int((simulated & (sim >= 0.5)).sum())
             assert 0 < expected < simulated.sum()
-            assert drawn_counts() == (expected, 0)
+            expect(expected, 0)
+            assert page.input_value("#f-min-range") == "0.5"
             page.select_option("#f-colour", "fc")
-            page.wait_for_function(
-                "() => document.getElementById('view3d').dataset.coloured"
-                f" === '{int((fc >= 0.5).sum())}'"
-            )
-            assert drawn_counts() == (int((fc >= 0.5).sum()), 0)
+            expect(int((fc >= 0.5).sum()), 0)
             page.select_option("#f-stage", "held")
-            page.wait_for_function(
-                "() => document.getElementById('view3d').dataset.coloured"
-                f" === '{int(((stage == 0) & (fc >= 0.5)).sum())}'"
-            )
+            expect(int((held & (fc >= 0.5)).sum()), 0)
             page.select_option("#f-stage", "all")
             page.select_option("#f-colour", "sim")
-            set_min(1.01)  # nothing scores above 1: the object alone
-            assert drawn_counts() == (0, 0)
+            page.fill("#f-min", "1.01")  # nothing scores above 1: the object alone
+            expect(0, 0)
             page.wait_for_timeout(300)
             ink_none, image_none = _ink(view.screenshot())
             page.evaluate("() => Plotly.restyle('view3d', {visible: false}, [0])")

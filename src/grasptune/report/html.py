@@ -311,9 +311,13 @@ def _view_section(run: RunData, view) -> str:
     head = '<section id="view"><h2>3D view: the object and its grasps</h2>'
     if view is None:
         return head + f"<p>{_no_dataset(run.dataset)} No 3D view.</p></section>"
-    from grasptune.report.view3d import stage_options
+    from grasptune.report.view3d import default_stage, stage_options
 
-    options = "".join(f'<option value="{_e(v)}">{_e(t)}</option>' for v, t in stage_options(view))
+    default = default_stage(view)
+    options = "".join(
+        f'<option value="{_e(v)}"{" selected" if v == default else ""}>{_e(t)}</option>'
+        for v, t in stage_options(view)
+    )
     has_sim = view.data["sim"] is not None
     colour = ""
     if has_sim:

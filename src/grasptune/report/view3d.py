@@ -28,6 +28,9 @@ SKELETON_POINTS = 7
 MAX_MESH_FACES = 8000
 """The object mesh is decimated to about this many faces for the page (quadric decimation)."""
 
+FLAT_SHADING_FACES = 1000
+"""Meshes with fewer faces are drawn with flat shading (a box's faces), others smooth."""
+
 TRACE_MESH, TRACE_GRASPS, TRACE_UNSCORED = 0, 1, 2
 """Trace indices in the figure: the object, the coloured grasps, and (grey) the grasps that lack
 the score they are coloured by (not simulated, when colouring by the rescored quality)."""
@@ -185,8 +188,11 @@ def build_view(dataset: DatasetData, max_grasps: int) -> View:
                 k=faces[:, 2],
                 color="#b9c2cc",
                 opacity=1.0,
-                flatshading=True,
-                lighting={"ambient": 0.55, "diffuse": 0.7, "specular": 0.1},
+                # Facets for a low-poly (CAD) mesh; smooth normals for a scan, whose facets are
+                # noise (and whose flat shading speckles in software WebGL).
+                flatshading=bool(len(faces) < FLAT_SHADING_FACES),
+                lighting={"ambient": 0.6, "diffuse": 0.6, "specular": 0.15, "roughness": 0.6},
+                lightposition={"x": 1000, "y": 500, "z": 2000},
                 name="object",
                 hoverinfo="skip",
                 showlegend=False,
@@ -238,6 +244,11 @@ def build_view(dataset: DatasetData, max_grasps: int) -> View:
     figure = json.loads(pio.to_json(fig, validate=True))
     figure["layout"].pop("template", None)  # plotly.js's defaults suffice; saves ~10 kB
     return View(figure=figure, data=data, drawn=idx, notes=tuple(notes))
+
+
+def default_stage(view: View) -> str:
+    """The stage the view opens on: the held grasps when any held, else all of them."""
+    return "held" if 0 in view.data["stage"] else "all"
 
 
 def stage_options(view: View) -> list[tuple[str, str]]:
