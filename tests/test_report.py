@@ -364,6 +364,31 @@ def test_page_is_self_contained_and_holds_every_section(report, run_dir):
     assert not [p for p in report.parent.iterdir() if p.name != "report.html"], "temp file left"
 
 
+def test_without_matplotlib_the_page_has_no_figures_and_says_why(run_dir, tmp_path, monkeypatch):
+    import sys
+
+    import grasptune.report
+
+    monkeypatch.delitem(sys.modules, "grasptune.report.figures", raising=False)
+    monkeypatch.delattr(grasptune.report, "figures", raising=False)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib fails
+    page = write_report(run_dir, tmp_path / "r.html", 20).read_text()
+    assert "they need matplotlib" in page and '<figure class="mpl"' not in page
+    assert len(embedded(page, "grasp-data")["index"]) == 20
+
+
+def test_registering_the_verb_imports_no_visual_library():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, grasptune.report.commands; "
+        "print(sorted(m for m in ('matplotlib', 'plotly', 'h5py') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_report_verb(run_dir, tmp_path):
     from grasptune.report.commands import register
 

@@ -202,7 +202,7 @@ def timings_figure(run: RunData) -> Figure | None:
     ax_stage.set_title("run stages", fontsize=10)
 
     if steps:
-        names = list(steps)
+        names = list(steps)[::-1]  # the orientation method on top
         left = np.zeros(len(names))
         palette = ["#8c8c8c", "#b07aa1", "#4c72b0", "#59a14f", "#edc948", "#e15759"]
         keys = [k for k in GENERATE_STEPS if any(k in steps[m] for m in names)]
