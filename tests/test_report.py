@@ -221,6 +221,24 @@ def test_run_with_only_a_summary_renders_without_a_3d_view(tmp_path):
     assert 'id="grasp-data"' not in page and "plotly.js v" not in page
 
 
+def test_odd_summary_fields_are_tolerated_and_files_report_is_the_default_out(tmp_path):
+    root = tmp_path / "odd"
+    root.mkdir()
+    summary = {
+        "summary_version": 1,
+        "object": "drill",
+        "files": {"dataset": "drill.h5", "baseline": None, "report": "out/custom.html"},
+        "stages": {"generate": "ran", "simulate": {"wall_s": "n/a", "status": "ran"}},
+        "settings": {"num_grasps": 6500, "sim_limit": None},
+        "evaluation": {"before": {"trials": 3}, "after": None},
+    }
+    (root / "summary.json").write_text(json.dumps(summary))
+    out = write_report(root)
+    assert out == root / "out" / "custom.html"
+    page = out.read_text()
+    assert "Run settings" in page and "6500" in page and "No evaluation yet" in page
+
+
 def test_summary_naming_an_absent_sim_group_falls_back_to_the_newest(run_dir, tmp_path):
     root = tmp_path / "renamed"
     shutil.copytree(run_dir, root)
@@ -483,6 +501,7 @@ def test_report_in_headless_chromium(report):
                 "() => document.getElementById('view3d')._fullData.map(t => t.name)"
             )
             assert names == ["object", "grasps", "not simulated"]
+            assert page.locator("#view3d.js-plotly-plot").count() == 1
             assert page.evaluate(
                 "() => !!document.querySelector('#view3d canvas').getContext('webgl')"
                 " || !!document.querySelector('#view3d canvas')"

@@ -17,7 +17,7 @@ import numpy as np
 
 from grasptune.errors import GrasptuneError
 from grasptune.gripper import GripperSpec
-from grasptune.workflow.layout import SUMMARY_VERSION, RunLayout
+from grasptune.workflow.layout import STAGES, SUMMARY_VERSION, RunLayout
 
 NOT_SIMULATED = -1
 """``failure`` of a grasp the simulation skipped (past ``--limit``), as the dataset stores it."""
@@ -112,6 +112,21 @@ class RunData:
         if isinstance(ev, dict) and isinstance(ev.get("before"), dict) and ev.get("after"):
             return ev
         return None
+
+    @property
+    def stages(self) -> dict[str, dict[str, Any]]:
+        """``summary["stages"]``: the stages that ran, in :data:`STAGES` order, each a dict."""
+        stages = self.summary.get("stages")
+        if not isinstance(stages, dict):
+            return {}
+        order = [k for k in STAGES if k in stages] + [k for k in stages if k not in STAGES]
+        return {k: stages[k] for k in order if isinstance(stages[k], dict)}
+
+    @property
+    def report_path(self) -> Path:
+        """Where the report goes by default: ``files.report`` of the summary, else report.html."""
+        default = RunLayout(self.root, self.name).report
+        return _run_file(self.root, self.summary, "report", default) or default
 
 
 def read_summary(run_dir: str | Path) -> dict[str, Any]:

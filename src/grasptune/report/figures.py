@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from matplotlib import rc_context
@@ -174,7 +175,7 @@ def funnel_figure(run: RunData) -> Figure | None:
 
 def timings_figure(run: RunData) -> Figure | None:
     """Wall time per stage, generate's steps per method, and seconds per grasp vs the paper."""
-    stages = run.summary.get("stages") or {}
+    stages = run.stages
     per_method = generation_seconds(run)
     datasets = [("orientation", run.dataset), ("antipodal", run.baseline)]
     steps = {name: ds.info["timings"]["generate"] for name, ds in datasets if ds is not None}
@@ -185,7 +186,7 @@ def timings_figure(run: RunData) -> Figure | None:
 
     if stages:
         names = list(stages)[::-1]
-        values = [float(stages[k].get("wall_s") or 0.0) for k in names]
+        values = [_seconds(stages[k].get("wall_s")) for k in names]
         skipped = [stages[k].get("status") == "skipped" for k in names]
         bars = ax_stage.barh(names, values, color="#4c72b0")
         for bar, skip in zip(bars, skipped):
@@ -253,6 +254,13 @@ def timings_figure(run: RunData) -> Figure | None:
         "on their PC, for their whole annotation)."
     )
     return Figure("timings", _svg(fig, "timings"), caption)
+
+
+def _seconds(value: Any) -> float:
+    try:
+        return max(float(value), 0.0)
+    except (TypeError, ValueError):
+        return 0.0
 
 
 def training_figure(run: RunData) -> Figure | None:

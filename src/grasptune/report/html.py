@@ -23,7 +23,7 @@ from grasptune.report.data import (
     load_run,
     method_funnels,
 )
-from grasptune.workflow.layout import STAGES, RunLayout
+from grasptune.workflow.layout import STAGES
 
 CSS = """
 body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #222;
@@ -68,7 +68,7 @@ def write_report(
     if isinstance(max_grasps, bool) or not isinstance(max_grasps, int) or max_grasps < 1:
         raise GrasptuneError(f"--max-grasps must be a whole number of at least 1, not {max_grasps}")
     run = load_run(run_dir)
-    out = RunLayout(run.root, run.name).report if out is None else Path(out)
+    out = run.report_path if out is None else Path(out)
     if out.is_dir():
         raise GrasptuneError(f"{out} is a folder; give the report's file name (e.g. report.html)")
     page = render_report(run, max_grasps)
@@ -381,25 +381,24 @@ def _funnel_table(run: RunData) -> str:
 
 
 def _stage_table(run: RunData) -> str:
-    stages = run.summary.get("stages") or {}
+    stages = run.stages
     if not stages:
         return ""
-    order = [k for k in STAGES if k in stages] + [k for k in stages if k not in STAGES]
     rows = []
-    for name in order:
-        info = stages[name] if isinstance(stages[name], dict) else {}
+    for name, info in stages.items():
         extra = {k: v for k, v in info.items() if k not in ("wall_s", "status")}
         seconds = info.get("wall_s")
+        shown = f"{seconds:.2f}" if isinstance(seconds, int | float) else _e(seconds or "–")
         rows.append(
             f"<tr><td>{_e(name)}</td><td>{_e(info.get('status', '–'))}</td>"
-            f"<td>{'–' if seconds is None else f'{float(seconds):.2f}'}</td>"
+            f"<td>{shown}</td>"
             f'<td class="l">{_e(_compact(extra)) if extra else ""}</td></tr>'
         )
     not_run = [k for k in STAGES if k not in stages]
     tail = f'<p class="note">Not run yet: {_e(", ".join(not_run))}.</p>' if not_run else ""
     return (
         "<h3>Stages</h3><table><tr><th>stage</th><th>status</th><th>wall time (s)</th>"
-        f"<th>details</th></tr>{''.join(rows)}</table>{tail}"
+        f'<th class="l">details</th></tr>{"".join(rows)}</table>{tail}'
     )
 
 
@@ -435,6 +434,8 @@ def _settings(run: RunData) -> str:
             },
         )
     )
+    if isinstance(s.get("settings"), dict):  # not in summary version 1; shown when present
+        out.append(_dl("Run settings", s["settings"]))
     if ds is not None:
         if ds.gripper is not None:
             out.append(_dl(f"Gripper: {ds.gripper.name}", ds.gripper.to_dict()))
