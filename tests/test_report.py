@@ -537,6 +537,9 @@ def test_report_in_headless_chromium(report):
             expect(int((fc >= 0.5).sum()), 0)
             page.select_option("#f-stage", "held")
             expect(int((held & (fc >= 0.5)).sum()), 0)
+            page.fill("#f-min-range", "0.8")  # the slider sets the same threshold
+            expect(int((held & (fc >= 0.8)).sum()), 0)
+            assert page.input_value("#f-min") == "0.8"
             page.select_option("#f-stage", "all")
             page.select_option("#f-colour", "sim")
             page.fill("#f-min", "1.01")  # nothing scores above 1: the object alone

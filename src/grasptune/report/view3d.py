@@ -350,8 +350,14 @@ VIEW_SCRIPT = r"""
     });
   }
 
+  var pending = false;  // dragging the slider redraws at most once per frame
   function fromNumber() { minRange.value = minNum.value; update(); }
-  function fromRange() { minNum.value = minRange.value; update(); }
+  function fromRange() {
+    minNum.value = minRange.value;
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(function () { pending = false; update(); });
+  }
   stageSel.addEventListener("change", update);
   colourSel.addEventListener("change", update);
   minNum.addEventListener("input", fromNumber);
