@@ -102,6 +102,11 @@ def decimated_mesh(
     return np.asarray(small.vertices), np.asarray(small.faces), note
 
 
+def _finite(values: np.ndarray, digits: int = 4) -> list[float]:
+    """Rounded, JSON-ready; a non-finite value (not expected in a dataset) becomes 0."""
+    return np.round(np.nan_to_num(values, nan=0.0, posinf=0.0, neginf=0.0), digits).tolist()
+
+
 @dataclass(frozen=True)
 class View:
     """What the page embeds for the 3D view.
@@ -154,9 +159,9 @@ def build_view(dataset: DatasetData, max_grasps: int) -> View:
         "points_per_grasp": SKELETON_POINTS,
         "index": idx.tolist(),
         "skeleton": np.round(skeletons, 2).reshape(len(idx), -1).tolist(),
-        "mu": np.round(dataset.min_friction[idx], 4).tolist(),
-        "fc": np.round(dataset.fc_quality[idx], 4).tolist(),
-        "sim": None if sim is None else np.round(sim.score[idx], 4).tolist(),
+        "mu": _finite(dataset.min_friction[idx]),
+        "fc": _finite(dataset.fc_quality[idx]),
+        "sim": None if sim is None else _finite(sim.score[idx]),
         "stage": stage.tolist(),
         "reasons": list(sim.reasons) if sim is not None else [],
         "sim_name": sim.name if sim is not None else None,
