@@ -206,6 +206,7 @@ def test_missing_optional_parts_are_listed_and_the_page_says_so(run_dir, tmp_pat
     page = write_report(root).read_text()
     assert (root / "report.html").is_file()
     assert "No simulation results yet" in page and "No evaluation yet" in page
+    assert "Not run yet: baseline, simulate, finetune, evaluate." in page
     data = embedded(page, "grasp-data")
     assert data["sim"] is None and set(data["stage"]) == {NOT_SIMULATED}
     assert len(data["index"]) == NUM_GRASPS

@@ -394,7 +394,10 @@ def _stage_table(run: RunData) -> str:
             f"<td>{shown}</td>"
             f'<td class="l">{_e(_compact(extra)) if extra else ""}</td></tr>'
         )
-    not_run = [k for k in STAGES if k not in stages]
+    skip = {"report"}  # this page
+    if (run.summary.get("input") or {}).get("kind") != "captures":
+        skip.add("reconstruct")  # only for a capture folder
+    not_run = [k for k in STAGES if k not in stages and k not in skip]
     tail = f'<p class="note">Not run yet: {_e(", ".join(not_run))}.</p>' if not_run else ""
     return (
         "<h3>Stages</h3><table><tr><th>stage</th><th>status</th><th>wall time (s)</th>"
