@@ -17,15 +17,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/grasptune generate examples/006_mustard_bottle.obj --gripper franka \
-		--num-grasps 6500 --seed 0 --out out/006_mustard_bottle.h5 --overwrite
-	$(BIN)/grasptune simulate out/006_mustard_bottle.h5 --force-limit 25 --workers 2
-	$(BIN)/grasptune info out/006_mustard_bottle.h5
-	$(BIN)/grasptune finetune out/006_mustard_bottle.h5 --out out/006_mustard_bottle.pt --overwrite
-	$(BIN)/grasptune evaluate examples/006_mustard_bottle.obj --trials 10 --seed 0 \
-		--out out/evaluate_base.json
-	$(BIN)/grasptune evaluate examples/006_mustard_bottle.obj --trials 10 --seed 0 \
-		--model out/006_mustard_bottle.pt --out out/evaluate_finetuned.json
+	$(BIN)/grasptune run examples/006_mustard_bottle.obj --out runs/006_mustard_bottle
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
@@ -40,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/simulation.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/finetune.py --trials 30
+	$(BIN)/python benchmarks/run.py
 
 # The shipped base model (src/grasptune/models/base.pt): PointNetGPD's recipe on our objects, i.e.
 # antipodal grasps with force-closure labels on the shared objects except the five held out as
@@ -57,4 +50,4 @@ base-model: $(BASE_DATA)
 		--out src/grasptune/models/base.pt --overwrite
 
 clean:
-	rm -rf $(VENV) out build *.egg-info src/*.egg-info
+	rm -rf $(VENV) out runs build *.egg-info src/*.egg-info

@@ -266,12 +266,14 @@ def _print_simulate_summary(result, console) -> None:
 from grasptune.export.commands import register as register_export  # noqa: E402
 from grasptune.learn.commands import register as register_learning  # noqa: E402
 from grasptune.reconstruct.commands import register  # noqa: E402
+from grasptune.report.commands import register as register_report  # noqa: E402
 from grasptune.workflow.commands import register as register_run  # noqa: E402
 
 register(app)
 register_learning(app)
 register_run(app)
 register_export(app)
+register_report(app)
 
 
 def main(argv: list[str] | None = None) -> int:

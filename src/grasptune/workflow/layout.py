@@ -22,6 +22,8 @@ that has not run yet is absent from ``stages`` and leaves its fields ``null``:
   "object": "drill",                      # the input's stem
   "input": {"path": "...", "kind": "mesh" | "captures", "sha256": "..."},
   "gripper": "franka",
+  "code_version": "...", "updated": "2026-12-16T12:00:00+00:00",   # when summary.json was written
+  "settings": {...},                      # the run's options (RunConfig)
   "files": {"dataset": "drill.h5", "baseline": "drill_antipodal.h5" | null,
             "model": "drill.pt", "base_model": "/abs/path/base.pt", "evaluation":
             "evaluation.json", "mesh": "drill.obj" (captures) | null, "report": "report.html"},

@@ -10,9 +10,11 @@ it always describes the finished part of the run.
 from __future__ import annotations
 
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from grasptune import __version__
 from grasptune.errors import GrasptuneError
 from grasptune.workflow.layout import SUMMARY_VERSION, RunLayout
 from grasptune.workflow.stages import (
@@ -162,7 +164,9 @@ def build_summary(ctx: RunContext, statuses: dict[str, str], wall_s: float) -> d
             "sha256": None if ctx.captures else file_sha256(source),
         },
         "gripper": ctx.config.gripper,
-        "config": _config_dict(ctx.config),
+        "code_version": __version__,
+        "updated": datetime.now(UTC).isoformat(timespec="seconds"),
+        "settings": _config_dict(ctx.config),
         "files": files,
         "stages": stages,
         "num_grasps": generated["num_grasps"] if generated else None,
