@@ -236,10 +236,28 @@ def _generation_key(ctx: RunContext, method: str) -> str:
     )
 
 
+WARM_UP_GRASPS = 50
+"""Grasps of the untimed warm-up generation before each timed one (see :func:`_generation`)."""
+
+
 def _generation(ctx: RunContext, method: str, out: Path) -> StageOutput:
+    """Generate with ``method`` into ``out``.
+
+    When the baseline is compared, each timed generation follows an untimed 50-grasp one of the
+    same method: a process's first generation pays about 0.5 s of one-time costs (loading the
+    numba kernels and Embree, first mesh checks), which would otherwise all fall on whichever
+    method runs first (measured on the bundled mustard bottle: 1.29 s first, 0.48 s after).
+    The stage's wall time includes the warm-up; the compared timings do not.
+    """
     from grasptune.pipeline import generate
 
     config = _generate_config(ctx, method)
+    if ctx.config.baseline:
+        warm = ctx.layout.root / f".warm-up-{method}.h5"
+        try:
+            generate(ctx.mesh, warm, replace(config, num_grasps=WARM_UP_GRASPS), overwrite=True)
+        finally:
+            warm.unlink(missing_ok=True)
     result = generate(ctx.mesh, out, config, _progress(ctx), overwrite=True)
     for note in result.notes:
         ctx.hooks.note(f"{method}: {note}")
