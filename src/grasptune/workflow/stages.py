@@ -237,27 +237,43 @@ def _generation_key(ctx: RunContext, method: str) -> str:
 
 
 WARM_UP_GRASPS = 50
-"""Grasps of the untimed warm-up generation before each timed one (see :func:`_generation`)."""
+"""Grasps of each untimed warm-up generation (see :func:`_warm_up`)."""
+
+_warmed_up = False
+
+
+def _warm_up(ctx: RunContext) -> None:
+    """Once per process, an untimed 50-grasp generation with each method.
+
+    A process's first generations pay one-time costs (loading the numba kernels and Embree,
+    first allocations of the dense region samples): on the bundled mustard bottle 1.29 s for
+    the first 6,500-grasp generation, 0.48 s after; with a warm-up of the first method only, the
+    second method still ran twice as fast in its closing-region step. Without a warm-up of both
+    they would all fall on whichever method runs first. Stage wall times include the warm-up;
+    the compared generation timings do not.
+    """
+    global _warmed_up
+    if _warmed_up:
+        return
+    from grasptune.pipeline import generate
+
+    for method in ("orientation", "antipodal"):
+        warm = ctx.layout.root / f".warm-up-{method}.h5"
+        config = replace(_generate_config(ctx, method), num_grasps=WARM_UP_GRASPS)
+        try:
+            generate(ctx.mesh, warm, config, overwrite=True)
+        finally:
+            warm.unlink(missing_ok=True)
+    _warmed_up = True
 
 
 def _generation(ctx: RunContext, method: str, out: Path) -> StageOutput:
-    """Generate with ``method`` into ``out``.
-
-    When the baseline is compared, each timed generation follows an untimed 50-grasp one of the
-    same method: a process's first generation pays about 0.5 s of one-time costs (loading the
-    numba kernels and Embree, first mesh checks), which would otherwise all fall on whichever
-    method runs first (measured on the bundled mustard bottle: 1.29 s first, 0.48 s after).
-    The stage's wall time includes the warm-up; the compared timings do not.
-    """
+    """Generate with ``method`` into ``out`` (after :func:`_warm_up` when the baseline is on)."""
     from grasptune.pipeline import generate
 
     config = _generate_config(ctx, method)
     if ctx.config.baseline:
-        warm = ctx.layout.root / f".warm-up-{method}.h5"
-        try:
-            generate(ctx.mesh, warm, replace(config, num_grasps=WARM_UP_GRASPS), overwrite=True)
-        finally:
-            warm.unlink(missing_ok=True)
+        _warm_up(ctx)
     result = generate(ctx.mesh, out, config, _progress(ctx), overwrite=True)
     for note in result.notes:
         ctx.hooks.note(f"{method}: {note}")
