@@ -140,9 +140,12 @@ def on_truth_summary(grasps, verdict: dict) -> dict:
     return out
 
 
-def sample_grasps(mesh_path: Path, num_grasps: int, max_friction: float, seed: int = 0):
+def sample_grasps(
+    mesh_path: Path, num_grasps: int, max_friction: float, seed: int = 0, observed=None
+):
     """The grasps ``generate`` would make with its friction limit (and normal filter) at
-    ``max_friction``: the same seeds, sampler and options otherwise."""
+    ``max_friction`` and the observed-surface check ``observed`` (None: none): the same seeds,
+    sampler and options otherwise. Returns the grasps and the funnel."""
     from grasptune.gripper import load_gripper
     from grasptune.io.mesh import load_object
     from grasptune.samplers.candidates import SamplerContext, SamplingOptions
@@ -153,9 +156,11 @@ def sample_grasps(mesh_path: Path, num_grasps: int, max_friction: float, seed: i
     )
     obj = load_object(mesh_path)
     context = SamplerContext(obj.mesh, load_gripper("franka"),
-                             SamplingOptions(max_friction=max_friction), surface_rng)  # fmt: skip
+                             SamplingOptions(max_friction=max_friction), surface_rng,
+                             observed)  # fmt: skip
     options = OrientationOptions(normal_filter_friction=max_friction)
-    return sample_orientation_grasps(context, num_grasps, sampler_rng, options).grasps
+    result = sample_orientation_grasps(context, num_grasps, sampler_rng, options)
+    return result.grasps, result.funnel.to_dict()
 
 
 def grasp_settings(name, capture, truth, judge, rec_path, work, num_grasps) -> dict:
@@ -167,7 +172,7 @@ def grasp_settings(name, capture, truth, judge, rec_path, work, num_grasps) -> d
     results = {}
     truth_path = work / f"{name}_truth.obj"
     truth.export(truth_path)
-    own = sample_grasps(truth_path, num_grasps, MAX_FRICTION)
+    own, _ = sample_grasps(truth_path, num_grasps, MAX_FRICTION)
     results["truth's own grasps"] = on_truth_summary(own, judge.judge(own))
     for label, overrides, max_friction in GRASP_SETTINGS:
         path = rec_path
@@ -178,7 +183,7 @@ def grasp_settings(name, capture, truth, judge, rec_path, work, num_grasps) -> d
             rec.mesh().export(path)
             cmp = compare_meshes(rec.mesh(), truth, np.random.default_rng(0))
             extra = {"chamfer_mm": cmp.chamfer * 1000, "volume_error": cmp.volume_error}
-        grasps = sample_grasps(path, num_grasps, max_friction)
+        grasps, _ = sample_grasps(path, num_grasps, max_friction)
         results[label] = {**on_truth_summary(grasps, judge.judge(grasps)), **extra,
                           "max_friction": max_friction, "fusion": overrides}  # fmt: skip
     return results

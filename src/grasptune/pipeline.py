@@ -53,6 +53,11 @@ class GenerateConfig:
     max_friction: float = MAX_LABELLED_FRICTION
     """Keep grasps force-closed at this μ or less (PointNetGPD's sweep tops at 2.0; a
     reconstruction's sidecar recommends 1.6, see :func:`sidecar_max_friction`)."""
+    observed_only: bool = True
+    """On a reconstruction (a mesh with a ``.reconstruction.json`` sidecar that names an
+    observation file), keep only grasps whose both contacts rest on surface a camera saw
+    (:mod:`grasptune.reconstruct.observed`); no effect on any other mesh. False:
+    ``--any-surface``."""
 
     def __post_init__(self) -> None:
         """Check every option, naming it as the command line does (lengths in mm there)."""
@@ -136,6 +141,34 @@ def sidecar_max_friction(object_path: str | Path) -> float | None:
     return float(value)
 
 
+def sidecar_observation(object_path: str | Path):
+    """The observed surface a reconstruction's sidecar names, or None (not a reconstruction).
+
+    A sidecar without an ``observation`` entry (written before grasptune recorded one) gives
+    None as well: such a mesh is generated on without the check (``generate`` adds a note). A
+    named file that is missing, unreadable or made for another mesh is an error.
+    """
+    import json
+
+    from grasptune.reconstruct.observed import read_observation
+    from grasptune.reconstruct.output import sidecar_path
+
+    side = sidecar_path(object_path)
+    if not side.is_file():
+        return None
+    try:
+        entry = json.loads(side.read_text()).get("observation")
+    except (OSError, ValueError, AttributeError) as error:
+        raise GrasptuneError(f"cannot read {side} ({error}); fix or remove it") from None
+    if entry is None:
+        return None
+    if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
+        raise GrasptuneError(
+            f"{side}: observation must name its file as observation.file, got {entry!r}"
+        )
+    return read_observation(side.parent / entry["file"], object_path)
+
+
 def check_output_path(out: str | Path, overwrite: bool) -> Path:
     """Refuse an output path that cannot or should not be written, before any work is done."""
     out = Path(out)
@@ -172,6 +205,7 @@ def generate(
     from grasptune.gripper import load_gripper
     from grasptune.io.dataset import GenerationRecord, write_generation
     from grasptune.io.mesh import load_object
+    from grasptune.reconstruct.output import sidecar_path
     from grasptune.samplers.antipodal import AntipodalOptions, sample_antipodal_grasps
     from grasptune.samplers.candidates import SamplerContext, SamplingOptions
     from grasptune.samplers.orientation import OrientationOptions, sample_orientation_grasps
@@ -197,8 +231,17 @@ def generate(
     )
     with timer("load"):
         obj = load_object(object_path, units=config.units)
+        observed = sidecar_observation(object_path) if config.observed_only else None
+    notes = obj.notes
+    if config.observed_only and observed is None and sidecar_path(object_path).is_file():
+        notes += ("the reconstruction records no observed surface (made by an older grasptune): "
+                  "contacts were not checked against what the cameras saw",)  # fmt: skip
+    if observed is not None and obj.unit_scale != 1.0:
+        raise GrasptuneError(
+            f"{object_path} is a reconstruction in metres; it cannot be read with --units mm"
+        )
     with timer("surface"):
-        context = SamplerContext(obj.mesh, gripper, sampling, surface_rng)
+        context = SamplerContext(obj.mesh, gripper, sampling, surface_rng, observed)
     with timer("sample"):
         if config.method == "orientation":
             result = sample_orientation_grasps(
@@ -234,6 +277,7 @@ def generate(
         "antipodal": antipodal.to_dict() if config.method == "antipodal" else None,
         "region_spacing": REGION_SPACING,
         "surface_points": len(context.surface.points),
+        "observation": observed.to_dict() if observed is not None else None,
     }
     record = GenerationRecord(
         method=config.method,
@@ -253,7 +297,7 @@ def generate(
     return GenerateResult(
         out=out,
         object_name=obj.name,
-        notes=obj.notes,
+        notes=notes,
         funnel=result.funnel.to_dict(),
         timings=timings,
         min_friction=grasps.min_friction,

@@ -43,8 +43,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from grasptune.errors import GrasptuneError
-from grasptune.reconstruct.camera import back_project, invert_rigid
+from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays
 from grasptune.reconstruct.capture import Capture, Plane, load_depth
+from grasptune.reconstruct.observed import observation_normals
 
 #: Pixel stride when sampling depth points for the table plane and the crop.
 POINT_STRIDE = 3
@@ -63,6 +64,11 @@ SMOOTHING_FILTERS = ("laplacian", "taubin")
 
 #: A RANSAC plane must hold at least this share of the sampled points to be the table.
 MIN_TABLE_SHARE = 0.15
+
+#: Cell of the observation cloud (:func:`observation_cloud`): the depth points in each cell of
+#: this edge are replaced by their mean, metres (finer than the 1.5 mm voxels and the 2 mm
+#: edges of the mesh, coarse enough to keep 32 views to a few hundred thousand points).
+OBSERVATION_CELL = 0.001
 
 
 @dataclass(frozen=True)
@@ -140,6 +146,13 @@ class Reconstruction:
         frames: views integrated.
         notes: what was found or decided, one sentence each.
         timings: seconds per step.
+        observations: (P, 3) float32, metres, world frame: the depth points that fell on the
+            object (:func:`observation_cloud`), what the surface was actually measured from.
+        observation_normals: (P, 3) float32, the plane fitted around each observation
+            (:func:`grasptune.reconstruct.observed.observation_normals`).
+        vertex_observation: (V,) float32, metres: each vertex's distance to the nearest of
+            ``observations`` (small where a camera saw the surface; large on surface inferred
+            by the closing, e.g. under an overhang or on the base).
     """
 
     vertices: np.ndarray
@@ -150,6 +163,9 @@ class Reconstruction:
     frames: int
     notes: tuple[str, ...] = ()
     timings: dict = field(default_factory=dict)
+    observations: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    observation_normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    vertex_observation: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
     def mesh(self):
         """The surface as a ``trimesh.Trimesh`` (not re-processed)."""
@@ -326,6 +342,67 @@ def integrate_tsdf(
     return tsdf, weight, lo_index
 
 
+def observation_cloud(
+    capture: Capture,
+    depths: list[np.ndarray],
+    world_from_table: np.ndarray,
+    bounds: np.ndarray,
+    config: FusionConfig,
+) -> np.ndarray:
+    """The object's measured surface: (P, 3) float32 world points, metres.
+
+    Every valid depth pixel of every frame (no stride) that falls inside the fused box
+    ``bounds`` (2, 3), table frame, and higher above the table than ``table_clearance`` (below
+    that the table's own points would "observe" the object's base), averaged per
+    ``OBSERVATION_CELL`` cell.
+    """
+    k = capture.intrinsics
+    lo = bounds[0].copy()
+    lo[2] = max(lo[2], config.table_clearance)
+    hi = bounds[1]
+    rays = pixel_rays(k)  # (H, W, 3)
+    corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
+    table_to_camera = invert_rigid(capture.camera_to_world) @ world_from_table  # (N, 4, 4)
+    keys, sums = [], []
+    for depth, to_camera in zip(depths, table_to_camera):
+        # Only pixels whose ray can meet the box: its corners' image rectangle and depth range.
+        seen = corners @ to_camera[:3, :3].T + to_camera[:3, 3]  # (8, 3) camera frame
+        if np.all(seen[:, 2] <= 0):
+            continue
+        rows, cols = slice(None), slice(None)
+        if np.all(seen[:, 2] > 0):
+            u = k.fx * seen[:, 0] / seen[:, 2] + k.cx
+            v = k.fy * seen[:, 1] / seen[:, 2] + k.cy
+            cols = slice(max(int(np.floor(u.min())), 0), max(int(np.ceil(u.max())) + 1, 0))
+            rows = slice(max(int(np.floor(v.min())), 0), max(int(np.ceil(v.max())) + 1, 0))
+        window = depth[rows, cols]
+        near, far = max(seen[:, 2].min(), 0.0), min(seen[:, 2].max(), config.depth_max)
+        valid = (window > near) & (window <= far)
+        z = window[valid].astype(np.float64)
+        ray = rays[rows, cols][valid]  # (n, 3), unit z
+        from_camera = invert_rigid(to_camera)
+        # (n, 3) table frame; three broadcasts, several times faster than a BLAS (n,3)x(3,3)
+        local = from_camera[:3, 3] + z[:, None] * (
+            ray[:, :1] * from_camera[:3, 0] + ray[:, 1:2] * from_camera[:3, 1] + from_camera[:3, 2]
+        )
+        inside = np.all((local >= lo) & (local <= hi), axis=1)
+        keys.append(np.floor(local[inside] / OBSERVATION_CELL).astype(np.int64))
+        sums.append(local[inside])
+    if not keys:
+        return np.zeros((0, 3), np.float32)
+    cells = np.concatenate(keys)
+    local = np.concatenate(sums)
+    if len(local) == 0:
+        return np.zeros((0, 3), np.float32)
+    cells -= cells.min(axis=0)
+    flat = np.ravel_multi_index(tuple(cells.T), cells.max(axis=0) + 1)
+    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    means = np.stack([np.bincount(inverse, local[:, d]) for d in range(3)], axis=1)
+    means /= counts[:, None]
+    world = means @ world_from_table[:3, :3].T + world_from_table[:3, 3]
+    return world.astype(np.float32)
+
+
 def closed_field(
     tsdf: np.ndarray, weight: np.ndarray, lo_index: np.ndarray, config: FusionConfig
 ) -> np.ndarray:
@@ -428,6 +505,12 @@ def fuse(
     )
     vertices = vertices @ world_from_table[:3, :3].T + world_from_table[:3, 3]
     timings["remesh"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    observations = observation_cloud(capture, depths, world_from_table, bounds, config)
+    normals = observation_normals(observations)
+    vertex_observation = observation_distance(observations, vertices)
+    timings["observation"] = time.perf_counter() - start
     return Reconstruction(
         np.asarray(vertices, dtype=np.float64),
         np.asarray(faces, dtype=np.int64),
@@ -437,4 +520,18 @@ def fuse(
         len(depths),
         tuple(notes),
         timings,
+        observations,
+        normals,
+        vertex_observation.astype(np.float32),
     )
+
+
+def observation_distance(observations: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N,) float64 distance from each of ``points`` (N, 3) to the nearest of ``observations``
+    (P, 3), both metres in one frame; inf when there is no observation."""
+    from scipy.spatial import cKDTree
+
+    if len(observations) == 0:
+        return np.full(len(points), np.inf)
+    distance, _ = cKDTree(observations).query(np.asarray(points, dtype=np.float64))
+    return distance

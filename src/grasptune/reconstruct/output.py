@@ -4,9 +4,11 @@
 capture's world frame: ``world_from_mesh`` is the identity; ``world_from_table`` is the table
 frame used for fusion; ``object_to_world`` is copied from a synthetic capture, so the true mesh
 can be brought into the same frame), the table plane, the fusion config, what clean-up did,
-timings, and ``grasp_generation.max_friction``: the friction limit to generate grasps with on this
-mesh (see :data:`RECOMMENDED_MAX_FRICTION`). Both files are written to temporary names and renamed
-when complete.
+timings, ``grasp_generation.max_friction``: the friction limit to generate grasps with on this
+mesh (see :data:`RECOMMENDED_MAX_FRICTION`), and ``observation``: the ``drill.observed.npz`` beside
+it, the depth points the surface was measured from (:mod:`grasptune.reconstruct.observed`), with
+which ``grasptune generate`` keeps fingers off surface no camera saw. The files are written to
+temporary names and renamed when complete, the sidecar last.
 """
 
 from __future__ import annotations
@@ -22,7 +24,13 @@ import numpy as np
 
 from grasptune.errors import GrasptuneError
 from grasptune.reconstruct.capture import Capture, read_capture
-from grasptune.reconstruct.fusion import FusionConfig, Reconstruction, fuse
+from grasptune.reconstruct.fusion import OBSERVATION_CELL, FusionConfig, Reconstruction, fuse
+from grasptune.reconstruct.observed import (
+    OBSERVED_RADIUS,
+    file_sha256,
+    observed_path,
+    write_observation,
+)
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 SIDECAR_SUFFIX = ".reconstruction.json"
@@ -57,7 +65,9 @@ class ReconstructResult:
     timings: dict
 
 
-def _sidecar(rec: Reconstruction, capture: Capture, config: FusionConfig, mesh) -> dict:
+def _sidecar(
+    rec: Reconstruction, capture: Capture, config: FusionConfig, mesh, observation: dict
+) -> dict:
     from grasptune import __version__
 
     return {
@@ -88,6 +98,7 @@ def _sidecar(rec: Reconstruction, capture: Capture, config: FusionConfig, mesh) 
             "why": "reconstructed normals are a few degrees off; grasps needing more friction "
             "than this often fail on the real object",
         },
+        "observation": observation,
         "code_version": __version__,
     }
 
@@ -95,20 +106,41 @@ def _sidecar(rec: Reconstruction, capture: Capture, config: FusionConfig, mesh) 
 def write_reconstruction(
     rec: Reconstruction, capture: Capture, config: FusionConfig, out: Path
 ) -> Path:
-    """Write the mesh and its sidecar atomically; returns the sidecar's path."""
+    """Write the mesh, its observation file and its sidecar atomically; returns the sidecar's
+    path."""
     mesh = rec.mesh()
     side = sidecar_path(out)
-    data = _sidecar(rec, capture, config, mesh)
+    observed = observed_path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp_mesh = out.with_name(f".{out.stem}.tmp{out.suffix}")
     tmp_side = side.with_name(f".{side.name}.tmp")
+    tmp_observed = observed.with_name(f".{observed.name}.tmp")
     try:
         mesh.export(tmp_mesh)
+        meta = write_observation(
+            tmp_observed,
+            rec.observations,
+            rec.observation_normals,
+            rec.vertex_observation,
+            file_sha256(tmp_mesh),
+            OBSERVATION_CELL,
+        )
+        share = float(np.mean(rec.vertex_observation <= OBSERVED_RADIUS))
+        observation = {
+            "file": observed.name,
+            "points": len(rec.observations),
+            "observed_vertex_share": share,
+            **{k: meta[k] for k in ("cell_m", "radius_m", "normal_radius_m")},
+            "max_normal_angle_deg": meta["max_normal_angle_deg"],
+            "mesh_sha256": meta["mesh_sha256"],
+        }
+        data = _sidecar(rec, capture, config, mesh, observation)
         tmp_side.write_text(json.dumps(data, indent=1))
         os.replace(tmp_mesh, out)
+        os.replace(tmp_observed, observed)
         os.replace(tmp_side, side)
     except OSError as exc:
-        for tmp in (tmp_mesh, tmp_side):
+        for tmp in (tmp_mesh, tmp_side, tmp_observed):
             tmp.unlink(missing_ok=True)
         raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
     return side

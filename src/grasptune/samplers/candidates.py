@@ -14,6 +14,9 @@ cost:
    width and takes the first surface each meets;
 3. force closure: the smallest μ (:mod:`grasptune.geometry.force_closure`) must be at most
    ``max_friction`` (cheap, so it runs before the collision test);
+   on a reconstruction with an observation record, both contacts must then rest on surface a
+   camera saw (:meth:`grasptune.reconstruct.observed.ObservedSurface.supports`; counted as
+   ``unobserved_contact``, a stage the funnel has only when the check is in play);
 4. collision: no surface sample may lie inside the palm or either open finger. The approaches of
    a candidate are tried in the order given and the first collision-free one is kept, as Dex-Net
    does with its approach angles; the method gives one approach per candidate.
@@ -42,6 +45,7 @@ from grasptune.types import Grasps
 if TYPE_CHECKING:
     import trimesh
 
+    from grasptune.reconstruct.observed import ObservedSurface
     from grasptune.samplers.collect import CandidateBatch
 
 #: Funnel stages in the order they remove candidates (keys of ``Funnel.removed``).
@@ -53,6 +57,9 @@ STAGES = (
     "collision",
     "duplicates",
 )
+
+#: The stage of the observed-surface check (only in funnels of contexts that have one).
+UNOBSERVED_STAGE = "unobserved_contact"
 
 
 @dataclass
@@ -67,6 +74,16 @@ class Funnel:
     removed: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STAGES, 0))
     distinct: int = 0
     kept: int = 0
+
+    @classmethod
+    def for_context(cls, context: SamplerContext) -> Funnel:
+        """A funnel with the stages ``context`` applies (``unobserved_contact`` only when it
+        checks contacts against observations, right after ``not_force_closed``)."""
+        if context.observed is None:
+            return cls()
+        stages = list(STAGES)
+        stages.insert(stages.index("not_force_closed") + 1, UNOBSERVED_STAGE)
+        return cls(removed=dict.fromkeys(stages, 0))
 
     def to_dict(self) -> dict:
         return {
@@ -116,7 +133,11 @@ class SamplingOptions:
 
 
 class SamplerContext:
-    """An object prepared for sampling: surface samples, their grid and a ray caster."""
+    """An object prepared for sampling: surface samples, their grid and a ray caster.
+
+    ``observed`` (a :class:`grasptune.reconstruct.observed.ObservedSurface`, in the mesh's
+    frame), when given, makes the evaluation refuse contacts on surface no camera saw.
+    """
 
     def __init__(
         self,
@@ -124,6 +145,7 @@ class SamplerContext:
         gripper: GripperSpec,
         options: SamplingOptions,
         rng: np.random.Generator,
+        observed: ObservedSurface | None = None,
     ):
         thinnest = min(gripper.finger_thickness, gripper.pad_width, gripper.palm_depth)
         if options.spacing > thinnest / 2:
@@ -149,6 +171,7 @@ class SamplerContext:
         palm, left, right = gripper.boxes().collision
         self.boxes = np.stack([left, right, palm])
         self.max_width = gripper.max_opening - 2 * options.clearance
+        self.observed = observed
 
 
 def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: Funnel) -> Grasps:
@@ -185,6 +208,13 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
     closed = mu <= options.max_friction
     funnel.removed["not_force_closed"] += int((~closed).sum())
     index, contacts, normals, mu = index[closed], contacts[closed], normals[closed], mu[closed]
+    if context.observed is not None and len(index):
+        seen = context.observed.supports(contacts.reshape(-1, 3), normals.reshape(-1, 3))
+        seen = seen.reshape(-1, 2).all(axis=1)
+        funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int(
+            (~seen).sum()
+        )
+        index, contacts, normals, mu = index[seen], contacts[seen], normals[seen], mu[seen]
     origins = contacts.mean(axis=1)
 
     # The first collision-free approach of each candidate, trying approach a on those still left.

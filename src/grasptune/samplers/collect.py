@@ -94,7 +94,7 @@ def collect(
     tried, and none more once ``GIVE_UP_AFTER`` candidates in a row have added (almost) no
     distinct grasp.
     """
-    funnel = Funnel()
+    funnel = Funnel.for_context(context)
     distinct = Grasps.empty()
     history = [(0, 0)]  # (candidates tried, distinct grasps) after each batch
     size = min(max(FIRST_BATCH_PER_GRASP * target, 4096), MAX_BATCH)
