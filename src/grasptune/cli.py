@@ -51,6 +51,14 @@ def generate(
             "reconstruction's sidecar recommends)."
         ),
     ] = None,
+    observed_only: Annotated[
+        bool,
+        typer.Option(
+            "--observed-only/--any-surface",
+            help="On a reconstruction, keep only grasps whose contacts rest on surface a camera "
+            "saw (its .observed.npz); no effect on other meshes.",
+        ),
+    ] = True,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Generate force-closed, collision-free, distinct grasps for one object."""
@@ -82,6 +90,7 @@ def generate(
         dedup_distance=dedup_distance / 1000.0,
         dedup_angle_deg=dedup_angle,
         max_friction=max_friction,
+        observed_only=observed_only,
     )
     with progress_bar(console) as bar:
         task = bar.add_task(f"{method} grasps", total=num_grasps)

@@ -258,6 +258,11 @@ def generate(
             f"spans {obj.name} without collision and with force closure at mu <= "
             f"{sampling.max_friction:g} (object extents "
             f"{', '.join(f'{e * 1000:.0f}' for e in obj.extents)} mm)"
+            + (
+                ", with both contacts on surface the cameras saw (--any-surface drops that check)"
+                if observed is not None
+                else ""
+            )
         )
     with timer("closing_regions"):
         dense = sample_dense(obj.mesh, REGION_SPACING, region_rng)
