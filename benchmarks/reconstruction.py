@@ -9,15 +9,18 @@ Chamfer distance, 95th percentile, volume difference) and timed. The same is rep
 judged on the *true* mesh exactly as ``generate`` judges its own grasps (:class:`TruthJudge`):
 the open gripper must hold none of generate's surface samples of the true mesh, and each finger,
 closed along the grasp's closing axis, must meet the true surface at contacts force-closed at
-μ ≤ 2 with the true face normals. The same is done for grasps generated on the true mesh itself
-(the check's floor: 100 % by construction; with 1 mm samples, the sampling's own leak), on the
-reconstruction made with the previous Taubin smoothing, and with generation's friction limit
-lowered to 1.6 (``GRASP_SETTINGS``).
+μ ≤ 2 with the true face normals. The headline is ``generate``'s default on a reconstruction (the
+sidecar's friction limit, 1.6, and contacts only on observed surface,
+:mod:`grasptune.reconstruct.observed`); beside it (``GRASP_SETTINGS``) grasps generated on any
+surface and at μ ≤ 2, and grasps generated on the true mesh itself (the check's floor: 100 % by
+construction; with 1 mm samples, the sampling's own leak). Every failure is given one cause
+(:func:`failure_causes`).
 
 Figures are printed and written to ``benchmarks/results/reconstruction.{json,md}``. Run from the
 repository root (alone on the machine: ``flock /tmp/grasptune-bench.lock ...``)::
 
     .venv/bin/python benchmarks/reconstruction.py --only 006_mustard_bottle 014_lemon
+    .venv/bin/python benchmarks/reconstruction.py --grasps-only   # 32 views only: no 16/8/noise
 """
 
 from __future__ import annotations
@@ -43,13 +46,17 @@ TARGET_FUSE_S = 60.0
 SETTINGS = (("32 views", 32, 1.0), ("16 views", 16, 1.0), ("8 views", 8, 1.0),
             ("32 views, 2x noise", 32, 2.0), ("32 views, 4x noise", 32, 4.0))  # fmt: skip
 MAX_FRICTION = 2.0
-#: Grasps on the truth for the 32-view capture: (label, fusion config changes, friction limit
-#: of generation). The reference reconstruction's own μ ≤ 2 grasps come from ``generate``.
+#: Grasps on the truth for the 32-view capture: (label, friction limit of generation, contacts
+#: only on observed surface). The headline (generate's own default on a reconstruction: the
+#: sidecar's limit and the check) comes from ``generate``.
 GRASP_SETTINGS = (
-    ("Taubin 10 (before), mu <= 2", {"smoothing_filter": "taubin"}, MAX_FRICTION),
-    ("default, mu <= 2", {}, MAX_FRICTION),
-    ("default, mu <= 1.6", {}, 1.6),
+    ("any surface, mu <= 2 (before)", MAX_FRICTION, False),
+    ("any surface, mu <= 1.6", 1.6, False),
+    ("observed, mu <= 2", MAX_FRICTION, True),
 )
+DEFAULT_LABEL = "observed, mu <= 1.6 (default)"
+#: Failure causes, in the order a failing grasp is given the first that applies.
+CAUSES = ("unobserved_contact", "collision", "no_contact_pair", "friction")
 
 
 class TruthJudge:
@@ -115,6 +122,58 @@ class TruthJudge:
         return {"free": free, "free_1mm": free_1mm, "closed": closed, "mu": mu,
                 "force_closed": mu <= max_friction}  # fmt: skip
 
+    def normal_error_deg(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """(N,) angle, degrees, between each of ``normals`` (N, 3) and the true face normal at
+        the true surface point nearest to each of ``points`` (N, 3)."""
+        import open3d as o3d
+
+        query = o3d.core.Tensor((points - self.centre).astype(np.float32))
+        face = self.scene.compute_closest_points(query)["primitive_ids"].numpy().astype(np.int64)
+        true = np.asarray(self.truth.face_normals)[face]
+        cosine = np.einsum("ij,ij->i", true, normals / np.linalg.norm(normals, axis=1)[:, None])
+        return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def failure_causes(grasps, verdict: dict, judge: TruthJudge, observed=None) -> dict:
+    """Share of all grasps failing on the truth for each of ``CAUSES``, each failure counted
+    once, under the first cause that applies: a contact more than the check's radius (2 mm)
+    from every depth point of the capture (``observed``, the reconstruction's
+    :class:`~grasptune.reconstruct.observed.ObservedSurface`), the open gripper colliding with the
+    truth, no valid contact pair on the truth (a finger misses, or contacts closer than 2.5 mm
+    or wider than the opening: thin walls), not force-closed at μ ≤ 2 on the truth. Also the
+    median normal error at observed contacts (the reconstruction's face normal against the
+    truth's at the nearest true point), for all grasps and for those failing on friction."""
+    good = verdict["free"] & verdict["force_closed"]
+    fail = ~good
+    n = len(grasps)
+    contacts = grasps.contacts.reshape(-1, 3)
+    if observed is not None:
+        radius = observed.radius
+        seen = (observed.distance(contacts) <= radius).reshape(-1, 2)
+    else:
+        seen = np.ones((n, 2), dtype=bool)
+    unobserved = fail & ~seen.all(axis=1)
+    rest = fail & ~unobserved
+    collision = rest & ~verdict["free"]
+    rest &= verdict["free"]
+    no_pair = rest & ~verdict["closed"]
+    friction = rest & verdict["closed"]
+    error = judge.normal_error_deg(contacts, grasps.normals.reshape(-1, 3)).reshape(-1, 2)
+    at_seen = error[seen]
+    at_friction = error[friction[:, None] & seen]
+
+    def share(mask):
+        return float(mask.sum() / n) if n else None
+
+    return {
+        "unobserved_contact": share(unobserved), "collision": share(collision),
+        "no_contact_pair": share(no_pair), "friction": share(friction),
+        "contacts_observed": share(seen.all(axis=1)),
+        "normal_error_deg_median": float(np.median(at_seen)) if at_seen.size else None,
+        "normal_error_deg_median_friction_failures": float(np.median(at_friction))
+        if at_friction.size else None,
+    }  # fmt: skip
+
 
 def on_truth_summary(grasps, verdict: dict) -> dict:
     """Shares of grasps that pass on the truth, and how far μ and the normals moved."""
@@ -163,37 +222,40 @@ def sample_grasps(
     return result.grasps, result.funnel.to_dict()
 
 
-def grasp_settings(name, capture, truth, judge, rec_path, work, num_grasps) -> dict:
+def grasp_settings(name, truth, judge, rec_path, work, num_grasps) -> dict:
     """Grasps on the truth for the reference capture under each of ``GRASP_SETTINGS``, and for
     grasps generated on the true mesh itself (the check's own floor)."""
-    from grasptune.reconstruct.compare import compare_meshes
-    from grasptune.reconstruct.fusion import FusionConfig, fuse
+    from grasptune.pipeline import sidecar_observation
 
+    observed = sidecar_observation(rec_path)
     results = {}
     truth_path = work / f"{name}_truth.obj"
     truth.export(truth_path)
     own, _ = sample_grasps(truth_path, num_grasps, MAX_FRICTION)
     results["truth's own grasps"] = on_truth_summary(own, judge.judge(own))
-    for label, overrides, max_friction in GRASP_SETTINGS:
-        path = rec_path
-        extra = {}
-        if overrides:
-            rec = fuse(capture, FusionConfig(**overrides))
-            path = work / f"{name}_variant.obj"
-            rec.mesh().export(path)
-            cmp = compare_meshes(rec.mesh(), truth, np.random.default_rng(0))
-            extra = {"chamfer_mm": cmp.chamfer * 1000, "volume_error": cmp.volume_error}
-        grasps, _ = sample_grasps(path, num_grasps, max_friction)
-        results[label] = {**on_truth_summary(grasps, judge.judge(grasps)), **extra,
-                          "max_friction": max_friction, "fusion": overrides}  # fmt: skip
+    for label, max_friction, observed_only in GRASP_SETTINGS:
+        check = observed if observed_only else None
+        start = time.perf_counter()
+        grasps, funnel = sample_grasps(rec_path, num_grasps, max_friction, observed=check)
+        sample_s = time.perf_counter() - start
+        verdict = judge.judge(grasps)
+        results[label] = {**on_truth_summary(grasps, verdict),
+                          "causes": failure_causes(grasps, verdict, judge, observed),
+                          "max_friction": max_friction, "observed_only": observed_only,
+                          "funnel": funnel, "sample_s": sample_s}  # fmt: skip
     return results
 
 
-def run_object(path: Path, work: Path, num_grasps: int) -> dict:
+def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> dict:
     from grasptune.errors import GrasptuneError
     from grasptune.io.dataset import read_grasps
     from grasptune.io.mesh import load_object
-    from grasptune.pipeline import GenerateConfig, generate
+    from grasptune.pipeline import (
+        GenerateConfig,
+        generate,
+        sidecar_max_friction,
+        sidecar_observation,
+    )
     from grasptune.reconstruct.capture import read_capture
     from grasptune.reconstruct.compare import compare_meshes
     from grasptune.reconstruct.fusion import FusionConfig, fuse
@@ -207,7 +269,7 @@ def run_object(path: Path, work: Path, num_grasps: int) -> dict:
     centre = mesh.bounds.mean(axis=0)
     size = 2 * float(np.linalg.norm(mesh.vertices - centre, axis=1).max())
     row = {"object": obj.name, "true_watertight": obj.watertight, "size_m": size, "settings": {}}
-    for label, views, noise in SETTINGS:
+    for label, views, noise in settings:
         folder = work / f"{obj.name}_{views}_{noise:g}"
         plan = plan_views(views, object_size=size)
         start = time.perf_counter()
@@ -241,15 +303,24 @@ def run_object(path: Path, work: Path, num_grasps: int) -> dict:
             loaded = load_object(out)
             entry["loads_watertight"] = loaded.watertight
             dataset = work / f"{obj.name}_rec.h5"
+            # As `grasptune generate rec.obj` does: the sidecar's friction limit, the check.
+            config = GenerateConfig(num_grasps=num_grasps, seed=0,
+                                    max_friction=sidecar_max_friction(out))  # fmt: skip
             start = time.perf_counter()
-            gen = generate(out, dataset, GenerateConfig(num_grasps=num_grasps, seed=0))
+            gen = generate(out, dataset, config)
             entry["generate_s"] = time.perf_counter() - start
             entry["grasps_generated"] = int(gen.funnel["kept"])
+            entry["generate_funnel"] = gen.funnel
+            entry["generate_max_friction"] = config.max_friction
+            entry["observed_vertex_share"] = float(np.mean(rec.vertex_observation <= 0.002))
             judge = TruthJudge(truth)
             grasps, _ = read_grasps(dataset)
-            entry["on_truth"] = on_truth_summary(grasps, judge.judge(grasps))
-            row["grasps"] = grasp_settings(obj.name, capture, truth, judge, out, work,
-                                           num_grasps)  # fmt: skip
+            verdict = judge.judge(grasps)
+            entry["on_truth"] = {**on_truth_summary(grasps, verdict),
+                                 "causes": failure_causes(grasps, verdict, judge,
+                                                          sidecar_observation(out))}  # fmt: skip
+            row["grasps"] = grasp_settings(obj.name, truth, judge, out, work, num_grasps)
+            row["grasps"][DEFAULT_LABEL] = entry["on_truth"]
         else:
             shutil.rmtree(folder)
         row["settings"][label] = entry
@@ -260,53 +331,58 @@ def markdown(rows: list[dict]) -> str:
     ref_label = SETTINGS[0][0]
     lines = [
         "| object | Chamfer mm (32 / 16 / 8 views) | Chamfer mm (2x / 4x noise) | p95 mm | "
-        "volume diff | fuse s | grasps on truth: free & closed |",
-        "|---|---|---|---|---|---|---|",
+        "volume diff | fuse s | observed vertices | grasps on truth (default) | grasps |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def chamfer(s, label):
+        value = s.get(label, {}).get("chamfer_mm")
+        return "-" if label not in s else "failed" if value is None else f"{value:.2f}"
+
     for row in rows:
         s = row["settings"]
         ref = s[ref_label]
-
-        def chamfer(label, s=s):
-            value = s[label].get("chamfer_mm")
-            return "failed" if value is None else f"{value:.2f}"
-
         truth = ref.get("on_truth", {})
         lines.append(
-            f"| {row['object']} | {chamfer('32 views')} / {chamfer('16 views')} / "
-            f"{chamfer('8 views')} | {chamfer('32 views, 2x noise')} / "
-            f"{chamfer('32 views, 4x noise')} | {ref['p95_mm']:.2f} | "
+            f"| {row['object']} | {chamfer(s, '32 views')} / {chamfer(s, '16 views')} / "
+            f"{chamfer(s, '8 views')} | {chamfer(s, '32 views, 2x noise')} / "
+            f"{chamfer(s, '32 views, 4x noise')} | {ref['p95_mm']:.2f} | "
             f"{ref['volume_error']:+.1%} | {ref['fuse_s']:.1f} | "
-            f"{truth.get('both', float('nan')):.1%} |"
+            f"{ref['observed_vertex_share']:.0%} | {truth.get('both', float('nan')):.1%} | "
+            f"{ref['grasps_generated']} |"
         )
 
     def mean(label, key="chamfer_mm"):
-        values = [r["settings"][label].get(key) for r in rows]
+        values = [r["settings"].get(label, {}).get(key) for r in rows]
         values = [v for v in values if v is not None]
-        return float(np.mean(values)) if values else float("nan")
+        return f"{np.mean(values):.2f}" if values else "-"
 
     vol = [abs(r["settings"][ref_label]["volume_error"]) for r in rows]
     share = [r["settings"][ref_label]["on_truth"]["both"] for r in rows]
     fuse_s = [r["settings"][ref_label]["fuse_s"] for r in rows]
+    counts = [r["settings"][ref_label]["grasps_generated"] for r in rows]
+    observed = [r["settings"][ref_label]["observed_vertex_share"] for r in rows]
     lines.append(
-        f"| **mean** | {mean('32 views'):.2f} / {mean('16 views'):.2f} / {mean('8 views'):.2f} "
-        f"| {mean('32 views, 2x noise'):.2f} / {mean('32 views, 4x noise'):.2f} | "
-        f"{mean(ref_label, 'p95_mm'):.2f} | {np.mean(vol):.1%} (abs) | "
-        f"{np.mean(fuse_s):.1f} (max {np.max(fuse_s):.1f}) | "
-        f"{np.mean(share):.1%} (min {np.min(share):.1%}) |"
+        f"| **mean** | {mean('32 views')} / {mean('16 views')} / {mean('8 views')} "
+        f"| {mean('32 views, 2x noise')} / {mean('32 views, 4x noise')} | "
+        f"{mean(ref_label, 'p95_mm')} | {np.mean(vol):.1%} (abs) | "
+        f"{np.mean(fuse_s):.1f} (max {np.max(fuse_s):.1f}) | {np.mean(observed):.0%} | "
+        f"{np.mean(share):.1%} (min {np.min(share):.1%}) | min {np.min(counts)} |"
     )
-    labels = ["truth's own grasps"] + [g[0] for g in GRASP_SETTINGS]
+    labels = ["truth's own grasps"] + [g[0] for g in GRASP_SETTINGS] + [DEFAULT_LABEL]
     lines += [
         "",
         "Grasps on the truth (collision-free with generate's own samples and force-closed at "
-        "mu <= 2); in brackets force-closed alone / free of 1 mm samples too:",
+        "mu <= 2); in brackets force-closed alone / free of 1 mm samples too; then the grasps "
+        "kept:",
         "",
         "| object | " + " | ".join(labels) + " |",
         "|---|" + "---|" * len(labels),
     ]
 
     def cell(g):
-        return f"{g['both']:.1%} ({g['force_closed']:.1%} / {g['both_1mm']:.1%})"
+        return (f"{g['both']:.1%} ({g['force_closed']:.1%} / {g['both_1mm']:.1%}), "
+                f"{g['grasps']}")  # fmt: skip
 
     for row in rows:
         lines.append(f"| {row['object']} | " + " | ".join(cell(row["grasps"][k]) for k in labels)
@@ -320,6 +396,34 @@ def markdown(rows: list[dict]) -> str:
             f"{np.mean(b):.1%} ({np.mean(f):.1%} / {np.mean(s1):.1%}), min {np.min(b):.1%}"
         )
     lines.append("| **mean** | " + " | ".join(means) + " |")
+
+    causes_of = (GRASP_SETTINGS[0][0], DEFAULT_LABEL)
+    lines += [
+        "",
+        "Why grasps fail on the truth (share of all grasps; each failure under the first cause "
+        "that applies: a contact > 2 mm from every depth point / collision / no valid contact "
+        "pair (thin wall, miss) / friction), median normal error at observed contacts (at the "
+        "friction failures):",
+        "",
+        "| object | " + " | ".join(causes_of) + " |",
+        "|---|" + "---|" * len(causes_of),
+    ]
+
+    def causes(g):
+        c = g["causes"]
+        shares = " / ".join(f"{100 * c[k]:.1f}" for k in CAUSES)
+        err, err_f = c["normal_error_deg_median"], c["normal_error_deg_median_friction_failures"]
+        err_f = "-" if err_f is None else f"{err_f:.1f}"
+        return f"{shares} %; {err:.1f}° ({err_f}°)"
+
+    for row in rows:
+        lines.append(f"| {row['object']} | "
+                     + " | ".join(causes(row["grasps"][k]) for k in causes_of) + " |")  # fmt: skip
+    means = []
+    for k in causes_of:
+        c = [r["grasps"][k]["causes"] for r in rows]
+        means.append(" / ".join(f"{100 * np.mean([x[m] for x in c]):.1f}" for m in CAUSES) + " %")
+    lines.append("| **mean** | " + " | ".join(means) + " |")
     return "\n".join(lines)
 
 
@@ -329,7 +433,10 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", help="object names (file stems) to run")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--num-grasps", type=int, default=1000)
+    parser.add_argument("--grasps-only", action="store_true",
+                        help="the 32-view capture only (no 16 / 8 views, no noise)")  # fmt: skip
     args = parser.parse_args()
+    settings = SETTINGS[:1] if args.grasps_only else SETTINGS
     paths = sorted(args.objects.glob("*.obj"))
     if args.only:
         paths = [p for p in paths if p.stem in args.only]
@@ -337,7 +444,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="grasptune-recon-") as tmp:
         for path in paths:
             start = time.perf_counter()
-            row = run_object(path, Path(tmp), args.num_grasps)
+            row = run_object(path, Path(tmp), args.num_grasps, settings)
             ref = row["settings"][SETTINGS[0][0]]
             print(
                 f"{row['object']:24s} chamfer {ref['chamfer_mm']:.2f} mm  "
@@ -352,12 +459,14 @@ def main() -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT,
                             capture_output=True, text=True).stdout.strip()  # fmt: skip
     meta = {"commit": commit, "machine": platform.processor() or platform.machine(),
-            "settings": SETTINGS, "num_grasps": args.num_grasps,
+            "settings": settings, "num_grasps": args.num_grasps,
+            "grasp_settings": GRASP_SETTINGS, "default_label": DEFAULT_LABEL,
             "targets": {"chamfer_mm": TARGET_CHAMFER_MM, "grasp_share": TARGET_GRASP_SHARE,
                         "fuse_s": TARGET_FUSE_S}}  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "reconstruction.json").write_text(json.dumps({**meta, "objects": rows}, indent=1))
-    (args.out / "reconstruction.md").write_text(f"commit {commit}\n\n{table}\n")
+    scope = f"{len(rows)} objects, " + ("32 views only" if args.grasps_only else "all settings")
+    (args.out / "reconstruction.md").write_text(f"commit {commit} ({scope})\n\n{table}\n")
 
 
 if __name__ == "__main__":
