@@ -12,10 +12,11 @@ import trimesh
 
 from grasptune.cli import main
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 from grasptune.workflow.layout import RunLayout
 from grasptune.workflow.runner import run_object
 from grasptune.workflow.stages import RunConfig, SilentHooks
-from grasptune.workflow.state import RunState, file_sha256
+from grasptune.workflow.state import RunState
 
 # Small but real: every stage runs its real code (MuJoCo trials, fine-tuning, evaluation).
 SMALL = RunConfig(num_grasps=150, epochs=1, scene_views=0, trials=2, report_max_grasps=50)

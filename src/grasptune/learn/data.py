@@ -8,13 +8,13 @@ their classes (:mod:`grasptune.learn.labels`): from simulation outcomes when the
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 from grasptune.learn.labels import BAD, CLASS_NAMES, LABEL_SOURCES, friction_classes, sim_classes
 from grasptune.learn.model import resample_points
 from grasptune.learn.views import view_regions
@@ -78,14 +78,6 @@ class GraspExamples:
             names,
             sources,
         )
-
-
-def file_sha256(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def collision_negatives(

@@ -20,9 +20,9 @@ import numpy as np
 
 from grasptune import __version__
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 from grasptune.learn.data import (
     GraspExamples,
-    file_sha256,
     load_examples,
     make_replay,
     replay_examples,

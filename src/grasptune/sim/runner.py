@@ -23,6 +23,7 @@ import numpy as np
 
 from grasptune.errors import GrasptuneError
 from grasptune.gripper import GripperSpec
+from grasptune.io.hashing import file_sha256
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions
 from grasptune.sim.protocol import DEFAULT_DENSITY, SimProtocol
 from grasptune.sim.scene import ObjectInertia
@@ -141,14 +142,6 @@ def _run_key(dataset_sha: str, recipe: SceneRecipe, n: int, chunk: int) -> str:
     return hashlib.sha256(json.dumps(payload).encode()).hexdigest()
 
 
-def _file_sha(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 class _Checkpoint:
     """Finished chunks of one run, saved atomically after each chunk."""
 
@@ -261,7 +254,7 @@ def simulate(
         setup = make_setup(scores["poses"][:n], scores["finger_travel"][:n], gripper.max_opening)
     chunk = config.chunk_trials
     bounds = [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
-    key = _run_key(_file_sha(dataset), recipe, n, chunk)
+    key = _run_key(file_sha256(dataset), recipe, n, chunk)
     checkpoint = _Checkpoint(_checkpoint_path(dataset, group), key, n, len(bounds))
     resumed = int(sum(b - a for (a, b), d in zip(bounds, checkpoint.done) if d))
     if progress:

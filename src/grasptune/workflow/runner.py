@@ -16,6 +16,8 @@ from typing import Any
 
 from grasptune import __version__
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
+from grasptune.io.mesh import SUPPORTED_SUFFIXES as MESH_SUFFIXES
 from grasptune.workflow.layout import SUMMARY_VERSION, RunLayout
 from grasptune.workflow.stages import (
     STAGE_LIST,
@@ -26,9 +28,8 @@ from grasptune.workflow.stages import (
     base_model_path,
     timed,
 )
-from grasptune.workflow.state import RunState, file_sha256, write_json_atomic
+from grasptune.workflow.state import RunState, write_json_atomic
 
-MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 CAPTURE_FILES = ("capture.json", "transforms.json")
 
 

@@ -16,9 +16,10 @@ from typing import Any, Protocol
 
 from grasptune import __version__
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.workflow.layout import RunLayout
-from grasptune.workflow.state import RunState, file_sha256, stage_key
+from grasptune.workflow.state import RunState, stage_key
 
 SIM_STAGE_OUTCOMES = "outcomes"
 EVALUATED = ("before", "after")

@@ -22,16 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 from grasptune.workflow.layout import STATE_VERSION
-
-
-def file_sha256(path: Path) -> str:
-    """sha256 of a file's bytes (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def stage_key(payload: dict[str, Any]) -> str:
