@@ -215,3 +215,16 @@ def test_a_capture_folder_is_reconstructed_then_run_and_evaluated_on_the_true_me
     assert Path(summary["evaluation"]["object"]) == box.resolve()
     assert "true mesh" in summary["evaluation"]["object_why"]
     assert summary["num_grasps"] == 150
+
+
+def test_an_interrupted_run_command_exits_130_and_says_a_rerun_continues(
+    box_mesh, tmp_path, capsys, monkeypatch
+):
+    import grasptune.workflow.runner as runner
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_object", interrupted)
+    assert main(["run", str(box_mesh), "--out", str(tmp_path / "r")]) == 130
+    assert "finished stages are kept and a re-run continues" in capsys.readouterr().err
