@@ -212,6 +212,8 @@ def test_a_capture_folder_is_reconstructed_then_run_and_evaluated_on_the_true_me
     assert mesh.is_watertight
     assert summary["reconstruction"]["frames"] == 12
     assert (tmp_path / "run" / "crate.reconstruction.json").is_file()
+    record = RunState.load(tmp_path / "run" / "run.json").stages["reconstruct"]
+    assert set(record.outputs) == {"crate.obj", "crate.reconstruction.json", "crate.observed.npz"}
     assert Path(summary["evaluation"]["object"]) == box.resolve()
     assert "true mesh" in summary["evaluation"]["object_why"]
     assert summary["num_grasps"] == 150

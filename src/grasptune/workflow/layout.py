@@ -6,7 +6,8 @@ runs/drill/
   summary.json             what the run measured (below); rewritten after every stage
   report.html              self-contained report (``grasptune report runs/drill/``)
   drill.obj                only when the input was a capture folder: the reconstruction,
-  drill.reconstruction.json    with its sidecar
+  drill.reconstruction.json    with its sidecar and the surface the cameras observed
+  drill.observed.npz
   drill.h5                 generate (orientation method) + simulate (/scores/sim/<protocol>)
   drill_antipodal.h5       the antipodal baseline, same grasp count (timings to compare)
   drill.pt                 the fine-tuned model

@@ -185,6 +185,7 @@ def _reconstruct_key(ctx: RunContext) -> str:
 
 def _reconstruct(ctx: RunContext) -> StageOutput:
     from grasptune.reconstruct.fusion import FusionConfig
+    from grasptune.reconstruct.observed import observed_path
     from grasptune.reconstruct.output import reconstruct_file
 
     result = reconstruct_file(
@@ -192,8 +193,9 @@ def _reconstruct(ctx: RunContext) -> StageOutput:
     )
     for note in result.notes:
         ctx.hooks.note(f"reconstruct: {note}")
+    written = [result.out, result.sidecar, observed_path(result.out)]
     return StageOutput(
-        [result.out, result.sidecar],
+        [path for path in written if path.is_file()],
         {
             "frames": result.frames,
             "faces": result.faces,
