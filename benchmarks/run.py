@@ -8,9 +8,15 @@ evaluation trials of base and fine-tuned model, report), then a second time on t
 10-minute target and the paper's 1.2 h for generation alone, the antipodal baseline's
 generation time against the method's, and the run's results. Writes ``results/run.{md,json}``.
 
+With ``--captures``, the run starts from RGB-D captures instead: a 32-view plan sized for the
+object and a synthetic D435-like capture of the mesh are made first (untimed, as a robot would
+deliver them), and ``run`` gets the capture folder, so it reconstructs the mesh before generating
+(and evaluates on the true mesh the capture records).
+
 Timings are reported, never asserted. Run from the repository root with nothing else running::
 
     .venv/bin/python benchmarks/run.py                       # the bundled mustard bottle
+    .venv/bin/python benchmarks/run.py --captures            # ... from a synthetic capture
     .venv/bin/python benchmarks/run.py --object ../shared/objects/048_hammer.obj
 """
 
@@ -26,6 +32,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 RESULTS = REPO_ROOT / "benchmarks" / "results"
@@ -62,12 +70,24 @@ def main() -> None:
     )
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--keep", type=Path, help="Keep the run folder here.")
+    parser.add_argument("--captures", action="store_true", help="Start from a synthetic capture.")
     args, extra = parser.parse_known_args()
 
     grasptune = str(Path(sys.executable).with_name("grasptune"))
     work = Path(tempfile.mkdtemp(prefix="grasptune-run-"))
     run_dir = work / args.object.stem
-    command = [grasptune, "run", str(args.object), "--out", str(run_dir)]
+    source = args.object
+    if args.captures:
+        import trimesh
+
+        size = float(np.linalg.norm(trimesh.load(args.object, force="mesh").extents))
+        plan, source = work / "plan.json", work / f"{args.object.stem}_captures"
+        for step in (
+            ["capture-plan", "--views", "32", "--object-size", f"{size:.3f}", "--out", str(plan)],
+            ["render-capture", str(args.object), "--plan", str(plan), "--out", str(source)],
+        ):
+            subprocess.run([grasptune, *step], check=True, capture_output=True)
+    command = [grasptune, "run", str(source), "--out", str(run_dir)]
     command += ["--trials", str(args.trials), *extra]
     print(f"{platform.node()}: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
     print("$ " + " ".join(command))
@@ -76,7 +96,8 @@ def main() -> None:
     summary = json.loads((run_dir / "summary.json").read_text())
     report_bytes = (run_dir / "report.html").stat().st_size
 
-    lines = [f"commit {_commit()}, {args.object.name}, {os.cpu_count()} CPUs", ""]
+    start = "a synthetic 32-view capture of " if args.captures else ""
+    lines = [f"commit {_commit()}, {start}{args.object.name}, {os.cpu_count()} CPUs", ""]
     lines += ["| stage | wall s |", "|---|---|"]
     for name, stage in summary["stages"].items():
         lines.append(f"| {name} | {stage['wall_s']:.1f} |")
@@ -105,7 +126,14 @@ def main() -> None:
         f"- simulation: {sim['held']:,} of {sim['trials']:,} held ({summary['held_rate']:.1%}), "
         f"{sim['trials_per_second']:.0f} trials/s"
     )
+    if summary.get("reconstruction"):
+        rec = summary["reconstruction"]
+        lines.append(
+            f"- reconstruction: {rec['frames']} frames -> {rec['faces']:,} faces, watertight "
+            f"{rec['watertight']}; generate's funnel: {summary['funnel']['removed']}"
+        )
     evaluation = summary["evaluation"]
+    lines.append(f"- evaluated on {evaluation['object_why']}")
     for key, label in (("before", "base model"), ("after", "fine-tuned")):
         s = evaluation[key]
         lines.append(
@@ -116,7 +144,8 @@ def main() -> None:
     text = "\n".join(lines)
     print(text)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "run.md").write_text(text + "\n")
+    name = "run_captures" if args.captures else "run"
+    (RESULTS / f"{name}.md").write_text(text + "\n")
     record = {
         "commit": _commit(),
         "object": str(args.object),
@@ -125,7 +154,7 @@ def main() -> None:
         "report_bytes": report_bytes,
         "summary": summary,
     }
-    (RESULTS / "run.json").write_text(json.dumps(record, indent=1) + "\n")
+    (RESULTS / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
     if args.keep:
         shutil.copytree(run_dir, args.keep, dirs_exist_ok=True)
     shutil.rmtree(work, ignore_errors=True)
