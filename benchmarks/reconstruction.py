@@ -440,6 +440,9 @@ def main() -> None:
     paths = sorted(args.objects.glob("*.obj"))
     if args.only:
         paths = [p for p in paths if p.stem in args.only]
+    # The commit the code ran from (taken now: others may commit while it runs).
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT,
+                            capture_output=True, text=True).stdout.strip()  # fmt: skip
     rows = []
     with tempfile.TemporaryDirectory(prefix="grasptune-recon-") as tmp:
         for path in paths:
@@ -456,8 +459,6 @@ def main() -> None:
             rows.append(row)
     table = markdown(rows)
     print(table)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT,
-                            capture_output=True, text=True).stdout.strip()  # fmt: skip
     meta = {"commit": commit, "machine": platform.processor() or platform.machine(),
             "settings": settings, "num_grasps": args.num_grasps,
             "grasp_settings": GRASP_SETTINGS, "default_label": DEFAULT_LABEL,
