@@ -31,6 +31,13 @@
    λ|μ filter (shrink-free by design, but it keeps more of the facets) is
    ``smoothing_filter="taubin"``.
 
+6. **Observation.** What the surface was measured from is kept beside it: the depth points
+   inside the fused box and above the table clearance, averaged per 1 mm cell, with the plane
+   fitted around each, and every vertex's distance to them
+   (:func:`observation_cloud`, :mod:`grasptune.reconstruct.observed`): the surface that step 4
+   closed without a measurement (the base, filled overhangs) lies far from every point, and
+   grasp generation keeps fingers off it.
+
 The mesh comes out in the capture's world frame, metres.
 """
 

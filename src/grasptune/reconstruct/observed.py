@@ -44,7 +44,6 @@ reconstruction unless ``--any-surface``): a contact is on observed surface when
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 
 FORMAT = "grasptune-observation"
 VERSION = 1
@@ -73,10 +73,6 @@ def observed_path(mesh_path: str | Path) -> Path:
     """``drill.obj`` → ``drill.observed.npz`` (same folder)."""
     mesh_path = Path(mesh_path)
     return mesh_path.with_name(mesh_path.stem + OBSERVED_SUFFIX)
-
-
-def file_sha256(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 @dataclass(frozen=True)
