@@ -136,7 +136,7 @@ class TruthJudge:
 
 def failure_causes(grasps, verdict: dict, judge: TruthJudge, observed=None) -> dict:
     """Share of all grasps failing on the truth for each of ``CAUSES``, each failure counted
-    once, under the first cause that applies: a contact more than the check's radius (1 mm)
+    once, under the first cause that applies: a contact more than the check's radius (2 mm)
     from every depth point of the capture (``observed``, the reconstruction's
     :class:`~grasptune.reconstruct.observed.ObservedSurface`), the open gripper colliding with the
     truth, no valid contact pair on the truth (a finger misses, or contacts closer than 2.5 mm
@@ -259,7 +259,6 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
     from grasptune.reconstruct.capture import read_capture
     from grasptune.reconstruct.compare import compare_meshes
     from grasptune.reconstruct.fusion import FusionConfig, fuse
-    from grasptune.reconstruct.observed import OBSERVED_RADIUS
     from grasptune.reconstruct.output import write_reconstruction
     from grasptune.reconstruct.plan import plan_views
     from grasptune.reconstruct.render import render_capture
@@ -313,8 +312,7 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
             entry["grasps_generated"] = int(gen.funnel["kept"])
             entry["generate_funnel"] = gen.funnel
             entry["generate_max_friction"] = config.max_friction
-            entry["observed_vertex_share"] = float(np.mean(rec.vertex_observation
-                                                           <= OBSERVED_RADIUS))  # fmt: skip
+            entry["observed_vertex_share"] = float(np.mean(rec.vertex_observation <= 0.002))
             judge = TruthJudge(truth)
             grasps, _ = read_grasps(dataset)
             verdict = judge.judge(grasps)
@@ -403,7 +401,7 @@ def markdown(rows: list[dict]) -> str:
     lines += [
         "",
         "Why grasps fail on the truth (share of all grasps; each failure under the first cause "
-        "that applies: a contact > 1 mm from every depth point / collision / no valid contact "
+        "that applies: a contact > 2 mm from every depth point / collision / no valid contact "
         "pair (thin wall, miss) / friction), median normal error at observed contacts (at the "
         "friction failures):",
         "",

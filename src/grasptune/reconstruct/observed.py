@@ -28,16 +28,12 @@ and the sidecar ``drill.reconstruction.json`` names it under ``observation``.
 **The contact check** (:meth:`ObservedSurface.supports`, applied by ``grasptune generate`` on a
 reconstruction unless ``--any-surface``): a contact is on observed surface when
 
-1. a depth point lies within ``radius`` (1 mm) of it. The cloud's 1 mm cells tile an observed
-   surface with their means (noise averaged out), so a point of a surface that the fusion put
-   where it was measured lies within about 0.7 mm of one; on the shared YCB scans the share of
+1. a depth point lies within ``radius`` (2 mm) of it: the 1 mm cells put a cell's mean up to
+   0.87 mm from the surface point it stands for, the D435-like noise is σ = 0.8 mm at 0.4 m and
+   smoothing moves vertices by a fraction of a voxel. On the shared YCB scans the share of
    vertices within r of a point is flat from 1 to 3 mm (mustard bottle 90.6 % at 1 mm, 91.2 %
-   at 2 mm, 91.8 % at 3 mm; the rest is the base and filled space, centimetres away). 1 mm
-   rather than 2 also refuses surface the fusion *moved*: a wall thinner than the TSDF's
-   truncation is fused thicker, its faces a millimetre or more off the points that measured
-   them, and pinches across it fail on the real, thinner wall (bowl: 65.5 % of 1000 grasps
-   held on the truth with 2 mm, 89.6 % with 1 mm; cups 73.6 → 76.8 %; pitcher 89.8 → 90.7 %;
-   mustard bottle 97.2 % with either); and
+   at 2 mm, 91.8 % at 3 mm; the rest is the base and filled space, centimetres away), so 2 mm
+   separates the two populations without depending on the exact value; and
 2. the plane fitted to the depth points within ``normal_radius`` (3 mm; at least
    :data:`MIN_NORMAL_POINTS` of them) around that nearest point agrees with the mesh's face
    normal at the contact (the normal force closure is computed with) to within
@@ -62,7 +58,7 @@ VERSION = 1
 OBSERVED_SUFFIX = ".observed.npz"
 
 #: A contact is observed when a depth point lies this near it, metres (module docstring, 1).
-OBSERVED_RADIUS = 0.001
+OBSERVED_RADIUS = 0.002
 #: Depth points within this distance of a contact give its measured plane, metres.
 NORMAL_RADIUS = 0.003
 #: A measured plane needs this many points (a 3 mm disc of the cloud holds about 70).
