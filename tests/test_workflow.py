@@ -152,6 +152,18 @@ def test_a_modified_output_is_redone(finished_run, box_mesh):
     assert dict(hooks.finished)["finetune"] == "skipped"
 
 
+def test_an_edited_mesh_reruns_every_stage(finished_run, tmp_path):
+    run_dir, _, _ = finished_run
+    copy = tmp_path / "box_edited"
+    shutil.copytree(run_dir, copy)
+    edited = tmp_path / "box.obj"  # same name, another shape
+    trimesh.creation.box((0.04, 0.05, 0.09)).export(edited)
+    hooks = Recorder()
+    summary = run_object(edited, copy, SMALL, hooks)
+    assert {status for _, status in hooks.finished} == {"ran"}
+    assert summary["input"]["sha256"] == file_sha256(edited)
+
+
 def test_run_state_records_keys_and_hashes(tmp_path):
     state = RunState.load(tmp_path / "run.json")
     (tmp_path / "a.txt").write_text("a")
