@@ -83,7 +83,7 @@ from grasptune.geometry.point_grid import build_grid
 from grasptune.geometry.rotations import poses_from
 from grasptune.gripper import GripperSpec
 from grasptune.learn.views import MAX_APPROACH_VIEW_ANGLE
-from grasptune.reconstruct.camera import D435_COLOUR_640, Intrinsics, pixel_rays
+from grasptune.reconstruct.camera import D435_COLOUR_640, Intrinsics, pixel_rays, project
 from grasptune.reconstruct.capture import Plane
 from grasptune.reconstruct.plan import look_at
 from grasptune.reconstruct.render import Renderer, TableScene
@@ -377,19 +377,14 @@ def hidden_finger_points(
     xs = np.linspace(gripper.finger_base_x, gripper.pad_length / 2, nx)
     zs = np.linspace(-gripper.pad_width / 2, gripper.pad_width / 2, nz)
     grid_x, grid_z = (a.ravel() for a in np.meshgrid(xs, zs, indexing="ij"))
-    half = gripper.max_opening / 2
-    faces = []
-    for side in (-1.0, 1.0):
-        faces.append(np.stack([grid_x, np.full_like(grid_x, side * half), grid_z], axis=-1))
-    local = np.stack(faces)  # (2, K, 3) grasp frame
+    sides = np.array([-1.0, 1.0])[:, None] * (gripper.max_opening / 2)  # (2, 1): −y, +y finger
+    local = np.stack(np.broadcast_arrays(grid_x, sides, grid_z), axis=-1)  # (2, K, 3) grasp frame
     world = origins[:, None, None] + np.einsum("mij,fkj->mfki", rotations, local)  # (M,2,K,3)
     pose = cloud.camera_to_world
     camera = (world - pose[:3, 3]) @ pose[:3, :3]  # (M, 2, K, 3) camera frame
-    k = cloud.intrinsics
     z = camera[..., 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.round(k.fx * camera[..., 0] / z + k.cx).astype(np.int64)
-        v = np.round(k.fy * camera[..., 1] / z + k.cy).astype(np.int64)
+    with np.errstate(invalid="ignore"):  # points at z <= 0 are masked out below
+        u, v = (np.round(c).astype(np.int64) for c in project(camera, cloud.intrinsics))
     height, width = cloud.depth.shape
     inside = (z > 0) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
     measured = np.zeros(z.shape)

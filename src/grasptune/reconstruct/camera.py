@@ -101,6 +101,24 @@ def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
     return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
 
 
+def project(points: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates of camera-frame points (the inverse of :func:`pixel_rays`).
+
+    Args:
+        points: (..., 3) float, metres, camera frame (OpenCV: z forward).
+        intrinsics: the camera.
+
+    Returns:
+        u, v: (...) float64 column and row, pixels (pixel centres at integers); non-finite for
+        points at z = 0, meaningless behind the camera (z < 0): callers test z first.
+    """
+    z = points[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = intrinsics.fx * points[..., 0] / z + intrinsics.cx
+        v = intrinsics.fy * points[..., 1] / z + intrinsics.cy
+    return u, v
+
+
 def back_project(depth: np.ndarray, intrinsics: Intrinsics, camera_to_world: np.ndarray):
     """Points of the valid pixels of one depth image.
 
