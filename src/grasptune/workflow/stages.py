@@ -249,10 +249,10 @@ def _warm_up(ctx: RunContext) -> None:
     """Once per process, an untimed 50-grasp generation with each method.
 
     A process's first generations pay one-time costs (loading the numba kernels and Embree,
-    first allocations of the dense region samples): on the bundled mustard bottle 1.29 s for
-    the first 6,500-grasp generation, 0.48 s after; with a warm-up of the first method only, the
-    second method still ran twice as fast in its closing-region step. Without a warm-up of both
-    they would all fall on whichever method runs first. Stage wall times include the warm-up;
+    first allocations of the dense region samples). Without a warm-up of both methods they fall
+    on whichever runs first: ``benchmarks/run.py`` printed 1.0 s for the method against 0.5 s for
+    the baseline with a warm-up of the first method only (commit ``b67073f``), 0.57 s against
+    0.55 s with both (``640392c``). Stage wall times include the warm-up;
     the compared generation timings do not.
     """
     global _warmed_up
