@@ -17,6 +17,7 @@ import trimesh
 
 from grasptune.errors import GrasptuneError
 from grasptune.io.dataset import read_grasps
+from grasptune.io.hashing import file_sha256
 from grasptune.pipeline import GenerateConfig, generate, sidecar_observation
 from grasptune.reconstruct.camera import D435_COLOUR_640
 from grasptune.reconstruct.capture import read_capture
@@ -24,7 +25,6 @@ from grasptune.reconstruct.fusion import FusionConfig, fuse
 from grasptune.reconstruct.observed import (
     OBSERVED_RADIUS,
     ObservedSurface,
-    file_sha256,
     observation_normals,
     observed_path,
     read_observation,

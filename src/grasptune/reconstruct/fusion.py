@@ -52,7 +52,7 @@ import numpy as np
 from grasptune.errors import GrasptuneError
 from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays
 from grasptune.reconstruct.capture import Capture, Plane, load_depth
-from grasptune.reconstruct.observed import observation_normals
+from grasptune.reconstruct.observed import ObservedSurface, observation_normals
 
 #: Pixel stride when sampling depth points for the table plane and the crop.
 POINT_STRIDE = 3
@@ -516,7 +516,7 @@ def fuse(
     start = time.perf_counter()
     observations = observation_cloud(capture, depths, world_from_table, bounds, config)
     normals = observation_normals(observations)
-    vertex_observation = observation_distance(observations, vertices)
+    vertex_observation = ObservedSurface(observations, normals).distance(vertices)
     timings["observation"] = time.perf_counter() - start
     return Reconstruction(
         np.asarray(vertices, dtype=np.float64),
@@ -531,14 +531,3 @@ def fuse(
         normals,
         vertex_observation.astype(np.float32),
     )
-
-
-def observation_distance(observations: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(N,) float64 distance from each of ``points`` (N, 3) to the nearest of ``observations``
-    (P, 3), both metres in one frame; inf when there is no observation."""
-    from scipy.spatial import cKDTree
-
-    if len(observations) == 0:
-        return np.full(len(points), np.inf)
-    distance, _ = cKDTree(observations).query(np.asarray(points, dtype=np.float64))
-    return distance

@@ -69,10 +69,16 @@ MAX_NORMAL_POINTS = 64
 MAX_NORMAL_ANGLE_DEG = 10.0
 
 
+def beside_mesh(mesh_path: str | Path, suffix: str) -> Path:
+    """``drill.obj`` → ``drill<suffix>`` (same folder): the files a reconstruction writes beside
+    its mesh."""
+    mesh_path = Path(mesh_path)
+    return mesh_path.with_name(mesh_path.stem + suffix)
+
+
 def observed_path(mesh_path: str | Path) -> Path:
     """``drill.obj`` → ``drill.observed.npz`` (same folder)."""
-    mesh_path = Path(mesh_path)
-    return mesh_path.with_name(mesh_path.stem + OBSERVED_SUFFIX)
+    return beside_mesh(mesh_path, OBSERVED_SUFFIX)
 
 
 @dataclass(frozen=True)
@@ -139,7 +145,7 @@ class ObservedSurface:
         ok = distance <= self.radius
         if self.max_normal_angle_deg is not None:
             index = np.flatnonzero(ok)
-            measured = np.asarray(self.normals, dtype=np.float64)[nearest[index]]  # (K, 3)
+            measured = np.asarray(self.normals)[nearest[index]].astype(np.float64)  # (K, 3)
             unit = normals[index] / np.linalg.norm(normals[index], axis=1, keepdims=True)
             cosine = np.abs(np.einsum("ij,ij->i", measured, unit))  # NaN: no plane there
             limit = np.cos(np.deg2rad(self.max_normal_angle_deg))

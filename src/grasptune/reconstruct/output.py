@@ -23,11 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.io.hashing import file_sha256
 from grasptune.reconstruct.capture import Capture, read_capture
 from grasptune.reconstruct.fusion import OBSERVATION_CELL, FusionConfig, Reconstruction, fuse
 from grasptune.reconstruct.observed import (
     OBSERVED_RADIUS,
-    file_sha256,
+    beside_mesh,
     observed_path,
     write_observation,
 )
@@ -46,8 +47,7 @@ RECOMMENDED_MAX_FRICTION = 1.6
 
 def sidecar_path(mesh_path: str | Path) -> Path:
     """``drill.obj`` → ``drill.reconstruction.json`` (same folder)."""
-    mesh_path = Path(mesh_path)
-    return mesh_path.with_name(mesh_path.stem + SIDECAR_SUFFIX)
+    return beside_mesh(mesh_path, SIDECAR_SUFFIX)
 
 
 @dataclass(frozen=True)
