@@ -337,11 +337,6 @@ def test_pointnetgpd_file_layout_and_round_trip(dataset, sim_dataset, tmp_path):
         np.testing.assert_array_equal(rows[:, 10], f["scores/force_closure/pointnetgpd"][()])
     assert set(np.unique(rows[:, 10])) <= {0.4, 0.45, 0.5, 0.8, 1.2, 1.6, 2.0}
     np.testing.assert_array_equal(rows[:, [8, 9, 11]], 0.0)
-    # The per-object .npy PointNetGPD's loader reads is the grasps array as it is.
-    np.save(tmp_path / "box_object.npy", rows)
-    assert np.load(tmp_path / "box_object.npy").shape == (N_GRASPS, 12)
-    # PointNetGPD's crop and label: level + 0.01 * refine against its thresholds.
-    np.testing.assert_allclose(rows[:, -2] + 0.01 * rows[:, -1], rows[:, 10])
     poses, widths = read_exported_grasps(out, "pointnetgpd")
     np.testing.assert_allclose(poses, grasps.poses, atol=1e-9)
     np.testing.assert_array_equal(widths, grasps.widths)

@@ -42,6 +42,7 @@ from grasptune import __version__
 from grasptune.constants import MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 from grasptune.export import files, formats
+from grasptune.learn.labels import BAD_FRICTION
 
 FORMATS = ("graspnet", "acronym", "pointnetgpd")
 SCORE_SOURCES = ("auto", "force-closure", "sim")
@@ -49,8 +50,8 @@ SUFFIXES = {"graspnet": ".npy", "acronym": ".h5", "pointnetgpd": ".npz"}
 #: GraspNet stores the object id as a float32; ids above 2**24 would not survive.
 MAX_OBJECT_ID = 2**24
 #: μ at or above which the ACRONYM force-closure proxy calls a grasp a failure
-#: (PointNetGPD's bad class; ``grasptune.learn.labels.BAD_FRICTION``).
-FAILURE_FRICTION = 1.2
+#: (PointNetGPD's bad class, as grasptune's own labels use it).
+FAILURE_FRICTION = BAD_FRICTION
 
 
 @dataclass(frozen=True)
@@ -194,7 +195,7 @@ def _stored_arrays(dataset: Path) -> dict[str, Any]:
     stored sweep labels (the file was already checked by ``read_grasps``)."""
     import h5py
 
-    from grasptune.constants import GRASPNET_FRICTION_SWEEP, POINTNETGPD_FRICTION_SWEEP
+    from grasptune.constants import GRASPNET_FRICTION_SWEEP
     from grasptune.geometry.force_closure import graspnet_score, sweep_labels
 
     with h5py.File(dataset, "r") as f:
@@ -209,8 +210,6 @@ def _stored_arrays(dataset: Path) -> dict[str, Any]:
             out["graspnet_score"] = fc["graspnet_score"][()]
         else:  # written by every generate; derived the same way if a file lacks it
             out["graspnet_score"] = graspnet_score(sweep_labels(mu, GRASPNET_FRICTION_SWEEP))
-        if "pointnetgpd" not in fc:  # pragma: no cover - a required member
-            out["pointnetgpd"] = sweep_labels(mu, POINTNETGPD_FRICTION_SWEEP)
     return out
 
 

@@ -80,6 +80,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from grasptune.geometry.rotations import poses_from
+
 #: Numbers per grasp row (graspnetAPI ``grasp.py``).
 GRASPNET_ARRAY_LEN = 17
 #: Length of GraspNet's gripper behind the translation point to the palm plate, metres
@@ -103,20 +105,10 @@ def _check_poses(poses: np.ndarray) -> np.ndarray:
 
 def _column(values, n: int, name: str) -> np.ndarray:
     """A scalar or (N,) argument as an (N,) float64 array."""
-    out = np.broadcast_to(np.asarray(values, dtype=float), (n,))
-    if out.shape != (n,):  # pragma: no cover - broadcast_to raises first
-        raise ValueError(f"{name} must be a scalar or have shape ({n},)")
-    return out
-
-
-def _poses(rotations: np.ndarray, origins: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) poses from (N, 3, 3) rotations and (N, 3) origins."""
-    n = len(rotations)
-    poses = np.zeros((n, 4, 4))
-    poses[:, :3, :3] = rotations
-    poses[:, :3, 3] = origins
-    poses[:, 3, 3] = 1.0
-    return poses
+    try:
+        return np.broadcast_to(np.asarray(values, dtype=float), (n,))
+    except ValueError:
+        raise ValueError(f"{name} must be a scalar or have shape ({n},)") from None
 
 
 def nearest_rotations(matrices: np.ndarray) -> np.ndarray:
@@ -224,7 +216,7 @@ def from_graspnet(rows: np.ndarray) -> GraspNetGrasps:
     depths = rows[:, 3]
     origins = rows[:, 13:16] + depths[:, None] * rotations[:, :, 0]
     return GraspNetGrasps(
-        poses=_poses(rotations, origins),
+        poses=poses_from(rotations, origins),
         widths=rows[:, 1].copy(),
         scores=rows[:, 0].copy(),
         heights=rows[:, 2].copy(),
@@ -357,7 +349,7 @@ def from_pointnetgpd(rows: np.ndarray) -> np.ndarray:
     c, s = np.cos(rows[:, 7]), np.sin(rows[:, 7])
     approach = c[:, None] * base[:, :, 0] + s[:, None] * base[:, :, 2]
     rotations = np.stack([approach, axes, np.cross(approach, axes)], axis=2)
-    return _poses(rotations, rows[:, 0:3])
+    return poses_from(rotations, rows[:, 0:3])
 
 
 def to_pointnetgpd_points(points: np.ndarray) -> np.ndarray:
