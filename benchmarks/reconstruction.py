@@ -222,12 +222,10 @@ def sample_grasps(
     return result.grasps, result.funnel.to_dict()
 
 
-def grasp_settings(name, truth, judge, rec_path, work, num_grasps) -> dict:
+def grasp_settings(name, truth, judge, rec_path, observed, work, num_grasps) -> dict:
     """Grasps on the truth for the reference capture under each of ``GRASP_SETTINGS``, and for
-    grasps generated on the true mesh itself (the check's own floor)."""
-    from grasptune.pipeline import sidecar_observation
-
-    observed = sidecar_observation(rec_path)
+    grasps generated on the true mesh itself (the check's own floor). ``observed``: the
+    reconstruction's observed surface (``sidecar_observation(rec_path)``)."""
     results = {}
     truth_path = work / f"{name}_truth.obj"
     truth.export(truth_path)
@@ -259,6 +257,7 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
     from grasptune.reconstruct.capture import read_capture
     from grasptune.reconstruct.compare import compare_meshes
     from grasptune.reconstruct.fusion import FusionConfig, fuse
+    from grasptune.reconstruct.observed import OBSERVED_RADIUS
     from grasptune.reconstruct.output import write_reconstruction
     from grasptune.reconstruct.plan import plan_views
     from grasptune.reconstruct.render import render_capture
@@ -312,19 +311,29 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
             entry["grasps_generated"] = int(gen.funnel["kept"])
             entry["generate_funnel"] = gen.funnel
             entry["generate_max_friction"] = config.max_friction
-            entry["observed_vertex_share"] = float(np.mean(rec.vertex_observation <= 0.002))
+            share = float(np.mean(rec.vertex_observation <= OBSERVED_RADIUS))
+            entry["observed_vertex_share"] = share
             judge = TruthJudge(truth)
             grasps, _ = read_grasps(dataset)
             verdict = judge.judge(grasps)
+            observed = sidecar_observation(out)
             entry["on_truth"] = {**on_truth_summary(grasps, verdict),
                                  "causes": failure_causes(grasps, verdict, judge,
-                                                          sidecar_observation(out))}  # fmt: skip
-            row["grasps"] = grasp_settings(obj.name, truth, judge, out, work, num_grasps)
+                                                          observed)}  # fmt: skip
+            row["grasps"] = grasp_settings(obj.name, truth, judge, out, observed, work,
+                                           num_grasps)  # fmt: skip
             row["grasps"][DEFAULT_LABEL] = entry["on_truth"]
         else:
             shutil.rmtree(folder)
         row["settings"][label] = entry
     return row
+
+
+def table_head(caption: str, labels) -> list[str]:
+    """The lines that open a per-object table: a blank line, ``caption``, a blank line, the
+    header row (an ``object`` column, then ``labels``) and its rule."""
+    return ["", caption, "", "| object | " + " | ".join(labels) + " |",
+            "|---|" + "---|" * len(labels)]  # fmt: skip
 
 
 def markdown(rows: list[dict]) -> str:
@@ -370,15 +379,12 @@ def markdown(rows: list[dict]) -> str:
         f"{np.mean(share):.1%} (min {np.min(share):.1%}) | min {np.min(counts)} |"
     )
     labels = ["truth's own grasps"] + [g[0] for g in GRASP_SETTINGS] + [DEFAULT_LABEL]
-    lines += [
-        "",
+    lines += table_head(
         "Grasps on the truth (collision-free with generate's own samples and force-closed at "
         "mu <= 2); in brackets force-closed alone / free of 1 mm samples too; then the grasps "
         "kept:",
-        "",
-        "| object | " + " | ".join(labels) + " |",
-        "|---|" + "---|" * len(labels),
-    ]
+        labels,
+    )
 
     def cell(g):
         return (f"{g['both']:.1%} ({g['force_closed']:.1%} / {g['both_1mm']:.1%}), "
@@ -398,16 +404,13 @@ def markdown(rows: list[dict]) -> str:
     lines.append("| **mean** | " + " | ".join(means) + " |")
 
     causes_of = (GRASP_SETTINGS[0][0], DEFAULT_LABEL)
-    lines += [
-        "",
+    lines += table_head(
         "Why grasps fail on the truth (share of all grasps; each failure under the first cause "
         "that applies: a contact > 2 mm from every depth point / collision / no valid contact "
         "pair (thin wall, miss) / friction), median normal error at observed contacts (at the "
         "friction failures):",
-        "",
-        "| object | " + " | ".join(causes_of) + " |",
-        "|---|" + "---|" * len(causes_of),
-    ]
+        causes_of,
+    )
 
     def causes(g):
         c = g["causes"]
