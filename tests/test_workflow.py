@@ -26,8 +26,12 @@ class Recorder(SilentHooks):
     """Hooks that remember what the run said."""
 
     def __init__(self) -> None:
+        self.planned: list[str] = []
         self.finished: list[tuple[str, str]] = []
         self.notes: list[str] = []
+
+    def plan(self, stages: list[str]) -> None:
+        self.planned = list(stages)
 
     def finish(self, stage: str, status: str, wall_s: float) -> None:
         self.finished.append((stage, status))
@@ -54,6 +58,7 @@ def finished_run(box_mesh, tmp_path_factory) -> tuple[Path, dict, Recorder]:
 def test_a_run_makes_every_output_and_a_complete_summary(finished_run):
     run_dir, summary, hooks = finished_run
     names = ["generate", "baseline", "simulate", "finetune", "evaluate", "report"]
+    assert hooks.planned == names
     assert hooks.finished == [(n, "ran") for n in names]
     assert list(summary["stages"]) == names
     assert all(s["wall_s"] > 0 for s in summary["stages"].values())

@@ -62,20 +62,17 @@ def generate(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Generate force-closed, collision-free, distinct grasps for one object."""
-    from grasptune.constants import MAX_LABELLED_FRICTION
-    from grasptune.pipeline import GenerateConfig, sidecar_max_friction
+    from grasptune.pipeline import GenerateConfig, default_max_friction
     from grasptune.pipeline import generate as run_generate
 
     console = stderr_console()
     if max_friction is None:
-        max_friction = sidecar_max_friction(object_path)
-        if max_friction is not None:
+        max_friction, advised = default_max_friction(object_path)
+        if advised:
             console.print(
                 f"note: max friction {max_friction:g} from the reconstruction's sidecar "
                 "(pass --max-friction to override)"
             )
-        else:
-            max_friction = MAX_LABELLED_FRICTION
 
     config = GenerateConfig(
         gripper=gripper,

@@ -141,6 +141,18 @@ def sidecar_max_friction(object_path: str | Path) -> float | None:
     return float(value)
 
 
+def default_max_friction(object_path: str | Path) -> tuple[float, bool]:
+    """``generate``'s friction limit when none is given: a reconstruction's advice, else 2.0.
+
+    Returns:
+        the limit, and whether it came from the reconstruction's sidecar.
+    """
+    advised = sidecar_max_friction(object_path)
+    if advised is None:
+        return MAX_LABELLED_FRICTION, False
+    return advised, True
+
+
 def sidecar_observation(object_path: str | Path):
     """The observed surface a reconstruction's sidecar names, or None (not a reconstruction).
 

@@ -20,11 +20,14 @@ from grasptune.learn.scenes import SCENE_VIEWS
 class ConsoleHooks:
     """Drives one rich progress display: an overall bar over the stages and the stage's bar."""
 
-    def __init__(self, bar, console, num_stages: int):
+    def __init__(self, bar, console):
         self.bar = bar
         self.console = console
-        self.overall = bar.add_task("run", total=num_stages)
+        self.overall = bar.add_task("run", total=None)
         self.current = bar.add_task("", total=None, visible=False)
+
+    def plan(self, stages: list[str]) -> None:
+        self.bar.update(self.overall, total=len(stages))
 
     def begin(self, stage: str, description: str) -> None:
         self.bar.update(self.current, description=f"  {description}", completed=0, total=None)
@@ -154,8 +157,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Every stage for one object: generate, simulate, fine-tune, evaluate, report."""
         from grasptune.console import progress_bar
-        from grasptune.workflow.runner import input_kind, run_object
-        from grasptune.workflow.stages import STAGE_LIST, RunConfig
+        from grasptune.workflow.runner import run_object
+        from grasptune.workflow.stages import RunConfig
 
         config = RunConfig(
             gripper=gripper,
@@ -175,15 +178,9 @@ def register(app: typer.Typer) -> None:
             eval_object=eval_object,
             report_max_grasps=report_max_grasps,
         )
-        captures = input_kind(source) == "captures"
-        count = sum(
-            1
-            for s in STAGE_LIST
-            if (s.name != "reconstruct" or captures) and (s.name != "baseline" or baseline)
-        )
         console = stderr_console()
         with progress_bar(console) as bar:
-            hooks = ConsoleHooks(bar, console, count)
+            hooks = ConsoleHooks(bar, console)
             with exit_on_interrupt(
                 bar, "interrupted; finished stages are kept and a re-run continues"
             ):

@@ -105,9 +105,9 @@ def run_object(
     state = RunState.load(layout.state)
     ctx = RunContext(layout, config, state, hooks, source.resolve(), kind == "captures")
     statuses: dict[str, str] = {}
-    for stage in STAGE_LIST:
-        if not stage.enabled(ctx):
-            continue
+    stages = [stage for stage in STAGE_LIST if stage.enabled(ctx)]
+    hooks.plan([stage.name for stage in stages])
+    for stage in stages:
         key = stage.key(ctx)
         if not force and state.up_to_date(stage.name, key):
             statuses[stage.name] = "skipped"

@@ -29,6 +29,9 @@ EVALUATED = ("before", "after")
 class RunHooks(Protocol):
     """What a run tells its display."""
 
+    def plan(self, stages: list[str]) -> None:
+        """The stages this run goes through, in order (before the first one)."""
+
     def begin(self, stage: str, description: str) -> None:
         """A stage starts."""
 
@@ -44,6 +47,9 @@ class RunHooks(Protocol):
 
 class SilentHooks:
     """Hooks that show nothing (library use, tests)."""
+
+    def plan(self, stages: list[str]) -> None:
+        pass
 
     def begin(self, stage: str, description: str) -> None:
         pass
@@ -211,12 +217,11 @@ def _reconstruct(ctx: RunContext) -> StageOutput:
 
 
 def _generate_config(ctx: RunContext, method: str):
-    from grasptune.constants import MAX_LABELLED_FRICTION
-    from grasptune.pipeline import GenerateConfig, sidecar_max_friction
+    from grasptune.pipeline import GenerateConfig, default_max_friction
 
     max_friction = ctx.config.max_friction
     if max_friction is None:
-        max_friction = sidecar_max_friction(ctx.mesh) or MAX_LABELLED_FRICTION
+        max_friction, _ = default_max_friction(ctx.mesh)
     return GenerateConfig(
         gripper=ctx.config.gripper,
         method=method,
