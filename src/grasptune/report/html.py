@@ -180,8 +180,12 @@ def _figures(run: RunData) -> tuple[dict[str, Any], str | None]:
         from grasptune.report import figures as f
     except ImportError as exc:  # matplotlib is a dev extra so far
         return {}, f"No static figures: they need matplotlib ({exc}; pip install matplotlib)."
-    made = (f.score_figure(run), f.funnel_figure(run), f.timings_figure(run))
-    made += (f.training_figure(run),)
+    made = (
+        f.score_figure(run),
+        f.funnel_figure(run),
+        f.timings_figure(run),
+        f.training_figure(run),
+    )
     return {fig.key: fig for fig in made if fig is not None}, None
 
 
@@ -221,12 +225,9 @@ def _headline(run: RunData) -> str:
     held = held_rate(run)
     if held is not None:
         k, trials = held
-        lo, hi = wilson_interval(k, trials)
+        ci = _ci(wilson_interval(k, trials))
         cards.append(
-            _card(
-                _pct(k / trials),
-                f"held in simulation: {k:,} of {trials:,}; 95 % CI {_ci([lo, hi])}",
-            )
+            _card(_pct(k / trials), f"held in simulation: {k:,} of {trials:,}; 95 % CI {ci}")
         )
     else:
         cards.append(_card("–", "held in simulation (not simulated yet)"))
@@ -277,8 +278,8 @@ def _evaluation(run: RunData) -> str:
     base = ev.get("base_model") or files.get("base_model") or "base model"
     tuned = files.get("model") or "fine-tuned model"
     rows = []
-    for label, model, key in (("before", base, "before"), ("after", tuned, "after")):
-        r = ev[key]
+    for label, model in (("before", base), ("after", tuned)):
+        r = ev[label]
         seconds = r.get("seconds")
         rows.append(
             f'<tr><td>{label}</td><td class="l">{_e(Path(str(model)).name)}</td>'

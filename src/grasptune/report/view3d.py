@@ -47,16 +47,14 @@ def gripper_skeletons(
             pose (at ±W/2) to their first contact; clipped to [0, W/2].
         gripper: the gripper (its boxes give the finger bases, pad tips and palm depth).
     """
-    half_w = gripper.max_opening / 2
-    t = gripper.finger_thickness
-    base = gripper.finger_base_x
-    tip = gripper.pad_length / 2  # the pad tip (the finger boxes end there)
-    back = base - gripper.palm_depth
-    d = np.clip(np.asarray(finger_travel, dtype=float), 0.0, half_w)  # (N, 2)
-    y1 = -half_w + d[:, 0] - t / 2  # centre line of each finger, at first contact
-    y2 = half_w - d[:, 1] + t / 2
-    n = len(d)
-    local = np.zeros((n, SKELETON_POINTS, 3))  # (N, 7, 3), grasp frame
+    palm, left, right = gripper.boxes().collision  # (2, 3) lo, hi corners each, fingers open
+    back, base = palm[:, 0]
+    tip = left[1, 0]  # the pad tip (the finger boxes end there)
+    d = np.clip(np.asarray(finger_travel, dtype=float), 0.0, gripper.max_opening / 2)  # (N, 2)
+    # Centre line of each finger, moved in from the open pose by its travel to first contact.
+    y1 = left[:, 1].mean() + d[:, 0]
+    y2 = right[:, 1].mean() - d[:, 1]
+    local = np.zeros((len(d), SKELETON_POINTS, 3))  # (N, 7, 3), grasp frame
     local[:, :, 0] = [tip, base, base, back, base, base, tip]
     local[:, 0, 1] = local[:, 1, 1] = y1
     local[:, 5, 1] = local[:, 6, 1] = y2
@@ -105,6 +103,23 @@ def decimated_mesh(
 def _finite(values: np.ndarray, digits: int = 4) -> list[float]:
     """Rounded, JSON-ready; a non-finite value (not expected in a dataset) becomes 0."""
     return np.round(np.nan_to_num(values, nan=0.0, posinf=0.0, neginf=0.0), digits).tolist()
+
+
+def _grasp_trace(name: str, line: dict[str, Any]):
+    """An empty line trace of grasp skeletons, which :data:`VIEW_SCRIPT` fills."""
+    import plotly.graph_objects as go
+
+    return go.Scatter3d(
+        x=[],
+        y=[],
+        z=[],
+        mode="lines",
+        name=name,
+        line=line,
+        hovertemplate="%{text}<extra></extra>",
+        connectgaps=False,
+        showlegend=False,
+    )
 
 
 @dataclass(frozen=True)
@@ -170,7 +185,7 @@ def build_view(dataset: DatasetData, max_grasps: int) -> View:
         "total": n,
     }
 
-    everything = np.concatenate([vertices, skeletons.reshape(-1, 3)]) if len(idx) else vertices
+    everything = np.concatenate([vertices, skeletons.reshape(-1, 3)])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     pad = 0.05 * float((hi - lo).max()) + 1.0
     lo, hi = lo - pad, hi + pad
@@ -202,13 +217,9 @@ def build_view(dataset: DatasetData, max_grasps: int) -> View:
                 hoverinfo="skip",
                 showlegend=False,
             ),
-            go.Scatter3d(
-                x=[],
-                y=[],
-                z=[],
-                mode="lines",
-                name="grasps",
-                line={
+            _grasp_trace(
+                "grasps",
+                {
                     "width": 4,
                     "color": [],
                     "colorscale": "Viridis",
@@ -217,21 +228,8 @@ def build_view(dataset: DatasetData, max_grasps: int) -> View:
                     "showscale": True,
                     "colorbar": {"title": {"text": colour_title}, "len": 0.75, "thickness": 14},
                 },
-                hovertemplate="%{text}<extra></extra>",
-                connectgaps=False,
-                showlegend=False,
             ),
-            go.Scatter3d(
-                x=[],
-                y=[],
-                z=[],
-                mode="lines",
-                name="not simulated",
-                line={"width": 2, "color": "#9aa0a6"},
-                hovertemplate="%{text}<extra></extra>",
-                connectgaps=False,
-                showlegend=False,
-            ),
+            _grasp_trace("not simulated", {"width": 2, "color": "#9aa0a6"}),
         ]
     )
     fig.update_layout(
@@ -265,8 +263,7 @@ def stage_options(view: View) -> list[tuple[str, str]]:
     if simulated.any():
         options.append(("simulated", f"simulated ({int(simulated.sum()):,})"))
         options.append(("held", f"simulated, held ({int((stage == 0).sum()):,})"))
-        failed = simulated & (stage > 0)
-        options.append(("failed", f"simulated, failed ({int(failed.sum()):,})"))
+        options.append(("failed", f"simulated, failed ({int((stage > 0).sum()):,})"))
         for code, reason in enumerate(reasons):
             count = int((stage == code).sum())
             if code > 0 and count:
