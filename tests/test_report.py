@@ -195,9 +195,7 @@ def test_missing_optional_parts_are_listed_and_the_page_says_so(run_dir, tmp_pat
     root = tmp_path / "partial"
     root.mkdir()
     shutil.copyfile(run_dir / "unsimulated.h5", root / "box.h5")
-    shutil.copyfile(run_dir / "box_antipodal.h5", root / "box_antipodal.h5")
     write_summary(root, "box", simulated=False, baseline=False, evaluated=False)
-    (root / "box_antipodal.h5").unlink()
     run = load_run(root)
     assert run.dataset.sim is None and run.baseline is None and run.evaluation is None
     text = " ".join(run.missing)
@@ -338,7 +336,7 @@ def _fake_dataset(n: int, rng, simulated: int) -> DatasetData:
     sim = SimData(
         "p", held, failure, np.where(held, rng.uniform(0, 1, n), 0.0), ("held", "a", "b"), {}
     )
-    return DatasetData(Path("x.h5"), {}, mu, 1 - mu / 2, None, None, None, None, None, sim)
+    return DatasetData(Path("x.h5"), {}, mu, None, None, None, None, None, sim)
 
 
 def test_drawn_grasps_are_spread_over_the_score_order(rng):
@@ -503,10 +501,7 @@ def test_report_in_headless_chromium(report):
             )
             assert names == ["object", "grasps", "not simulated"]
             assert page.locator("#view3d.js-plotly-plot").count() == 1
-            assert page.evaluate(
-                "() => !!document.querySelector('#view3d canvas').getContext('webgl')"
-                " || !!document.querySelector('#view3d canvas')"
-            )
+            assert page.locator("#view3d canvas").count() > 0  # the pixels are checked below
             figures = page.locator("figure.mpl svg")
             assert figures.count() == 4
             assert all(figures.nth(i).bounding_box()["width"] > 300 for i in range(4))

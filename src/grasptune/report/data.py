@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from grasptune.errors import GrasptuneError
 from grasptune.gripper import GripperSpec
+from grasptune.sim.scoring import force_closure_quality
+from grasptune.types import FAILURE_REASONS
 from grasptune.workflow.layout import STAGES, SUMMARY_VERSION, RunLayout
 
 NOT_SIMULATED = -1
@@ -62,7 +65,6 @@ class DatasetData:
         path: the file.
         info: :func:`grasptune.io.dataset.summary` of it (method, funnel, config, timings, ...).
         min_friction: (N,) float, minimal friction coefficient of force closure.
-        fc_quality: (N,) float in [0, 1], ``1 − μ/μ_max`` (the static factor of the rescore).
         poses: (N, 4, 4) float, grasp frames in the object frame, metres (None for a baseline).
         finger_travel: (N, 2) float, metres, d1 (−y finger) and d2 (+y finger) to first contact.
         vertices, faces: (V, 3) float metres and (F, 3) int, the object mesh (None for a baseline).
@@ -73,7 +75,6 @@ class DatasetData:
     path: Path
     info: dict[str, Any]
     min_friction: np.ndarray
-    fc_quality: np.ndarray
     poses: np.ndarray | None
     finger_travel: np.ndarray | None
     vertices: np.ndarray | None
@@ -83,6 +84,11 @@ class DatasetData:
 
     def __len__(self) -> int:
         return len(self.min_friction)
+
+    @cached_property
+    def fc_quality(self) -> np.ndarray:
+        """(N,) float in [0, 1], ``1 − μ/μ_max`` (the static factor of the rescore)."""
+        return force_closure_quality(self.min_friction)
 
 
 @dataclass(frozen=True)
@@ -108,10 +114,7 @@ class RunData:
     @property
     def evaluation(self) -> dict[str, Any] | None:
         """``summary["evaluation"]`` when it has both ``before`` and ``after``, else None."""
-        ev = self.summary.get("evaluation")
-        if isinstance(ev, dict) and isinstance(ev.get("before"), dict) and ev.get("after"):
-            return ev
-        return None
+        return _evaluation(self.summary)
 
     @property
     def stages(self) -> dict[str, dict[str, Any]]:
@@ -127,6 +130,13 @@ class RunData:
         """Where the report goes by default: ``files.report`` of the summary, else report.html."""
         default = RunLayout(self.root, self.name).report
         return _run_file(self.root, self.summary, "report", default) or default
+
+
+def _evaluation(summary: dict[str, Any]) -> dict[str, Any] | None:
+    ev = summary.get("evaluation")
+    if isinstance(ev, dict) and isinstance(ev.get("before"), dict) and ev.get("after"):
+        return ev
+    return None
 
 
 def read_summary(run_dir: str | Path) -> dict[str, Any]:
@@ -220,8 +230,7 @@ def load_run(run_dir: str | Path) -> RunData:
 
     if not summary.get("training"):
         missing.append("No fine-tuning yet (the finetune stage has not run).")
-    ev = summary.get("evaluation")
-    if not (isinstance(ev, dict) and isinstance(ev.get("before"), dict) and ev.get("after")):
+    if _evaluation(summary) is None:
         missing.append(
             "No evaluation yet (the evaluate stage has not run): no success rates before and "
             "after fine-tuning."
@@ -236,11 +245,9 @@ def read_dataset(path: Path, *, sim_group: str | None, geometry: bool) -> Datase
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
     from grasptune.io.dataset import summary as dataset_summary
-    from grasptune.sim.scoring import force_closure_quality
 
     info = dataset_summary(path)
     scores = read_scores(path)
-    mu = np.asarray(scores["min_friction"], dtype=float)
     poses = travel = vertices = faces = gripper = sim = None
     if geometry:
         poses = np.asarray(scores["poses"], dtype=float)
@@ -251,9 +258,7 @@ def read_dataset(path: Path, *, sim_group: str | None, geometry: bool) -> Datase
         groups = sim_groups(path)
         if groups:
             raw = read_sim(path, sim_group if sim_group in groups else None)
-            reasons = raw["attrs"].get("failure_reasons")
-            if not reasons:
-                from grasptune.types import FAILURE_REASONS as reasons
+            reasons = raw["attrs"].get("failure_reasons") or FAILURE_REASONS
             sim = SimData(
                 name=raw["name"],
                 held=np.asarray(raw["held"], dtype=bool),
@@ -265,8 +270,7 @@ def read_dataset(path: Path, *, sim_group: str | None, geometry: bool) -> Datase
     return DatasetData(
         path=path,
         info=info,
-        min_friction=mu,
-        fc_quality=force_closure_quality(mu),
+        min_friction=np.asarray(scores["min_friction"], dtype=float),
         poses=poses,
         finger_travel=travel,
         vertices=vertices,
@@ -294,33 +298,57 @@ def funnel_stages(funnel: dict[str, Any]) -> list[tuple[str, int]]:
 def method_funnels(run: RunData) -> list[tuple[str, dict]]:
     """(label, funnel) of the orientation method and, when there is one, the baseline."""
     out = []
-    funnel = run.summary.get("funnel") or (run.dataset.info["funnel"] if run.dataset else None)
-    if funnel:
-        out.append(("orientation (this run)", funnel))
-    base = (run.summary.get("baseline") or {}).get("funnel") or (
-        run.baseline.info["funnel"] if run.baseline else None
-    )
-    if base:
-        out.append(("antipodal baseline", base))
+    for m in _methods(run):
+        funnel = m.funnel or (m.dataset.info["funnel"] if m.dataset else None)
+        if funnel:
+            out.append((m.label, funnel))
     return out
 
 
 def generation_seconds(run: RunData) -> dict[str, tuple[float, int]]:
     """Generation wall time and grasp count: ``{"orientation": (s, n), "antipodal": (s, n)}``."""
     out: dict[str, tuple[float, int]] = {}
-    summary = run.summary
-    gen = summary.get("generate") or {}
-    n = summary.get("num_grasps") or (len(run.dataset) if run.dataset else 0)
-    seconds = gen.get("wall_s")
-    if seconds is None and run.dataset is not None:
-        seconds = run.dataset.info["wall_s"].get("generate")
-    if seconds is not None and n:
-        out["orientation"] = (float(seconds), int(n))
-    base = summary.get("baseline") or {}
-    seconds = base.get("wall_s")
-    n = base.get("num_grasps") or (len(run.baseline) if run.baseline else 0)
-    if seconds is None and run.baseline is not None:
-        seconds = run.baseline.info["wall_s"].get("generate")
-    if seconds is not None and n:
-        out["antipodal"] = (float(seconds), int(n))
+    for m in _methods(run):
+        n = m.num_grasps or (len(m.dataset) if m.dataset else 0)
+        seconds = m.wall_s
+        if seconds is None and m.dataset is not None:
+            seconds = m.dataset.info["wall_s"].get("generate")
+        if seconds is not None and n:
+            out[m.key] = (float(seconds), int(n))
     return out
+
+
+class _Method(NamedTuple):
+    """What the summary says of one generation method (None where it says nothing)."""
+
+    key: str
+    label: str
+    num_grasps: Any
+    wall_s: Any
+    funnel: Any
+    dataset: DatasetData | None
+
+
+def _methods(run: RunData) -> tuple[_Method, _Method]:
+    """The orientation method (grasp count and funnel at the summary's top level, timing under
+    ``generate``) and the antipodal baseline (all under ``baseline``)."""
+    s = run.summary
+    base = s.get("baseline") or {}
+    return (
+        _Method(
+            "orientation",
+            "orientation (this run)",
+            s.get("num_grasps"),
+            (s.get("generate") or {}).get("wall_s"),
+            s.get("funnel"),
+            run.dataset,
+        ),
+        _Method(
+            "antipodal",
+            "antipodal baseline",
+            base.get("num_grasps"),
+            base.get("wall_s"),
+            base.get("funnel"),
+            run.baseline,
+        ),
+    )
