@@ -35,6 +35,14 @@ from grasptune.reconstruct.observed import (
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 SIDECAR_SUFFIX = ".reconstruction.json"
+#: What the sidecar's ``observation`` entry copies from the observation file's metadata.
+SIDECAR_OBSERVATION_KEYS = (
+    "cell_m",
+    "radius_m",
+    "normal_radius_m",
+    "max_normal_angle_deg",
+    "mesh_sha256",
+)
 
 #: Friction limit recommended for grasps generated on a reconstruction, instead of generation's
 #: μ = 2. The face normals of a fused mesh differ from the object's by a few degrees (median
@@ -130,9 +138,7 @@ def write_reconstruction(
             "file": observed.name,
             "points": len(rec.observations),
             "observed_vertex_share": share,
-            **{k: meta[k] for k in ("cell_m", "radius_m", "normal_radius_m")},
-            "max_normal_angle_deg": meta["max_normal_angle_deg"],
-            "mesh_sha256": meta["mesh_sha256"],
+            **{k: meta[k] for k in SIDECAR_OBSERVATION_KEYS},
         }
         data = _sidecar(rec, capture, config, mesh, observation)
         tmp_side.write_text(json.dumps(data, indent=1))
