@@ -19,7 +19,7 @@ from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import file_sha256
 from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.workflow.layout import RunLayout
-from grasptune.workflow.state import RunState, stage_key
+from grasptune.workflow.state import RunState, stage_key, write_json_atomic
 
 SIM_STAGE_OUTCOMES = "outcomes"
 EVALUATED = ("before", "after")
@@ -533,20 +533,18 @@ def _evaluate(ctx: RunContext) -> StageOutput:
     results = evaluate_object(
         mesh, scorers, config, name=obj.stem, on_trial=on_trial, completed=completed or None
     )
-    ctx.layout.evaluation.write_text(
-        json.dumps(
-            {
-                "object": obj.stem,
-                "object_path": str(obj),
-                "object_why": why,
-                "trials": config.trials,
-                "seed": config.seed,
-                "models": {"before": str(base_model_path(ctx)), "after": str(ctx.layout.model)},
-                "results": results,
-            },
-            indent=1,
-        )
-        + "\n"
+    write_json_atomic(
+        ctx.layout.evaluation,
+        {
+            "object": obj.stem,
+            "object_path": str(obj),
+            "object_why": why,
+            "trials": config.trials,
+            "seed": config.seed,
+            "models": {"before": str(base_model_path(ctx)), "after": str(ctx.layout.model)},
+            "results": results,
+        },
+        indent=1,
     )
     partial.unlink(missing_ok=True)
     summaries = {

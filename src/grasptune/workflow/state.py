@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,14 +31,14 @@ def stage_key(payload: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
-    """Write ``data`` as JSON to a temporary file beside ``path``, then rename it into place."""
-    tmp = path.with_name(f".{path.name}.tmp")
+def write_json_atomic(path: Path, data: dict[str, Any], indent: int = 2) -> None:
+    """Write ``data`` as JSON through :func:`grasptune.io.dataset.atomic_path`."""
+    from grasptune.io.dataset import atomic_path
+
     try:
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(data, indent=indent) + "\n")
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise GrasptuneError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
