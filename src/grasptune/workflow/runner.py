@@ -9,6 +9,7 @@ it always describes the finished part of the run.
 
 from __future__ import annotations
 
+import json
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -65,8 +66,6 @@ def _prepare(source: Path, run_dir: Path) -> RunLayout:
         raise GrasptuneError(f"cannot create {run_dir}: {exc.strerror or exc}") from None
     summary = layout.summary
     if summary.exists():
-        import json
-
         try:
             previous = json.loads(summary.read_text()).get("object")
         except (OSError, ValueError, AttributeError):
