@@ -50,7 +50,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from grasptune.errors import GrasptuneError
-from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays
+from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays, project
 from grasptune.reconstruct.capture import Capture, Plane, load_depth
 from grasptune.reconstruct.observed import ObservedSurface, observation_normals
 
@@ -378,8 +378,7 @@ def observation_cloud(
             continue
         rows, cols = slice(None), slice(None)
         if np.all(seen[:, 2] > 0):
-            u = k.fx * seen[:, 0] / seen[:, 2] + k.cx
-            v = k.fy * seen[:, 1] / seen[:, 2] + k.cy
+            u, v = project(seen, k)
             cols = slice(max(int(np.floor(u.min())), 0), max(int(np.ceil(u.max())) + 1, 0))
             rows = slice(max(int(np.floor(v.min())), 0), max(int(np.ceil(v.max())) + 1, 0))
         window = depth[rows, cols]
