@@ -12,6 +12,7 @@ import trimesh
 
 from grasptune.cli import main
 from grasptune.errors import GrasptuneError
+from grasptune.geometry.rotations import fibonacci_sphere
 from grasptune.learn.data import GraspExamples, make_replay, replay_examples
 from grasptune.learn.evaluate import (
     EvaluateConfig,
@@ -49,16 +50,57 @@ def toy_examples(count: int, rng: np.random.Generator, points: int = 64) -> Gras
     labels = rng.integers(0, 2, count) * GOOD  # BAD or GOOD
     pts = np.where((labels == GOOD)[:, None, None], good, bad)
     pts = (pts + rng.normal(0, 0.001, pts.shape)).astype(np.float32)
-    return GraspExamples(pts, labels.astype(np.int64), np.zeros(count, np.int64), ["toy"])
+    centroids = rng.normal(0, 0.03, (count, 3)).astype(np.float32)  # says nothing of the class
+    return GraspExamples(
+        pts, centroids, labels.astype(np.int64), np.zeros(count, np.int64), ["toy"]
+    )
+
+
+def centred_examples(count: int, rng: np.random.Generator, points: int = 64) -> GraspExamples:
+    """One kind of region (two walls facing the pads) everywhere; good when the object's centroid
+    is within 3 cm of the grasp, bad when it is 6-12 cm away (a grasp at a long object's end)."""
+    half = rng.uniform(0.01, 0.03, count)
+    u = rng.uniform(-1, 1, (count, points, 2)) * np.array([0.0089, 0.009])
+    side = rng.choice([-1.0, 1.0], (count, points))
+    pts = np.stack([u[..., 0], side * half[:, None], u[..., 1]], axis=-1)
+    pts = (pts + rng.normal(0, 0.001, pts.shape)).astype(np.float32)
+    labels = rng.integers(0, 2, count) * GOOD
+    direction = rng.normal(size=(count, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    distance = np.where(labels == GOOD, rng.uniform(0, 0.03, count), rng.uniform(0.06, 0.12, count))
+    centroids = (direction * distance[:, None]).astype(np.float32)
+    return GraspExamples(
+        pts, centroids, labels.astype(np.int64), np.zeros(count, np.int64), ["toy"]
+    )
 
 
 def test_model_maps_regions_to_class_logits_for_any_point_count():
     model = build_model(ModelConfig())
     model.eval()
     with torch.no_grad():
-        assert model(torch.zeros(4, 750, 3)).shape == (4, 3)
-        assert model(torch.zeros(2, 100, 3)).shape == (2, 3)
+        assert model(torch.zeros(4, 750, 3), torch.zeros(4, 3)).shape == (4, 3)
+        assert model(torch.zeros(2, 100, 3), torch.zeros(2, 3)).shape == (2, 3)
+        with pytest.raises(GrasptuneError, match="centroid"):
+            model(torch.zeros(2, 100, 3))
     assert count_parameters(model) < 500_000  # ships with the package (< 2 MB)
+    plain = build_model(ModelConfig(centroid_input=False))  # PointNetGPD's input only
+    plain.eval()
+    with torch.no_grad():
+        assert plain(torch.zeros(4, 750, 3)).shape == (4, 3)
+
+
+def test_the_centroid_input_tells_apart_regions_that_look_alike(tmp_path):
+    rng = np.random.default_rng(3)
+    train, val = centred_examples(1024, rng), centred_examples(256, rng)
+    config = TrainConfig(epochs=4, learning_rate=3e-3, train_points=64, threads=1)
+    accuracy = {}
+    for with_centroid in (True, False):
+        torch.manual_seed(0)
+        model = build_model(ModelConfig(num_points=64, centroid_input=with_centroid))
+        fit(model, train, {"val": val}, config, out=tmp_path / f"{with_centroid}.pt", key="k")
+        accuracy[with_centroid] = evaluate_examples(model, val)["accuracy"]
+    assert accuracy[True] > 0.9  # the centroid says which grasps are near the object's middle
+    assert accuracy[False] < 0.65  # the regions alone cannot: about a coin toss
 
 
 def test_max_pool_ignores_point_order_and_repeats():
@@ -68,8 +110,9 @@ def test_max_pool_ignores_point_order_and_repeats():
     points = rng.normal(0, 0.01, (1, 50, 3)).astype(np.float32)
     shuffled = points[:, rng.permutation(50)]
     repeated = np.concatenate([points, points[:, :20]], axis=1)
+    centroid = torch.zeros(1, 3)
     with torch.no_grad():
-        a, b, c = (model(torch.from_numpy(p)) for p in (points, shuffled, repeated))
+        a, b, c = (model(torch.from_numpy(p), centroid) for p in (points, shuffled, repeated))
     assert torch.allclose(a, b, atol=1e-6) and torch.allclose(a, c, atol=1e-6)
 
 
@@ -141,10 +184,22 @@ def test_model_file_round_trip_and_bad_files(tmp_path):
     model.eval()
     save_model(tmp_path / "m.pt", model, {"kind": "test"}, {"x": np.arange(3)})
     loaded = load_model(tmp_path / "m.pt")
-    x = torch.randn(3, 750, 3) * 0.01
+    x, c = torch.randn(3, 750, 3) * 0.01, torch.randn(3, 3) * 0.05
     with torch.no_grad():
-        assert torch.allclose(model(x), loaded.model(x))
+        assert torch.allclose(model(x, c), loaded.model(x, c))
     assert loaded.meta["kind"] == "test"
+    # a file written before the centroid input existed: its config has no such keys
+    plain = build_model(ModelConfig(centroid_input=False))
+    plain.eval()
+    save_model(tmp_path / "old.pt", plain, {})
+    payload = torch.load(tmp_path / "old.pt", weights_only=False)
+    for key in ("centroid_input", "centroid_width"):
+        del payload["config"][key]
+    torch.save(payload, tmp_path / "old.pt")
+    old = load_model(tmp_path / "old.pt")
+    assert not old.model.config.centroid_input
+    with torch.no_grad():
+        assert torch.allclose(plain(x), old.model(x))
     (tmp_path / "junk.pt").write_text("not a model")
     with pytest.raises(GrasptuneError, match="not a grasptune model"):
         load_model(tmp_path / "junk.pt")
@@ -200,6 +255,15 @@ def test_a_single_view_never_shows_both_walls_a_grasp_closes_on(rng):
     near_plus, near_minus = (world_y > 0.027).any(axis=1), (world_y < -0.027).any(axis=1)
     assert not np.any(near_plus & near_minus)
     assert np.any(near_plus) and np.any(near_minus)  # each wall seen from some view
+    # The centroid input: the mean of what the view shows, here in the grasp frame, so back in the
+    # box frame one point per view, on the camera's side of the box's centre.
+    world = regions.centroids @ pose[:3, :3].T + pose[:3, 3]
+    for v in np.unique(regions.view):
+        mine = world[regions.view == v]
+        np.testing.assert_allclose(mine, mine[:1].repeat(len(mine), 0), atol=1e-6)
+        direction = fibonacci_sphere(32)[v]
+        assert mine[0] @ direction > 0  # shifted towards the camera, which sees that side
+        assert np.all(np.abs(mine[0]) < [0.02, 0.03, 0.04])  # inside the box
 
 
 def test_wilson_interval_known_values():
@@ -301,12 +365,13 @@ def test_network_scorer_equals_the_network_on_the_full_750_points():
     repeats = rng.integers(0, counts[:, None], (m, 750))
     index = np.where(np.arange(750) < counts[:, None], np.arange(750), repeats)
     points = np.take_along_axis(distinct, index[..., None], axis=1)
+    centroids = rng.normal(0, 0.05, (m, 3)).astype(np.float32)
     candidates = Candidates(
         np.tile(np.eye(4), (m, 1, 1)), points, counts, np.zeros(m, int), np.zeros(m),
-        np.zeros(m), np.zeros(m), np.ones(m), 0.08,
+        np.zeros(m), np.zeros(m), np.ones(m), 0.08, centroids,
     )  # fmt: skip
     scores = NetworkScorer(model, group=64)(candidates, None)
-    full = class_scores(predict_probabilities(model, points))
+    full = class_scores(predict_probabilities(model, points, centroids))
     np.testing.assert_allclose(scores, full, atol=1e-5)
     assert np.all((scores >= 0) & (scores <= 1))
 
@@ -364,8 +429,11 @@ def test_scene_examples_label_hidden_collisions_bad(franka, rng):
     from grasptune.learn.scenes import scene_examples
 
     brick = trimesh.creation.box((0.05, 0.075, 0.05))
-    points, labels, info = scene_examples(brick, franka, 3, 128, rng)
+    points, centroids, labels, info = scene_examples(brick, franka, 3, 128, rng)
     assert points.shape == (len(labels), 128, 3) and info["scene_candidates"] == len(labels)
+    assert centroids.shape == (len(labels), 3) and np.all(np.isfinite(centroids))
+    # a hand's region lies between its pads; the seen brick's centroid is within its size
+    assert np.all(np.linalg.norm(centroids, axis=1) < 0.1)
     assert 0 < info["scene_hidden"] < len(labels)  # some hands hit the hidden side
     assert np.sum(labels == BAD) >= info["scene_hidden"]
     assert np.any(labels == GOOD)  # a box has force-closed, collision-free hands too

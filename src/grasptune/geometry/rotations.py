@@ -119,3 +119,17 @@ def poses_from(rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
     poses[:, :3, 3] = translations
     poses[:, 3, 3] = 1.0
     return poses
+
+
+def points_in_frames(points: np.ndarray, rotations: np.ndarray, origins: np.ndarray) -> np.ndarray:
+    """Points expressed in local frames: ``Rᵢᵀ (pᵢ − oᵢ)``.
+
+    Args:
+        points: (N, 3) or (3,) points (one shared point), metres, parent frame.
+        rotations: (N, 3, 3) frame axes as columns, parent frame.
+        origins: (N, 3) frame origins, metres, parent frame.
+
+    Returns:
+        (N, 3) the points' coordinates in their frames, metres.
+    """
+    return np.einsum("nji,nj->ni", rotations, np.asarray(points) - origins)

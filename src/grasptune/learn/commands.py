@@ -96,10 +96,18 @@ def register(app: typer.Typer) -> None:
             bool, typer.Option(help="Train on the stored whole-mesh regions, not single views.")
         ] = False,
         scene_views: SceneViewsOption = SCENE_VIEWS,
+        centroid: Annotated[
+            bool,
+            typer.Option(
+                help="Also feed the network the object's visible centroid in the grasp frame "
+                "(--no-centroid: PointNetGPD's input, the closing region only)."
+            ),
+        ] = True,
         seed: SeedOption = 0,
         overwrite: OverwriteOption = False,
     ) -> None:
         """Train a base model on several objects' datasets (PointNetGPD's open-dataset model)."""
+        from grasptune.learn.model import ModelConfig
         from grasptune.learn.stages import DataOptions, train_model
 
         config = replace(
@@ -120,6 +128,7 @@ def register(app: typer.Typer) -> None:
             lambda cb: train_model(
                 datasets,
                 out,
+                model_config=ModelConfig(centroid_input=centroid),
                 train_config=config,
                 data=data,
                 overwrite=overwrite,

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.geometry.rotations import points_in_frames
 from grasptune.io.hashing import file_sha256
 from grasptune.learn.labels import BAD, CLASS_NAMES, LABEL_SOURCES, friction_classes, sim_classes
 from grasptune.learn.model import resample_points
@@ -38,6 +39,9 @@ class GraspExamples:
 
     Attributes:
         points: (N, P, 3) float32, metres, grasp frame.
+        centroids: (N, 3) float32, metres, the object's visible centroid in each grasp frame
+            (the view's points for single-view regions and simulated table views, the whole
+            surface for stored regions).
         labels: (N,) int64 class per grasp (:data:`CLASS_NAMES`).
         source: (N,) int64 index into ``names``.
         names: object names, one per source.
@@ -45,6 +49,7 @@ class GraspExamples:
     """
 
     points: np.ndarray
+    centroids: np.ndarray
     labels: np.ndarray
     source: np.ndarray
     names: list[str]
@@ -55,7 +60,12 @@ class GraspExamples:
 
     def take(self, index: np.ndarray) -> GraspExamples:
         return GraspExamples(
-            self.points[index], self.labels[index], self.source[index], self.names, self.sources
+            self.points[index],
+            self.centroids[index],
+            self.labels[index],
+            self.source[index],
+            self.names,
+            self.sources,
         )
 
     def class_counts(self) -> dict[str, int]:
@@ -73,6 +83,7 @@ class GraspExamples:
             sources += part.sources
         return GraspExamples(
             np.concatenate([p.points for p in parts]),
+            np.concatenate([p.centroids for p in parts]),
             np.concatenate([p.labels for p in parts]),
             np.concatenate(shifted),
             names,
@@ -188,13 +199,14 @@ def load_examples(
         regions = view_regions(
             mesh, poses, boxes.closing_region, num_points, rng, collision_boxes=boxes.collision
         )
-        points, counts = regions.points, regions.counts
+        points, counts, centroids = regions.points, regions.counts, regions.centroids
         # Negatives the view shows colliding would never be proposed online: drop them, and
         # keep at most NEGATIVE_FRACTION of the grasps.
         hidden = np.flatnonzero(~regions.visible_collision[len(index) :]) + len(index)
         hidden = hidden[: round(NEGATIVE_FRACTION * len(index))]
         chosen = np.concatenate([np.arange(len(index)), hidden])
         points, counts, classes = points[chosen], counts[chosen], classes[chosen]
+        centroids = centroids[chosen]
         num_negatives = len(hidden)
     else:
         from grasptune.io.dataset import read_grasps
@@ -202,17 +214,21 @@ def load_examples(
         _, stored = read_grasps(path)
         points = resample_points(stored.points[index], num_points, rng)
         counts = stored.counts[index]
+        centroids = points_in_frames(mesh.centroid, poses[:, :3, :3], poses[:, :3, 3]).astype(
+            np.float32
+        )
     keep = counts >= MIN_REGION_POINTS
     labels_kept = classes[keep]
-    points = points[keep]
+    points, centroids = points[keep], centroids[keep]
     scene_info: dict = {}
     if scene_views > 0:
         from grasptune.learn.scenes import scene_examples
 
-        scene_points, scene_labels, scene_info = scene_examples(
+        scene_points, scene_centroids, scene_labels, scene_info = scene_examples(
             mesh, gripper, scene_views, num_points, rng
         )
         points = np.concatenate([points, scene_points])
+        centroids = np.concatenate([centroids, scene_centroids])
         labels_kept = np.concatenate([labels_kept, scene_labels])
     info = {
         "file": str(path),
@@ -226,7 +242,7 @@ def load_examples(
         "classes": {n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(labels_kept, minlength=3))},
     }
     return GraspExamples(
-        points, labels_kept, np.zeros(len(labels_kept), dtype=np.int64), [name], [info]
+        points, centroids, labels_kept, np.zeros(len(labels_kept), dtype=np.int64), [name], [info]
     )
 
 
@@ -262,6 +278,7 @@ def make_replay(
     quantised = np.clip(np.round((points - lo) / (hi - lo) * 255.0), 0, 255).astype(np.uint8)
     return {
         "points_u8": quantised,
+        "centroids": examples.centroids[index].astype(np.float32),
         "box": np.asarray(region_box, dtype=np.float32),
         "labels": examples.labels[index].astype(np.int64),
         "source": examples.source[index].astype(np.int64),
@@ -270,12 +287,21 @@ def make_replay(
 
 
 def replay_examples(replay: dict, num_points: int, rng: np.random.Generator) -> GraspExamples:
-    """The replay set of a model file as examples with ``num_points`` points."""
+    """The replay set of a model file as examples with ``num_points`` points.
+
+    Replay sets written before the centroid input existed have no centroids: theirs are NaN, which
+    :func:`grasptune.learn.train.fit` refuses for a model that takes centroids.
+    """
     box = np.asarray(replay["box"], dtype=np.float32)
     points = box[0] + np.asarray(replay["points_u8"], dtype=np.float32) / 255.0 * (box[1] - box[0])
+    labels = np.asarray(replay["labels"], dtype=np.int64)
+    centroids = replay.get("centroids")
+    if centroids is None:
+        centroids = np.full((len(labels), 3), np.nan)
     return GraspExamples(
         resample_points(points, num_points, rng),
-        np.asarray(replay["labels"], dtype=np.int64),
+        np.asarray(centroids, dtype=np.float32),
+        labels,
         np.asarray(replay["source"], dtype=np.int64),
         list(replay["names"]),
         [{"replay": True}] * len(replay["names"]),

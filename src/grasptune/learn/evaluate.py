@@ -39,8 +39,9 @@ WILSON_Z = 1.959963984540054
 class TrialContext:
     """What a scorer may know about a trial besides the candidates.
 
-    The network scorer uses only the candidates; reference scorers (force closure on the true
-    mesh) use the truth to bound what a perfect ranker could do.
+    The network scorer uses only the candidates (their regions and the view's centroid);
+    reference scorers (force closure on the true mesh) use the truth to bound what a perfect
+    ranker could do.
 
     Attributes:
         mesh: the object's ``trimesh.Trimesh``, metres, object frame.
@@ -90,7 +91,9 @@ class NetworkScorer:
         for start in range(0, len(order), self.group):
             index = order[start : start + self.group]
             columns = int(counts[index].max())
-            probabilities = predict_probabilities(self.model, points[index, :columns])
+            probabilities = predict_probabilities(
+                self.model, points[index, :columns], candidates.centroids[index]
+            )
             scores[index] = class_scores(probabilities)
         return scores
 

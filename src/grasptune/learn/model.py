@@ -8,6 +8,13 @@ Layout as PointNetGPD's ``pointnet.py`` classifier: a shared per-point MLP with 
 max-pool over the points, then fully connected layers with batch norm and dropout. Refinements,
 measured on this project's 2-core CPU:
 
+* the object's centroid as a second input (``centroid_input``, on in models trained now): the
+  mean of the object's points that the camera sees, in the grasp frame, ``(B, 3)`` metres,
+  through a small layer and joined to the max-pooled features. The closing region shows only the
+  few centimetres between the pads, so a grasp at the end of a hammer's handle and one next to
+  its head look alike, and so does a hand whose far finger enters the hidden side of a box. Both
+  fail in simulation (``dropped``, ``blocked``), and what tells them apart is where the grasp
+  sits on the object. The README's fine-tuning figures measure the input;
 * per-point widths 64-128-256 instead of 64-128-1024 and a 256-128 head instead of 512-256: with
   PointNetGPD's widths and layers the classifier trained 39 examples/s against 241/s for ours
   (P = 750, batch 64, 2 threads; ``benchmarks/learning.py``), and the model is
@@ -50,7 +57,11 @@ class ModelConfig:
         head_widths: widths of the fully connected layers after the max-pool.
         num_classes: grasp classes (3: bad, mid, good).
         dropout: dropout before the last layer, as PointNetGPD (0.3 there too).
-        input_scale: metres per network unit of the input points.
+        input_scale: metres per network unit of the input points (and of the centroid).
+        centroid_input: the network also takes the object's visible centroid in the grasp frame
+            (False: PointNetGPD's input, the closing region only; model files written before
+            this input existed load as False).
+        centroid_width: width of the layer the centroid goes through.
     """
 
     num_points: int = 750
@@ -59,6 +70,8 @@ class ModelConfig:
     num_classes: int = 3
     dropout: float = 0.3
     input_scale: float = 0.04
+    centroid_input: bool = True
+    centroid_width: int = 32
 
     def __post_init__(self) -> None:
         if self.num_points < 16:
@@ -69,6 +82,8 @@ class ModelConfig:
             raise GrasptuneError(f"num_classes must be at least 2, got {self.num_classes}")
         if not self.input_scale > 0:
             raise GrasptuneError(f"input_scale must be positive, got {self.input_scale}")
+        if self.centroid_width < 1:
+            raise GrasptuneError(f"centroid_width must be positive, got {self.centroid_width}")
         if not 0.0 <= self.dropout < 1.0:
             raise GrasptuneError(f"dropout must be in [0, 1), got {self.dropout}")
 
@@ -81,6 +96,8 @@ class ModelConfig:
             num_classes=int(data["num_classes"]),
             dropout=float(data["dropout"]),
             input_scale=float(data["input_scale"]),
+            centroid_input=bool(data.get("centroid_input", False)),
+            centroid_width=int(data.get("centroid_width", 32)),
         )
 
 
@@ -90,7 +107,8 @@ def build_model(config: ModelConfig):
     from torch import nn
 
     class GraspPointNet(nn.Module):
-        """PointNet classifier; ``forward(points (B, P, 3)) -> logits (B, num_classes)``."""
+        """PointNet classifier: ``forward(points (B, P, 3), centroids (B, 3) | None)`` gives
+        logits (B, num_classes); ``centroids`` is required when ``config.centroid_input``."""
 
         def __init__(self, cfg: ModelConfig):
             super().__init__()
@@ -102,6 +120,14 @@ def build_model(config: ModelConfig):
                 self.point_layers.append(nn.Linear(width, w))
                 self.point_norms.append(nn.BatchNorm1d(w))
                 width = w
+            self.centroid_layer = None
+            if cfg.centroid_input:
+                self.centroid_layer = nn.Sequential(
+                    nn.Linear(3, cfg.centroid_width),
+                    nn.BatchNorm1d(cfg.centroid_width),
+                    nn.ReLU(),
+                )
+                width += cfg.centroid_width
             head: list[nn.Module] = []
             for i, w in enumerate(cfg.head_widths):
                 head += [nn.Linear(width, w), nn.BatchNorm1d(w), nn.ReLU()]
@@ -111,12 +137,19 @@ def build_model(config: ModelConfig):
             head.append(nn.Linear(width, cfg.num_classes))
             self.head = nn.Sequential(*head)
 
-        def forward(self, points: torch.Tensor) -> torch.Tensor:
+        def forward(
+            self, points: torch.Tensor, centroids: torch.Tensor | None = None
+        ) -> torch.Tensor:
             batch, count, _ = points.shape
             x = points.reshape(batch * count, 3) / self.config.input_scale
             for layer, norm in zip(self.point_layers, self.point_norms):
                 x = torch.relu(norm(layer(x)))
             features = x.reshape(batch, count, -1).amax(dim=1)  # (B, C) max-pool over points
+            if self.centroid_layer is not None:
+                if centroids is None:
+                    raise GrasptuneError("this model also needs each grasp's object centroid")
+                context = self.centroid_layer(centroids / self.config.input_scale)
+                features = torch.cat([features, context], dim=1)
             return self.head(features)
 
     return GraspPointNet(config)

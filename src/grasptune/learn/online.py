@@ -80,7 +80,7 @@ from grasptune.geometry.closing_region import closing_regions
 from grasptune.geometry.collision import collides
 from grasptune.geometry.dedup import deduplicate
 from grasptune.geometry.point_grid import build_grid
-from grasptune.geometry.rotations import poses_from
+from grasptune.geometry.rotations import points_in_frames, poses_from
 from grasptune.gripper import GripperSpec
 from grasptune.learn.views import MAX_APPROACH_VIEW_ANGLE
 from grasptune.reconstruct.camera import D435_COLOUR_640, Intrinsics, pixel_rays, project
@@ -175,6 +175,8 @@ class Candidates(NamedTuple):
             sample point is at x = −depth in the grasp frame).
         asymmetry_weight: (M,) float64 in [0, 1], ``DESIGN.md``'s closing symmetry weight.
         width: the gripper's opening used (its max opening), metres.
+        centroids: (M, 3) float32, the mean of the cloud's points in each grasp's frame, metres
+            (the network's second input, ``ModelConfig.centroid_input``).
     """
 
     poses: np.ndarray
@@ -186,6 +188,7 @@ class Candidates(NamedTuple):
     depths: np.ndarray
     asymmetry_weight: np.ndarray
     width: float
+    centroids: np.ndarray
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -645,4 +648,7 @@ def sample_candidates(
         depths=depth_of[keep],
         asymmetry_weight=regions.asymmetry_weight[keep],
         width=float(gripper.max_opening),
+        centroids=points_in_frames(
+            cloud.points.mean(axis=0), rotations[keep], origins[keep]
+        ).astype(np.float32),
     )

@@ -35,7 +35,7 @@ TRUTH_SPACING = 0.002
 
 def scene_examples(
     mesh, gripper, num_views: int, num_points: int, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled by the truth.
 
     Args:
@@ -46,7 +46,8 @@ def scene_examples(
         rng: draws poses, cameras, noise and the sampler's choices.
 
     Returns:
-        points (N, P, 3) float32 in the grasp frame, labels (N,) int64, and counts by kind.
+        points (N, P, 3) float32 in the grasp frame, centroids (N, 3) float32 (the view's
+        centroid in each grasp frame, metres), labels (N,) int64, and counts by kind.
     """
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.collision import collides
@@ -66,7 +67,7 @@ def scene_examples(
 
     surface = sample_even(mesh, TRUTH_SPACING, rng).points
     boxes = gripper.boxes().collision
-    points, labels = [], []
+    points, centroids, labels = [], [], []
     collided = 0
     for _ in range(num_views):
         pose = sample_resting_pose(mesh, rng)
@@ -86,9 +87,11 @@ def scene_examples(
         classes[hit] = BAD
         collided += int(hit.sum())
         points.append(resample_points(candidates.points, num_points, rng))
+        centroids.append(candidates.centroids)
         labels.append(classes)
     if not points:
-        return np.zeros((0, num_points, 3), np.float32), np.zeros(0, np.int64), {}
+        empty = np.zeros((0, num_points, 3), np.float32)
+        return empty, np.zeros((0, 3), np.float32), np.zeros(0, np.int64), {}
     labels_all = np.concatenate(labels)
     info = {"scene_views": num_views, "scene_candidates": len(labels_all), "scene_hidden": collided}
-    return np.concatenate(points), labels_all, info
+    return np.concatenate(points), np.concatenate(centroids), labels_all, info

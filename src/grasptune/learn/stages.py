@@ -279,6 +279,11 @@ def finetune_model(
         replay_all = replay_examples(parent.extra["replay"], num_points, rng)
     else:
         raise GrasptuneError(f"{parent.path} holds no replay set; pass --replay datasets")
+    if model.config.centroid_input and np.isnan(replay_all.centroids).any():
+        raise GrasptuneError(
+            f"{parent.path}'s replay set predates the centroid input its network takes; "
+            "pass --replay datasets"
+        )
     replay_train, replay_val = split_validation(replay_all, 0.2, rng)
     key = fingerprint(
         {
@@ -355,11 +360,19 @@ def _merge_replay(old: dict | None, new: dict) -> dict:
     shift = len(old["names"])
     return {
         "points_u8": np.concatenate([old["points_u8"], new["points_u8"]]),
+        "centroids": np.concatenate([_replay_centroids(old), new["centroids"]]),
         "box": old["box"],
         "labels": np.concatenate([old["labels"], new["labels"]]),
         "source": np.concatenate([old["source"], new["source"] + shift]),
         "names": list(old["names"]) + list(new["names"]),
     }
+
+
+def _replay_centroids(replay: dict) -> np.ndarray:
+    """(N, 3) float32 centroids of a replay set; NaN for sets written before they were kept."""
+    if "centroids" in replay:
+        return np.asarray(replay["centroids"], dtype=np.float32)
+    return np.full((len(replay["labels"]), 3), np.nan, dtype=np.float32)
 
 
 def _drop_partial(out: Path) -> None:

@@ -85,12 +85,16 @@ EpochFn = Callable[[dict], None]
 """Called with each epoch's metrics."""
 
 
-def predict_probabilities(model, points: np.ndarray, batch: int = 512) -> np.ndarray:
+def predict_probabilities(
+    model, points: np.ndarray, centroids: np.ndarray | None = None, batch: int = 512
+) -> np.ndarray:
     """Class probabilities of closing regions.
 
     Args:
         model: a :class:`~grasptune.learn.model.GraspPointNet`.
         points: (M, P, 3) float, metres, grasp frame.
+        centroids: (M, 3) float, metres, the object's visible centroid in each grasp frame
+            (needed when the model takes it, ignored otherwise).
         batch: regions per forward pass.
 
     Returns:
@@ -103,7 +107,8 @@ def predict_probabilities(model, points: np.ndarray, batch: int = 512) -> np.nda
     with torch.no_grad():
         for start in range(0, len(points), batch):
             x = torch.from_numpy(np.ascontiguousarray(points[start : start + batch], np.float32))
-            out.append(torch.softmax(model(x), dim=1).double().numpy())
+            c = _centroid_tensor(model, centroids, slice(start, start + batch))
+            out.append(torch.softmax(model(x, c), dim=1).double().numpy())
     if not out:
         return np.zeros((0, model.config.num_classes))
     return np.concatenate(out)
@@ -114,7 +119,7 @@ def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None
     from bad (share of truly bad among the top-scored tenth, and mean score per class)."""
     if len(examples) == 0:
         return {}
-    prob = predict_probabilities(model, examples.points)
+    prob = predict_probabilities(model, examples.points, examples.centroids)
     labels = examples.labels
     picked = prob[np.arange(len(labels)), labels]
     w = np.ones(len(labels)) if weights is None else weights[labels]
@@ -137,11 +142,24 @@ def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None
     }
 
 
+def _centroid_tensor(model, centroids: np.ndarray | None, index):
+    """The rows ``index`` of (N, 3) centroids as a tensor, or None for a model without them."""
+    import torch
+
+    if not model.config.centroid_input:
+        return None
+    if centroids is None:
+        raise GrasptuneError("this model also needs each grasp's object centroid")
+    return torch.from_numpy(np.ascontiguousarray(centroids[index], np.float32))
+
+
 RECALIBRATION_BATCHES = 32
 """Training batches whose statistics batch norm keeps after each epoch."""
 
 
-def recalibrate_batch_norm(model, points: np.ndarray, batch_size: int, rng) -> None:
+def recalibrate_batch_norm(
+    model, points: np.ndarray, centroids: np.ndarray, batch_size: int, rng
+) -> None:
     """Replace batch norm's running statistics by their exact average over training batches.
 
     The running averages trail the weights they normalise (momentum 0.1): after the few hundred
@@ -153,6 +171,7 @@ def recalibrate_batch_norm(model, points: np.ndarray, batch_size: int, rng) -> N
     Args:
         model: the network; left in eval mode.
         points: (N, P, 3) float32 training regions.
+        centroids: (N, 3) float32 their object centroids, grasp frame.
         batch_size: regions per forward pass.
         rng: draws the batches.
     """
@@ -171,7 +190,8 @@ def recalibrate_batch_norm(model, points: np.ndarray, batch_size: int, rng) -> N
             index = order[b * batch_size : (b + 1) * batch_size]
             if len(index) < 2:
                 break
-            model(torch.from_numpy(np.ascontiguousarray(points[index], np.float32)))
+            x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
+            model(x, _centroid_tensor(model, centroids, index))
     for m, momentum in zip(norms, saved):
         m.momentum = momentum
     model.eval()
@@ -244,10 +264,11 @@ def fit(
         started = time.perf_counter()
         rng = np.random.default_rng([config.seed, epoch])
         torch.manual_seed(config.seed * 1000 + epoch)
-        points, labels = train.points, train.labels
+        points, centroids, labels = train.points, train.centroids, train.labels
         if replay is not None and len(replay):
             take = rng.choice(len(replay), size=len(train), replace=len(replay) < len(train))
             points = np.concatenate([points, replay.points[take]])
+            centroids = np.concatenate([centroids, replay.centroids[take]])
             labels = np.concatenate([labels, replay.labels[take]])
         order = rng.permutation(len(labels))
         num_batches = len(order) // config.batch_size  # drop the ragged last batch (batch norm)
@@ -258,7 +279,7 @@ def fit(
             index = order[b * config.batch_size : (b + 1) * config.batch_size]
             x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
             y = torch.from_numpy(labels[index])
-            loss = loss_fn(model(x), y)
+            loss = loss_fn(model(x, _centroid_tensor(model, centroids, index)), y)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -266,7 +287,7 @@ def fit(
             if on_batch is not None:
                 on_batch(b + 1, num_batches)
         scheduler.step()
-        recalibrate_batch_norm(model, points, config.batch_size, rng)
+        recalibrate_batch_norm(model, points, centroids, config.batch_size, rng)
         record: dict[str, Any] = {
             "epoch": epoch + 1,
             "train_loss": total / num_batches,

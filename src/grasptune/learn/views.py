@@ -28,7 +28,7 @@ import numpy as np
 
 from grasptune.geometry.closing_region import closing_regions
 from grasptune.geometry.point_grid import build_grid
-from grasptune.geometry.rotations import fibonacci_sphere
+from grasptune.geometry.rotations import fibonacci_sphere, points_in_frames
 from grasptune.geometry.surface import sample_even
 
 VIEW_SPACING = 0.003
@@ -55,12 +55,16 @@ class ViewRegions(NamedTuple):
         visible_collision: (M,) bool, a palm or finger box holds a visible point (only when
             collision boxes were given; else all False). The online sampler would never propose
             such a hand.
+        centroids: (M, 3) float32, metres, the mean of the view's visible (noisy) points in each
+            grasp's frame: the network's second input (:class:`~grasptune.learn.model.ModelConfig`
+            ``centroid_input``), as the online sampler gives it for a depth view.
     """
 
     points: np.ndarray
     counts: np.ndarray
     view: np.ndarray
     visible_collision: np.ndarray
+    centroids: np.ndarray
 
 
 def visibility(mesh, points: np.ndarray, normals: np.ndarray, directions: np.ndarray):
@@ -131,6 +135,7 @@ def view_regions(
     out = np.zeros((len(poses), num_points, 3), dtype=np.float32)
     counts = np.zeros(len(poses), dtype=np.int64)
     visible_collision = np.zeros(len(poses), dtype=bool)
+    centroids = np.zeros((len(poses), 3), dtype=np.float32)
     for v in np.unique(view):
         mine = np.flatnonzero(view == v)
         visible = samples.points[seen[v]]
@@ -143,8 +148,11 @@ def view_regions(
         )
         out[mine] = regions.points
         counts[mine] = regions.counts
+        centroids[mine] = points_in_frames(
+            visible.mean(axis=0), poses[mine, :3, :3], poses[mine, :3, 3]
+        )
         if collision_boxes is not None:
             visible_collision[mine] = collides(
                 grid, poses[mine, :3, :3], poses[mine, :3, 3], collision_boxes
             )
-    return ViewRegions(out, counts, view, visible_collision)
+    return ViewRegions(out, counts, view, visible_collision, centroids)
