@@ -1,0 +1,163 @@
+"""Do the free-floating simulation's outcomes predict grasping from a table?
+
+``simulate`` tries every dataset grasp on a free object (close with gravity off, then lift and
+turn). The fine-tuning labels (:mod:`grasptune.learn.labels`) turn those outcomes into classes,
+and the network is then used on a table. This benchmark checks which outcomes carry over.
+
+For each object, ``--trials`` tabletop trials (:mod:`grasptune.learn.evaluate`: random stable
+pose, one depth view, GPG candidates) each execute one candidate drawn at random among those
+that are collision-free and force-closed at μ ≤ 0.5 on the true mesh, so that what force
+closure already knows is held fixed. The candidate, in the object frame, is matched to the
+nearest grasp of the object's orientation-sampled dataset (within 1.5 cm and 30°, modulo the
+180° flip; cost = distance / 1.5 cm + angle / 30°), and the table shows how often candidates
+held on the table, by the outcome of their nearest free-floating trial. It also prints the
+median distance from the grasp centre to the centre of mass for tabletop successes and
+failures.
+
+The datasets come from ``benchmarks/results/simulation_work/`` (made when missing, as in
+``benchmarks/finetune.py``). Run from the repository root with nothing else running::
+
+    .venv/bin/python benchmarks/sim_transfer.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from finetune import DEFAULT_OBJECTS, DEFAULT_OUT, dataset
+
+MATCH_DISTANCE = 0.015
+"""Largest distance between a candidate's centre and its matched dataset grasp's, metres."""
+MATCH_ANGLE = np.deg2rad(30.0)
+"""Largest rotation between them, radians (modulo the flip about the approach)."""
+GOOD_FRICTION = 0.5
+"""Candidates drawn have μ at most this on the true mesh (PointNetGPD's good class)."""
+
+
+class MatchedRandomPick:
+    """Scores one random truth-good candidate 1 and records its nearest free-floating outcome."""
+
+    def __init__(self, poses: np.ndarray, failure: np.ndarray, mesh, gripper, seed: int):
+        from scipy.spatial import cKDTree
+
+        from grasptune.geometry.surface import sample_even
+
+        self.poses, self.failure = poses, failure
+        self.tree = cKDTree(poses[:, :3, 3])
+        self.surface = sample_even(mesh, 0.002, np.random.default_rng(seed)).points
+        self.boxes = gripper.boxes().collision
+        self.mesh = mesh
+        self.seed = seed
+        self.picks: list[dict] = []
+
+    def __call__(self, candidates, context) -> np.ndarray:
+        from grasptune.geometry.collision import collides
+        from grasptune.geometry.point_grid import build_grid
+        from grasptune.geometry.rotations import grasp_rotation_distance
+        from grasptune.learn.evaluate import true_min_friction
+
+        rng = np.random.default_rng([self.seed, len(self.picks)])
+        pose = context.object_pose
+        truth = build_grid(self.surface @ pose[:3, :3].T + pose[:3, 3], 0.005)
+        rotations, origins = candidates.poses[:, :3, :3], candidates.poses[:, :3, 3]
+        hit = collides(truth, rotations, origins, self.boxes)
+        good = np.flatnonzero(~hit & (true_min_friction(candidates, context) <= GOOD_FRICTION))
+        scores = np.zeros(len(candidates))
+        if len(good) == 0:
+            self.picks.append({"nearest": "no_good_candidate", "com_distance": None})
+            return scores
+        chosen = int(rng.choice(good))
+        scores[chosen] = 1.0
+        local = np.linalg.inv(pose) @ candidates.poses[chosen]
+        distance, index = self.tree.query(local[:3, 3], k=32, distance_upper_bound=MATCH_DISTANCE)
+        found = np.isfinite(distance)
+        distance, index = distance[found], index[found]
+        nearest = "unmatched"
+        if len(index):
+            angle = grasp_rotation_distance(
+                np.repeat(local[None, :3, :3], len(index), axis=0), self.poses[index, :3, :3]
+            )
+            close = angle < MATCH_ANGLE
+            if close.any():
+                cost = distance[close] / MATCH_DISTANCE + angle[close] / MATCH_ANGLE
+                nearest = int(self.failure[index[close][np.argmin(cost)]])
+        com = pose[:3, :3] @ self.mesh.center_mass + pose[:3, 3]
+        self.picks.append(
+            {"nearest": nearest, "com_distance": float(np.linalg.norm(origins[chosen] - com))}
+        )
+        return scores
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--objects", type=Path, default=DEFAULT_OBJECTS)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--names", nargs="*", default=["048_hammer", "061_foam_brick"])
+    parser.add_argument("--trials", type=int, default=300)
+    parser.add_argument("--seed", type=int, default=7)
+    args = parser.parse_args()
+
+    from grasptune.io.dataset import read_gripper, read_scores, read_sim
+    from grasptune.learn.evaluate import EvaluateConfig, evaluate_object, load_evaluation_object
+    from grasptune.types import FAILURE_REASONS
+
+    work = args.out / "simulation_work"
+    work.mkdir(parents=True, exist_ok=True)
+    results: dict = {"trials": args.trials, "seed": args.seed, "objects": {}}
+    lines = [
+        "| object | nearest free-floating outcome | candidates | held on the table |",
+        "|---|---|---|---|",
+    ]
+    for name in args.names:
+        path = dataset(work, args.objects, name, "orientation")
+        failure = np.asarray(read_sim(path)["failure"])
+        mesh = load_evaluation_object(args.objects / f"{name}.obj")
+        pick = MatchedRandomPick(
+            read_scores(path)["poses"], failure, mesh, read_gripper(path), args.seed
+        )
+        config = EvaluateConfig(trials=args.trials, seed=args.seed)
+        records = evaluate_object(mesh, {"pick": pick}, config, name=name)["pick"]["records"]
+        records = [r for r in records if r["reason"] != "no_candidate"]  # the scorer never ran
+        table: dict[str, list[int]] = {}
+        distances: dict[str, list[float]] = {"held": [], "failed": []}
+        for record, picked in zip(records, pick.picks):
+            nearest = picked["nearest"]
+            key = FAILURE_REASONS[nearest] if isinstance(nearest, int) else nearest
+            counts = table.setdefault(key, [0, 0])
+            counts[0] += 1
+            counts[1] += int(record["success"])
+            if picked["com_distance"] is not None:
+                distances["held" if record["success"] else "failed"].append(picked["com_distance"])
+        entry = {
+            "trials": len(records),
+            "held": int(sum(r["success"] for r in records)),
+            "by_nearest_outcome": {k: {"candidates": n, "held": h} for k, (n, h) in table.items()},
+            "median_com_distance": {
+                k: float(np.median(v)) if v else None for k, v in distances.items()
+            },
+        }
+        results["objects"][name] = entry
+        print(f"{name}: {entry['held']}/{entry['trials']} held", flush=True)
+        for key, (n, h) in sorted(table.items(), key=lambda kv: -kv[1][0]):
+            print(f"  nearest {key:18s} {n:4d} candidates, {h / n:5.0%} held", flush=True)
+            lines.append(f"| {name} | {key} | {n} | {h}/{n} ({h / n:.0%}) |")
+        med = entry["median_com_distance"]
+        print(
+            "  median distance to the centre of mass: held "
+            + ", failed ".join(f"{med[k] * 100:.1f} cm" if med[k] else "-" for k in med),
+            flush=True,
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sim_transfer.json").write_text(json.dumps(results, indent=2))
+    (args.out / "sim_transfer.md").write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
