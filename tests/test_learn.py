@@ -122,9 +122,16 @@ def test_pointnetgpd_friction_classes():
 
 
 def test_failed_trials_are_bad_and_unsimulated_keep_their_friction_class():
-    mu = np.array([0.3, 0.3, 0.8, 1.5])
-    failure = np.array([0, 2, -1, 0])  # held, dropped, not simulated, held
-    assert sim_classes(mu, failure).tolist() == [GOOD, BAD, MID, BAD]
+    from grasptune.learn.labels import DISTURBED_FAILURES, LOST_FAILURES
+    from grasptune.types import FAILURE_REASONS
+
+    code = {name: i for i, name in enumerate(FAILURE_REASONS)}
+    # every failure is either lost or disturbed
+    assert sorted(LOST_FAILURES + DISTURBED_FAILURES) == sorted(FAILURE_REASONS[1:])
+    mu = np.array([0.3, 0.3, 0.3, 0.8, 0.3, 0.8, 1.5, 0.3])
+    failure = [code[n] for n in ("held", "dropped", "escaped", "held", "pushed", "turned")]
+    failure = np.array([*failure, code["held"], -1])  # ..., held at μ 1.5, not simulated
+    assert sim_classes(mu, failure).tolist() == [GOOD, BAD, BAD, MID, GOOD, MID, BAD, GOOD]
 
 
 def test_class_scores_rank_good_above_mid_above_bad():

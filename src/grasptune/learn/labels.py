@@ -4,11 +4,24 @@ PointNetGPD's three classes from the smallest friction coefficient μ at which a
 force-closed (REFERENCES.md): μ ≥ 1.2 is **bad**, μ ≤ 0.5 is **good**, between is **mid**. A grasp
 that is not force-closed at any μ of the sweep (μ > 2 or not finite) is bad as well.
 
-With simulation outcomes (``/scores/sim/<protocol>``), a grasp whose trial failed (dropped,
-pushed, turned, blocked, ...) is bad whatever its friction: the physics showed it does not hold
-at the force limit. A grasp that held keeps its friction class: holding once at μ = 1 does not
-make a μ = 1.9 grasp as robust as a μ = 0.4 one, and the network ranks by class. Grasps beyond a
-simulation's ``--limit`` (failure code −1) keep their friction class.
+With simulation outcomes (``/scores/sim/<protocol>``), the grasps that lose the object are
+removed from the good ones, as the method removes them:
+
+* **Lost** (:data:`LOST_FAILURES`: escaped, dropped, blocked, unstable): bad whatever the
+  friction; the physics showed the object leaves the hand (or the hand cannot get there).
+* **Disturbed** (:data:`DISTURBED_FAILURES`: pushed, turned, no_stall) and **held**: their
+  friction class. The free-floating trial closes with gravity off, so nothing holds the object
+  while the fingers push it; on a table the support and the object's weight resist the push.
+  ``benchmarks/sim_transfer.py`` measured this. It executes random tabletop candidates that are
+  collision-free and force-closed (μ ≤ 0.5 on the true mesh), and looks up the free-floating
+  outcome of the nearest dataset grasp. Candidates near a pushed, turned or stalled grasp held on
+  the table as often as those near a held one; those near an escaped or dropped grasp held less
+  often (README, "Fine-tuning"). Making disturbed grasps bad, or one class lower, gave the
+  fine-tuned hammer and foam brick models fewer successes than friction labels alone. With only
+  lost grasps made bad, the fine-tuned models did at least as well as friction labels alone.
+  A held grasp keeps its friction class too: holding once at μ = 1 does not make a μ = 1.9
+  grasp as robust as a μ = 0.4 one, and the network ranks by class.
+* Grasps beyond a simulation's ``--limit`` (failure code −1) keep their friction class.
 
 The network's score for ranking candidates is the expected class value
 ``p_good + 0.5·p_mid`` (0 for certainly bad, 1 for certainly good).
@@ -17,6 +30,8 @@ The network's score for ranking candidates is the expected class value
 from __future__ import annotations
 
 import numpy as np
+
+from grasptune.types import FAILURE_REASONS
 
 CLASS_NAMES = ("bad", "mid", "good")
 BAD, MID, GOOD = 0, 1, 2
@@ -27,6 +42,10 @@ BAD_FRICTION = 1.2
 CLASS_VALUES = np.array([0.0, 0.5, 1.0])
 """Score of each class for ranking: ``score = Σ p_c · value_c``."""
 LABEL_SOURCES = ("auto", "friction", "sim")
+LOST_FAILURES = ("escaped", "dropped", "blocked", "unstable")
+"""Simulation outcomes that make a grasp bad: the object left the hand, or the hand collides."""
+DISTURBED_FAILURES = ("pushed", "turned", "no_stall")
+"""Outcomes of a close that moved the free object but did not lose it: friction class kept."""
 
 
 def friction_classes(min_friction: np.ndarray) -> np.ndarray:
@@ -46,15 +65,18 @@ def friction_classes(min_friction: np.ndarray) -> np.ndarray:
 
 
 def sim_classes(min_friction: np.ndarray, failure: np.ndarray) -> np.ndarray:
-    """Friction classes with failed simulation trials made bad.
+    """Friction classes corrected by the simulation outcomes (the module's rules).
 
     Args:
         min_friction: (N,) float, as :func:`friction_classes`.
-        failure: (N,) int, the simulation's failure code per grasp: 0 held, > 0 failed,
-            −1 not simulated (kept at its friction class).
+        failure: (N,) int, the simulation's failure code per grasp (index into
+            :data:`grasptune.types.FAILURE_REASONS`): 0 held, > 0 failed, −1 not simulated (kept
+            at its friction class).
     """
+    failure = np.asarray(failure)
     classes = friction_classes(min_friction)
-    classes[np.asarray(failure) > 0] = BAD
+    lost = np.isin(failure, [FAILURE_REASONS.index(n) for n in LOST_FAILURES])
+    classes[lost] = BAD
     return classes
 
 
