@@ -164,6 +164,12 @@ def test_sampler_finds_grasps_that_miss_the_table_and_the_cloud(box_views, box_c
         local = np.einsum("mji,mj->mi", rotations, sample - origins)
         assert np.all(np.abs(local[:, 1]) <= franka.max_opening / 2 + 1e-9)
         assert np.all(local[:, 0] <= franka.pad_length / 2 - 0.005 + 1e-9)
+        # The network's second input: the cloud's mean, seen from each hand. Back in the world it
+        # is one point, inside the box (TARGET at its centre).
+        world_centroid = np.einsum("mij,mj->mi", rotations, found.centroids) + origins
+        np.testing.assert_allclose(world_centroid, cloud.points.mean(axis=0)[None].repeat(m, 0),
+                                   atol=1e-6)  # fmt: skip
+        assert np.all(np.abs(world_centroid[0] - TARGET) < np.asarray(BOX_EXTENTS) / 2)
 
 
 def test_sampler_closes_across_box_faces(box_candidates):

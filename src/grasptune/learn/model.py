@@ -18,7 +18,7 @@ measured on this project's 2-core CPU:
 * per-point widths 64-128-256 instead of 64-128-1024 and a 256-128 head instead of 512-256: with
   PointNetGPD's widths and layers the classifier trained 39 examples/s against 241/s for ours
   (P = 750, batch 64, 2 threads; ``benchmarks/learning.py``), and the model is
-  0.14 M parameters (0.6 MB) instead of 0.8 M, so it ships with the package;
+  0.15 M parameters (0.6 MB) instead of 0.8 M, so it ships with the package;
 * no input transform network (STN3d): the points already arrive in the canonical grasp frame, so
   there is no pose for it to undo;
 * the points are divided by ``input_scale`` (4 cm, about half the opening) before the first
