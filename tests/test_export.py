@@ -17,6 +17,7 @@ from grasptune.export.exporter import export_dataset, read_exported_grasps
 from grasptune.gripper import load_gripper
 from grasptune.io.dataset import read_grasps, write_sim_scores
 from grasptune.pipeline import GenerateConfig, generate
+from grasptune.types import FAILURE_REASONS
 
 N_GRASPS = 100
 
@@ -35,13 +36,15 @@ def dataset(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def sim_dataset(dataset, tmp_path_factory):
-    """The same dataset with a (synthetic) simulation result: 60 held, 30 failed, 10 not run."""
+    """The same dataset with a (synthetic) simulation result: 60 held, 30 failed (20 dropped the
+    object, 10 did not stall), 10 not run."""
     path = tmp_path_factory.mktemp("sim") / "box_sim.h5"
     shutil.copyfile(dataset, path)
     rng = np.random.default_rng(7)
     n = N_GRASPS
     failure = np.zeros(n, dtype=np.int8)
-    failure[60:90] = 2
+    failure[60:80] = FAILURE_REASONS.index("dropped")
+    failure[80:90] = FAILURE_REASONS.index("no_stall")
     failure[90:] = -1
     held = failure == 0
     motion = rng.uniform(0, 0.01, (4, n))
@@ -343,14 +346,15 @@ def test_pointnetgpd_file_layout_and_round_trip(dataset, sim_dataset, tmp_path):
     back = formats.from_pointnetgpd_points(files.read_pointnetgpd(out)["points"])
     np.testing.assert_array_equal(back, regions.points)
 
-    # With a simulation, failed trials take the sweep's worst level (bad in either split).
+    # With a simulation, trials that lost the object take the sweep's worst level (bad in either
+    # split); the others keep theirs, as in grasptune's own labels.
     out = tmp_path / "sim.npz"
     export_dataset(sim_dataset, out, "pointnetgpd")
     arrays = files.read_pointnetgpd(out)
-    assert np.all(arrays["grasps"][60:90, 10] == 2.0)
+    assert np.all(arrays["grasps"][60:80, 10] == 2.0)
     np.testing.assert_array_equal(arrays["grasps"][:60, 10], rows[:60, 10])
-    np.testing.assert_array_equal(arrays["grasps"][90:, 10], rows[90:, 10])
-    np.testing.assert_array_equal(arrays["sim_failure"][60:90], 2)
+    np.testing.assert_array_equal(arrays["grasps"][80:, 10], rows[80:, 10])
+    np.testing.assert_array_equal(arrays["sim_failure"][60:80], FAILURE_REASONS.index("dropped"))
 
 
 def test_pointnetgpd_leaves_out_grasps_not_force_closed_at_two(dataset, tmp_path):

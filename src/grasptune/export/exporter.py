@@ -24,8 +24,9 @@ Per format:
   scores (and the simulation's score and failure codes).
 * **PointNetGPD** friction level (``grasps[:, 10]``): the PointNetGPD sweep label; grasps not
   force-closed at μ = 2.0 are left out, as PointNetGPD's generator never writes them; with a
-  simulation, a grasp whose trial failed gets the sweep's worst level 2.0 (bad in both of
-  PointNetGPD's class splits), the rule grasptune's own training uses.
+  simulation, a grasp whose trial lost the object (:data:`grasptune.learn.labels.LOST_FAILURES`)
+  gets the sweep's worst level 2.0 (bad in both of PointNetGPD's class splits), the rule
+  grasptune's own training uses; the others keep their level.
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ from grasptune import __version__
 from grasptune.constants import MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 from grasptune.export import files, formats
-from grasptune.learn.labels import BAD_FRICTION
+from grasptune.learn.labels import BAD_FRICTION, LOST_FAILURES
+from grasptune.types import FAILURE_REASONS
 
 FORMATS = ("graspnet", "acronym", "pointnetgpd")
 SCORE_SOURCES = ("auto", "force-closure", "sim")
@@ -292,7 +294,8 @@ def _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result) -
     level = np.asarray(stored["pointnetgpd"], dtype=float)
     keep = level > 0
     if result is not None:
-        level = np.where(result["failure"] > 0, MAX_LABELLED_FRICTION, level)
+        lost = np.isin(result["failure"], [FAILURE_REASONS.index(n) for n in LOST_FAILURES])
+        level = np.where(lost, MAX_LABELLED_FRICTION, level)
     index = np.flatnonzero(keep)
     rows = formats.to_pointnetgpd(grasps.poses[index], gripper.max_opening, level[index], 0.0)
     arrays: dict[str, np.ndarray] = {
@@ -312,7 +315,7 @@ def _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result) -
         "grasps_columns": "center(3) axis(3) open_width approach_angle jaw_width min_width "
         "level_score refine_score",
         "level_score": "PointNetGPD sweep label (smallest of 0.4 ... 2.0 at which the grasp is "
-        "force-closed)" + ("; 2.0 where the simulated trial failed" if result else ""),
+        "force-closed)" + ("; 2.0 where the simulated trial lost the object" if result else ""),
         "refine_score": "0: no Ferrari-Canny quality (PointNetGPD adds it x 0.01 as a tie-break)",
         "points_frame": "rows approach, binormal, binormal x approach (PointNetGPD's local "
         "frame: grasptune's z negated), metres, origin at the grasp point",
