@@ -7,8 +7,9 @@
 - ``w = 1 − |d1 − d2| / W``, the closing-asymmetry weight of ``DESIGN.md``;
 - ``m = max(0, 1 − (close_shift + slip) / W)``: the method's reweighting by how far the object
   moved relative to the gripper width, during the close and relative to the hand during the move;
-- ``held``: 0 for every failed trial (pushed, turned, dropped, ...), which the fine-tuning stage
-  removes while the file keeps them.
+- ``held``: 0 for every failed trial (pushed, turned, dropped, ...); the file keeps them all.
+  The fine-tuning labels (:mod:`grasptune.learn.labels`) are stricter about which failures
+  count: only trials that lost the object make a grasp bad there.
 
 Each factor is in [0, 1], so the score is too; a failed trial scores exactly 0.
 """
