@@ -12,7 +12,9 @@ nearest grasp of the object's orientation-sampled dataset (within 1.5 cm and 30�
 180° flip; cost = distance / 1.5 cm + angle / 30°), and the table shows how often candidates
 held on the table, by the outcome of their nearest free-floating trial. It also prints the
 median distance from the grasp centre to the centre of mass for tabletop successes and
-failures.
+failures, and the held share by the gravity torque about the closing axis, |((c − o) × m g) · y|
+(c the centre of mass, o the grasp centre, y the closing axis; the object's mass at the
+tabletop's density): the torque that turns the object between the pads during the lift.
 
 The datasets come from ``benchmarks/results/simulation_work/`` (made when missing, as in
 ``benchmarks/finetune.py``). Run from the repository root with nothing else running::
@@ -23,6 +25,7 @@ The datasets come from ``benchmarks/results/simulation_work/`` (made when missin
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -43,7 +46,9 @@ GOOD_FRICTION = 0.5
 class MatchedRandomPick:
     """Scores one random truth-good candidate 1 and records its nearest free-floating outcome."""
 
-    def __init__(self, poses: np.ndarray, failure: np.ndarray, mesh, gripper, seed: int):
+    def __init__(
+        self, poses: np.ndarray, failure: np.ndarray, mesh, gripper, seed: int, mass: float
+    ):
         from scipy.spatial import cKDTree
 
         from grasptune.geometry.surface import sample_even
@@ -53,6 +58,7 @@ class MatchedRandomPick:
         self.surface = sample_even(mesh, 0.002, np.random.default_rng(seed)).points
         self.boxes = gripper.boxes().collision
         self.mesh = mesh
+        self.mass = mass
         self.seed = seed
         self.picks: list[dict] = []
 
@@ -70,7 +76,9 @@ class MatchedRandomPick:
         good = np.flatnonzero(~hit & (true_min_friction(candidates, context) <= GOOD_FRICTION))
         scores = np.zeros(len(candidates))
         if len(good) == 0:
-            self.picks.append({"nearest": "no_good_candidate", "com_distance": None})
+            self.picks.append(
+                {"nearest": "no_good_candidate", "com_distance": None, "torque": None}
+            )
             return scores
         chosen = int(rng.choice(good))
         scores[chosen] = 1.0
@@ -88,8 +96,14 @@ class MatchedRandomPick:
                 cost = distance[close] / MATCH_DISTANCE + angle[close] / MATCH_ANGLE
                 nearest = int(self.failure[index[close][np.argmin(cost)]])
         com = pose[:3, :3] @ self.mesh.center_mass + pose[:3, 3]
+        weight = np.array([0.0, 0.0, -self.mass * 9.81])
+        torque = abs(float(np.cross(com - origins[chosen], weight) @ rotations[chosen, :, 1]))
         self.picks.append(
-            {"nearest": nearest, "com_distance": float(np.linalg.norm(origins[chosen] - com))}
+            {
+                "nearest": nearest,
+                "com_distance": float(np.linalg.norm(origins[chosen] - com)),
+                "torque": torque,
+            }
         )
         return scores
 
@@ -105,6 +119,7 @@ def main() -> int:
 
     from grasptune.io.dataset import read_gripper, read_scores, read_sim
     from grasptune.learn.evaluate import EvaluateConfig, evaluate_object, load_evaluation_object
+    from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.types import FAILURE_REASONS
 
     work = args.out / "simulation_work"
@@ -118,14 +133,16 @@ def main() -> int:
         path = dataset(work, args.objects, name, "orientation")
         failure = np.asarray(read_sim(path)["failure"])
         mesh = load_evaluation_object(args.objects / f"{name}.obj")
+        mass = DEFAULT_DENSITY * float(mesh.volume)
         pick = MatchedRandomPick(
-            read_scores(path)["poses"], failure, mesh, read_gripper(path), args.seed
+            read_scores(path)["poses"], failure, mesh, read_gripper(path), args.seed, mass
         )
         config = EvaluateConfig(trials=args.trials, seed=args.seed)
         records = evaluate_object(mesh, {"pick": pick}, config, name=name)["pick"]["records"]
         records = [r for r in records if r["reason"] != "no_candidate"]  # the scorer never ran
         table: dict[str, list[int]] = {}
         distances: dict[str, list[float]] = {"held": [], "failed": []}
+        torques, outcomes = [], []
         for record, picked in zip(records, pick.picks):
             nearest = picked["nearest"]
             key = FAILURE_REASONS[nearest] if isinstance(nearest, int) else nearest
@@ -134,6 +151,21 @@ def main() -> int:
             counts[1] += int(record["success"])
             if picked["com_distance"] is not None:
                 distances["held" if record["success"] else "failed"].append(picked["com_distance"])
+                torques.append(picked["torque"])
+                outcomes.append(bool(record["success"]))
+        torques, outcomes = np.asarray(torques), np.asarray(outcomes, dtype=bool)
+        bins = [0.0, 0.02, 0.05, 0.1, 0.2, np.inf]
+        by_torque = []
+        for lo, hi in itertools.pairwise(bins):
+            inside = (torques >= lo) & (torques < hi)
+            by_torque.append(
+                {
+                    "lo": lo,
+                    "hi": hi,
+                    "candidates": int(inside.sum()),
+                    "held": int(outcomes[inside].sum()),
+                }
+            )
         entry = {
             "trials": len(records),
             "held": int(sum(r["success"] for r in records)),
@@ -141,6 +173,8 @@ def main() -> int:
             "median_com_distance": {
                 k: float(np.median(v)) if v else None for k, v in distances.items()
             },
+            "mass_kg": mass,
+            "by_torque_nm": by_torque,
         }
         results["objects"][name] = entry
         print(f"{name}: {entry['held']}/{entry['trials']} held", flush=True)
@@ -153,6 +187,18 @@ def main() -> int:
             + ", failed ".join(f"{med[k] * 100:.1f} cm" if med[k] else "-" for k in med),
             flush=True,
         )
+        print(f"  by gravity torque about the closing axis (mass {mass:.3f} kg):", flush=True)
+        for b in by_torque:
+            share = f"{b['held'] / b['candidates']:5.0%}" if b["candidates"] else "    -"
+            print(
+                f"    {b['lo']:.2f}-{b['hi']:.2f} N m: {b['candidates']:4d} candidates, "
+                f"{share} held",
+                flush=True,
+            )
+            lines.append(
+                f"| {name} | torque {b['lo']:.2f}-{b['hi']:.2f} N m | {b['candidates']} | "
+                f"{b['held']}/{b['candidates']} |"
+            )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "sim_transfer.json").write_text(json.dumps(results, indent=2))
     (args.out / "sim_transfer.md").write_text("\n".join(lines) + "\n")
