@@ -67,6 +67,7 @@ class MatchedRandomPick:
         from grasptune.geometry.point_grid import build_grid
         from grasptune.geometry.rotations import grasp_rotation_distance
         from grasptune.learn.evaluate import true_min_friction
+        from grasptune.learn.scenes import gravity_torque
 
         rng = np.random.default_rng([self.seed, len(self.picks)])
         pose = context.object_pose
@@ -96,8 +97,7 @@ class MatchedRandomPick:
                 cost = distance[close] / MATCH_DISTANCE + angle[close] / MATCH_ANGLE
                 nearest = int(self.failure[index[close][np.argmin(cost)]])
         com = pose[:3, :3] @ self.mesh.center_mass + pose[:3, 3]
-        weight = np.array([0.0, 0.0, -self.mass * 9.81])
-        torque = abs(float(np.cross(com - origins[chosen], weight) @ rotations[chosen, :, 1]))
+        torque = float(gravity_torque(candidates.poses[chosen][None], com, self.mass)[0])
         self.picks.append(
             {
                 "nearest": nearest,

@@ -484,3 +484,19 @@ def test_interrupted_training_command_exits_130_and_says_a_rerun_continues(
     assert main(["train", str(box), "--out", str(out), "--scene-views", "0"]) == 130
     assert "re-run continues" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_gravity_torque_is_about_the_closing_axis_only():
+    from grasptune.learn.scenes import gravity_torque
+
+    pose = np.eye(4)  # approach along world x, closing along world y
+    closing = pose[:3, 1]
+    side = np.array([1.0, 0.0, 0.0])  # horizontal and across the closing axis
+    poses = pose[None]
+    # 10 cm off the closing axis, horizontally: the weight turns the object about it
+    assert gravity_torque(poses, 0.1 * side, 1.0)[0] == pytest.approx(0.981)
+    # along the closing axis, or straight below the grasp: no torque about it
+    assert gravity_torque(poses, 0.1 * closing, 1.0)[0] == pytest.approx(0.0, abs=1e-12)
+    assert gravity_torque(poses, np.array([0.0, 0.0, -0.1]), 1.0)[0] == pytest.approx(
+        0.0, abs=1e-12
+    )

@@ -11,10 +11,19 @@ So the object's own mesh (which the user has: it is what the grasps were generat
 put on the virtual table in random stable poses, seen by the same camera, and the online sampler
 runs on each view exactly as in :mod:`grasptune.learn.evaluate`. Every candidate is labelled by
 the truth: a palm or finger box that holds a point of the true mesh (2 mm surface samples) makes
-it bad; otherwise its class comes from force closure on the true mesh
+it bad, and so does a gravity torque about the closing axis of :data:`MAX_GRAVITY_TORQUE` or
+more (:func:`gravity_torque`); otherwise its class comes from force closure on the true mesh
 (:func:`grasptune.learn.evaluate.true_min_friction`, the friction classes of
-:mod:`grasptune.learn.labels`). The examples come with the regions the network will see, in the
-proportions it will see them.
+:mod:`grasptune.learn.labels`). The examples come with the regions the network will see, in
+the proportions it will see them.
+
+The torque rule: force closure says the pads can hold the contact forces, not that they can
+stop the object turning between them when it is lifted. Its weight, off the closing axis, turns
+it about that axis, and only the pads' torsional friction resists. ``benchmarks/sim_transfer.py``
+executed random collision-free candidates force-closed at μ ≤ 0.5 on the table. Those with
+0.2 N m or more held 48 % of the time on the hammer and 18 % on the mustard bottle, against
+89–94 % between 0.05 and 0.2 N m (README, "Simulation outcomes on a table"). The mass is the
+tabletop simulation's: :data:`grasptune.sim.protocol.DEFAULT_DENSITY` times the mesh's volume.
 
 These examples are the same for every kind of dataset (the ablation of fine-tuning data compares
 the datasets' grasps and labels on top of them); ``--scene-views 0`` turns them off.
@@ -31,6 +40,26 @@ SCENE_VIEWS = 12
 as its dataset)."""
 TRUTH_SPACING = 0.002
 """Surface sample spacing of the true mesh for the collision labels, metres."""
+MAX_GRAVITY_TORQUE = 0.2
+"""Gravity torque about the closing axis, N m, from which a candidate is bad (the pads at the
+25 N force cap: ``benchmarks/sim_transfer.py``)."""
+GRAVITY = 9.81
+
+
+def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -> np.ndarray:
+    """Torque of the object's weight about each grasp's closing axis, N m.
+
+    Args:
+        poses: (M, 4, 4) grasp poses in the world (z up), metres.
+        centre_of_mass: (3,) the object's centre of mass in the world, metres.
+        mass: kg.
+
+    Returns:
+        (M,) ``|((c − o) × m g) · y|`` with o the grasp origin and y its closing axis.
+    """
+    weight = np.array([0.0, 0.0, -mass * GRAVITY])
+    arm = np.asarray(centre_of_mass) - poses[:, :3, 3]
+    return np.abs(np.einsum("mi,mi->m", np.cross(arm, weight), poses[:, :3, 1]))
 
 
 def scene_examples(
@@ -47,7 +76,9 @@ def scene_examples(
 
     Returns:
         points (N, P, 3) float32 in the grasp frame, centroids (N, 3) float32 (the view's
-        centroid in each grasp frame, metres), labels (N,) int64, and counts by kind.
+        centroid in each grasp frame, metres), labels (N,) int64, and counts by kind
+        (``scene_hidden``: candidates colliding with the true mesh; ``scene_turning``: the
+        others whose gravity torque makes them bad).
     """
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.collision import collides
@@ -63,12 +94,14 @@ def scene_examples(
         view_camera,
     )
     from grasptune.reconstruct.render import Renderer
+    from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.tabletop import sample_resting_pose
 
+    mass = DEFAULT_DENSITY * float(mesh.volume)
     surface = sample_even(mesh, TRUTH_SPACING, rng).points
     boxes = gripper.boxes().collision
     points, centroids, labels = [], [], []
-    collided = 0
+    collided = turning = 0
     for _ in range(num_views):
         pose = sample_resting_pose(mesh, rng)
         scene = table_scene(mesh.vertices, mesh.faces, pose)
@@ -84,8 +117,11 @@ def scene_examples(
         hit = collides(truth, candidates.poses[:, :3, :3], candidates.poses[:, :3, 3], boxes)
         mu = true_min_friction(candidates, TrialContext(mesh, pose, gripper.max_opening))
         classes = friction_classes(mu)
-        classes[hit] = BAD
+        centre = pose[:3, :3] @ mesh.center_mass + pose[:3, 3]
+        turns = gravity_torque(candidates.poses, centre, mass) >= MAX_GRAVITY_TORQUE
+        classes[hit | turns] = BAD
         collided += int(hit.sum())
+        turning += int((turns & ~hit).sum())
         points.append(resample_points(candidates.points, num_points, rng))
         centroids.append(candidates.centroids)
         labels.append(classes)
@@ -93,5 +129,10 @@ def scene_examples(
         empty = np.zeros((0, num_points, 3), np.float32)
         return empty, np.zeros((0, 3), np.float32), np.zeros(0, np.int64), {}
     labels_all = np.concatenate(labels)
-    info = {"scene_views": num_views, "scene_candidates": len(labels_all), "scene_hidden": collided}
+    info = {
+        "scene_views": num_views,
+        "scene_candidates": len(labels_all),
+        "scene_hidden": collided,
+        "scene_turning": turning,
+    }
     return np.concatenate(points), np.concatenate(centroids), labels_all, info
