@@ -14,11 +14,12 @@ removed from the good ones, as the method removes them:
   while the fingers push it; on a table the support and the object's weight resist the push.
   ``benchmarks/sim_transfer.py`` measured this. It executes random tabletop candidates that are
   collision-free and force-closed (μ ≤ 0.5 on the true mesh), and looks up the free-floating
-  outcome of the nearest dataset grasp. Candidates near a pushed, turned or stalled grasp held on
-  the table as often as those near a held one; those near an escaped or dropped grasp held less
-  often (README, "Fine-tuning"). Making disturbed grasps bad, or one class lower, gave the
-  fine-tuned hammer and foam brick models fewer successes than friction labels alone. With only
-  lost grasps made bad, the fine-tuned models did at least as well as friction labels alone.
+  outcome of the nearest dataset grasp. Near a lost grasp, candidates held less often on the
+  table than near a held one, on every object measured. Near a pushed, turned or stalled grasp
+  they held about as often on the hammer and the foam brick, but less often on the potted meat
+  can (README, "Simulation outcomes on a table"). Making disturbed grasps bad, or one class
+  lower, gave the fine-tuned hammer and foam brick models fewer successes than friction labels
+  alone; with only lost grasps bad they did at least as well.
   A held grasp keeps its friction class too: holding once at μ = 1 does not make a μ = 1.9
   grasp as robust as a μ = 0.4 one, and the network ranks by class.
 * Grasps beyond a simulation's ``--limit`` (failure code −1) keep their friction class.

@@ -22,7 +22,7 @@ stop the object turning between them when it is lifted. Its weight, off the clos
 it about that axis, and only the pads' torsional friction resists. ``benchmarks/sim_transfer.py``
 executed random collision-free candidates force-closed at μ ≤ 0.5 on the table. Those with
 0.2 N m or more held 48 % of the time on the hammer and 18 % on the mustard bottle, against
-89–94 % between 0.05 and 0.2 N m (README, "Simulation outcomes on a table"). The mass is the
+85 % and 90 % between 0.05 and 0.2 N m (README, "Simulation outcomes on a table"). The mass is the
 tabletop simulation's: :data:`grasptune.sim.protocol.DEFAULT_DENSITY` times the mesh's volume.
 
 These examples are the same for every kind of dataset (the ablation of fine-tuning data compares
