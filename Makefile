@@ -32,12 +32,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/simulation.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/finetune.py --trials 100 --seed 1
-	$(BIN)/python benchmarks/sim_transfer.py --trials 400
+	$(BIN)/python benchmarks/sim_transfer.py --names 048_hammer 006_mustard_bottle 010_potted_meat_can 061_foam_brick --trials 400
 	$(BIN)/python benchmarks/run.py
 
 # The shipped base model (src/grasptune/models/base.pt): PointNetGPD's recipe on our objects, i.e.
 # antipodal grasps with force-closure labels on the shared objects except the five held out as
-# novel objects for the fine-tuning figures. About 2 min of generation and 11 min of training.
+# novel objects for the fine-tuning figures. About 2 min of generation and 9 min of training.
 SHARED ?= ../shared/objects
 NOVEL_OBJECTS := 006_mustard_bottle 010_potted_meat_can 048_hammer 061_foam_brick 065-a_cups
 BASE_OBJECTS := $(filter-out $(NOVEL_OBJECTS),$(basename $(notdir $(wildcard $(SHARED)/*.obj))))
