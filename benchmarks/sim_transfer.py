@@ -25,7 +25,6 @@ The datasets come from ``benchmarks/results/simulation_work/`` (made when missin
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import sys
 from pathlib import Path
@@ -41,13 +40,33 @@ MATCH_ANGLE = np.deg2rad(30.0)
 """Largest rotation between them, radians (modulo the flip about the approach)."""
 GOOD_FRICTION = 0.5
 """Candidates drawn have μ at most this on the true mesh (PointNetGPD's good class)."""
+TORQUE_BINS = (
+    ("torque < 0.05 N m", 0.0, 0.05),
+    ("0.05–0.2 N m", 0.05, 0.2),
+    ("≥ 0.2 N m", 0.2, np.inf),
+)
+"""Ranges of the weight torque about the closing axis, N m (0.2: the table views' rule,
+:data:`grasptune.learn.scenes.MAX_GRAVITY_TORQUE`)."""
+
+
+def share(counts: dict) -> str:
+    """``held/candidates (percent)``, or a dash when there were none."""
+    n, h = counts["candidates"], counts["held"]
+    return f"{h}/{n} ({h / n:.0%})" if n else "–"
 
 
 class MatchedRandomPick:
     """Scores one random truth-good candidate 1 and records its nearest free-floating outcome."""
 
     def __init__(
-        self, poses: np.ndarray, failure: np.ndarray, mesh, gripper, seed: int, mass: float
+        self,
+        poses: np.ndarray,
+        failure: np.ndarray,
+        centre_of_mass: np.ndarray,
+        gripper,
+        seed: int,
+        mass: float,
+        mesh,
     ):
         from scipy.spatial import cKDTree
 
@@ -57,7 +76,7 @@ class MatchedRandomPick:
         self.tree = cKDTree(poses[:, :3, 3])
         self.surface = sample_even(mesh, 0.002, np.random.default_rng(seed)).points
         self.boxes = gripper.boxes().collision
-        self.mesh = mesh
+        self.centre_of_mass = centre_of_mass
         self.mass = mass
         self.seed = seed
         self.picks: list[dict] = []
@@ -96,7 +115,7 @@ class MatchedRandomPick:
             if close.any():
                 cost = distance[close] / MATCH_DISTANCE + angle[close] / MATCH_ANGLE
                 nearest = int(self.failure[index[close][np.argmin(cost)]])
-        com = pose[:3, :3] @ self.mesh.center_mass + pose[:3, 3]
+        com = pose[:3, :3] @ self.centre_of_mass + pose[:3, 3]
         torque = float(gravity_torque(candidates.poses[chosen][None], com, self.mass)[0])
         self.picks.append(
             {
@@ -119,24 +138,32 @@ def main() -> int:
 
     from grasptune.io.dataset import read_gripper, read_scores, read_sim
     from grasptune.learn.evaluate import EvaluateConfig, evaluate_object, load_evaluation_object
+    from grasptune.learn.labels import DISTURBED_FAILURES, LOST_FAILURES
     from grasptune.sim.protocol import DEFAULT_DENSITY
+    from grasptune.sim.scene import object_inertia
     from grasptune.types import FAILURE_REASONS
+
+    groups = {
+        "near a held grasp": ("held",),
+        "near pushed / turned / no_stall": DISTURBED_FAILURES,
+        "near escaped / dropped / blocked": LOST_FAILURES,
+        "no dataset grasp within 1.5 cm, 30°": ("unmatched",),
+    }
 
     work = args.out / "simulation_work"
     work.mkdir(parents=True, exist_ok=True)
     results: dict = {"trials": args.trials, "seed": args.seed, "objects": {}}
-    lines = [
-        "| object | nearest free-floating outcome | candidates | held on the table |",
-        "|---|---|---|---|",
-    ]
+    columns = ["object (mass)", "all trials", *groups, *(label for label, _, _ in TORQUE_BINS)]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for name in args.names:
         path = dataset(work, args.objects, name, "orientation")
         failure = np.asarray(read_sim(path)["failure"])
         mesh = load_evaluation_object(args.objects / f"{name}.obj")
-        mass = DEFAULT_DENSITY * float(mesh.volume)
+        inertia = object_inertia(mesh, density=DEFAULT_DENSITY)  # as the tabletop simulation
         pick = MatchedRandomPick(
-            read_scores(path)["poses"], failure, mesh, read_gripper(path), args.seed, mass
-        )
+            read_scores(path)["poses"], failure, inertia.com, read_gripper(path), args.seed,
+            inertia.mass, mesh,
+        )  # fmt: skip
         config = EvaluateConfig(trials=args.trials, seed=args.seed)
         records = evaluate_object(mesh, {"pick": pick}, config, name=name)["pick"]["records"]
         records = [r for r in records if r["reason"] != "no_candidate"]  # the scorer never ran
@@ -154,9 +181,8 @@ def main() -> int:
                 torques.append(picked["torque"])
                 outcomes.append(bool(record["success"]))
         torques, outcomes = np.asarray(torques), np.asarray(outcomes, dtype=bool)
-        bins = [0.0, 0.02, 0.05, 0.1, 0.2, np.inf]
         by_torque = []
-        for lo, hi in itertools.pairwise(bins):
+        for _, lo, hi in TORQUE_BINS:
             inside = (torques >= lo) & (torques < hi)
             by_torque.append(
                 {
@@ -173,32 +199,31 @@ def main() -> int:
             "median_com_distance": {
                 k: float(np.median(v)) if v else None for k, v in distances.items()
             },
-            "mass_kg": mass,
+            "mass_kg": inertia.mass,
             "by_torque_nm": by_torque,
         }
         results["objects"][name] = entry
         print(f"{name}: {entry['held']}/{entry['trials']} held", flush=True)
         for key, (n, h) in sorted(table.items(), key=lambda kv: -kv[1][0]):
             print(f"  nearest {key:18s} {n:4d} candidates, {h / n:5.0%} held", flush=True)
-            lines.append(f"| {name} | {key} | {n} | {h}/{n} ({h / n:.0%}) |")
         med = entry["median_com_distance"]
         print(
             "  median distance to the centre of mass: held "
             + ", failed ".join(f"{med[k] * 100:.1f} cm" if med[k] else "-" for k in med),
             flush=True,
         )
-        print(f"  by gravity torque about the closing axis (mass {mass:.3f} kg):", flush=True)
-        for b in by_torque:
-            share = f"{b['held'] / b['candidates']:5.0%}" if b["candidates"] else "    -"
-            print(
-                f"    {b['lo']:.2f}-{b['hi']:.2f} N m: {b['candidates']:4d} candidates, "
-                f"{share} held",
-                flush=True,
+        print(f"  by gravity torque about the closing axis (mass {inertia.mass:.3f} kg):")
+        for (label, _, _), b in zip(TORQUE_BINS, by_torque, strict=True):
+            print(f"    {label:>17s}: {share(b)} held", flush=True)
+        row = [f"{name} ({inertia.mass * 1000:.0f} g)", f"{entry['held']}/{entry['trials']}"]
+        for keys in groups.values():
+            found = [table.get(k, [0, 0]) for k in keys]
+            row.append(
+                share({"candidates": sum(f[0] for f in found), "held": sum(f[1] for f in found)})
             )
-            lines.append(
-                f"| {name} | torque {b['lo']:.2f}-{b['hi']:.2f} N m | {b['candidates']} | "
-                f"{b['held']}/{b['candidates']} |"
-            )
+        row += [share(b) for b in by_torque]
+        lines.append("| " + " | ".join(row) + " |")
+    print("\n".join(lines), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "sim_transfer.json").write_text(json.dumps(results, indent=2))
     (args.out / "sim_transfer.md").write_text("\n".join(lines) + "\n")

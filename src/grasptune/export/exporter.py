@@ -43,8 +43,7 @@ from grasptune import __version__
 from grasptune.constants import MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 from grasptune.export import files, formats
-from grasptune.learn.labels import BAD_FRICTION, LOST_FAILURES
-from grasptune.types import FAILURE_REASONS
+from grasptune.learn.labels import BAD_FRICTION, lost_object
 
 FORMATS = ("graspnet", "acronym", "pointnetgpd")
 SCORE_SOURCES = ("auto", "force-closure", "sim")
@@ -294,8 +293,7 @@ def _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result) -
     level = np.asarray(stored["pointnetgpd"], dtype=float)
     keep = level > 0
     if result is not None:
-        lost = np.isin(result["failure"], [FAILURE_REASONS.index(n) for n in LOST_FAILURES])
-        level = np.where(lost, MAX_LABELLED_FRICTION, level)
+        level = np.where(lost_object(result["failure"]), MAX_LABELLED_FRICTION, level)
     index = np.flatnonzero(keep)
     rows = formats.to_pointnetgpd(grasps.poses[index], gripper.max_opening, level[index], 0.0)
     arrays: dict[str, np.ndarray] = {

@@ -74,11 +74,14 @@ def sim_classes(min_friction: np.ndarray, failure: np.ndarray) -> np.ndarray:
             :data:`grasptune.types.FAILURE_REASONS`): 0 held, > 0 failed, −1 not simulated (kept
             at its friction class).
     """
-    failure = np.asarray(failure)
     classes = friction_classes(min_friction)
-    lost = np.isin(failure, [FAILURE_REASONS.index(n) for n in LOST_FAILURES])
-    classes[lost] = BAD
+    classes[lost_object(failure)] = BAD
     return classes
+
+
+def lost_object(failure: np.ndarray) -> np.ndarray:
+    """(N,) bool: the trial's failure code (N,) int is one of :data:`LOST_FAILURES`."""
+    return np.isin(np.asarray(failure), [FAILURE_REASONS.index(n) for n in LOST_FAILURES])
 
 
 def class_scores(probabilities: np.ndarray) -> np.ndarray:

@@ -23,7 +23,8 @@ it about that axis, and only the pads' torsional friction resists. ``benchmarks/
 executed random collision-free candidates force-closed at μ ≤ 0.5 on the table. Those with
 0.2 N m or more held 48 % of the time on the hammer and 18 % on the mustard bottle, against
 85 % and 90 % between 0.05 and 0.2 N m (README, "Simulation outcomes on a table"). The mass is the
-tabletop simulation's: :data:`grasptune.sim.protocol.DEFAULT_DENSITY` times the mesh's volume.
+tabletop simulation's (:func:`grasptune.sim.scene.object_inertia` at
+:data:`grasptune.sim.protocol.DEFAULT_DENSITY`).
 
 These examples are the same for every kind of dataset (the ablation of fine-tuning data compares
 the datasets' grasps and labels on top of them); ``--scene-views 0`` turns them off.
@@ -43,7 +44,6 @@ TRUTH_SPACING = 0.002
 MAX_GRAVITY_TORQUE = 0.2
 """Gravity torque about the closing axis, N m, from which a candidate is bad (the pads at the
 25 N force cap: ``benchmarks/sim_transfer.py``)."""
-GRAVITY = 9.81
 
 
 def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -> np.ndarray:
@@ -57,6 +57,8 @@ def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -
     Returns:
         (M,) ``|((c − o) × m g) · y|`` with o the grasp origin and y its closing axis.
     """
+    from grasptune.sim.trial import GRAVITY
+
     weight = np.array([0.0, 0.0, -mass * GRAVITY])
     arm = np.asarray(centre_of_mass) - poses[:, :3, 3]
     return np.abs(np.einsum("mi,mi->m", np.cross(arm, weight), poses[:, :3, 1]))
@@ -95,9 +97,10 @@ def scene_examples(
     )
     from grasptune.reconstruct.render import Renderer
     from grasptune.sim.protocol import DEFAULT_DENSITY
+    from grasptune.sim.scene import object_inertia
     from grasptune.sim.tabletop import sample_resting_pose
 
-    mass = DEFAULT_DENSITY * float(mesh.volume)
+    inertia = object_inertia(mesh, density=DEFAULT_DENSITY)  # as the tabletop simulation
     surface = sample_even(mesh, TRUTH_SPACING, rng).points
     boxes = gripper.boxes().collision
     points, centroids, labels = [], [], []
@@ -117,8 +120,8 @@ def scene_examples(
         hit = collides(truth, candidates.poses[:, :3, :3], candidates.poses[:, :3, 3], boxes)
         mu = true_min_friction(candidates, TrialContext(mesh, pose, gripper.max_opening))
         classes = friction_classes(mu)
-        centre = pose[:3, :3] @ mesh.center_mass + pose[:3, 3]
-        turns = gravity_torque(candidates.poses, centre, mass) >= MAX_GRAVITY_TORQUE
+        centre = pose[:3, :3] @ inertia.com + pose[:3, 3]
+        turns = gravity_torque(candidates.poses, centre, inertia.mass) >= MAX_GRAVITY_TORQUE
         classes[hit | turns] = BAD
         collided += int(hit.sum())
         turning += int((turns & ~hit).sum())
