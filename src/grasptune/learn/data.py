@@ -294,18 +294,21 @@ def replay_examples(replay: dict, num_points: int, rng: np.random.Generator) -> 
     """
     box = np.asarray(replay["box"], dtype=np.float32)
     points = box[0] + np.asarray(replay["points_u8"], dtype=np.float32) / 255.0 * (box[1] - box[0])
-    labels = np.asarray(replay["labels"], dtype=np.int64)
-    centroids = replay.get("centroids")
-    if centroids is None:
-        centroids = np.full((len(labels), 3), np.nan)
     return GraspExamples(
         resample_points(points, num_points, rng),
-        np.asarray(centroids, dtype=np.float32),
-        labels,
+        replay_centroids(replay),
+        np.asarray(replay["labels"], dtype=np.int64),
         np.asarray(replay["source"], dtype=np.int64),
         list(replay["names"]),
         [{"replay": True}] * len(replay["names"]),
     )
+
+
+def replay_centroids(replay: dict) -> np.ndarray:
+    """(N, 3) float32 centroids of a replay set; NaN for sets written before they were kept."""
+    if "centroids" in replay:
+        return np.asarray(replay["centroids"], dtype=np.float32)
+    return np.full((len(replay["labels"]), 3), np.nan, dtype=np.float32)
 
 
 def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:
@@ -321,6 +324,7 @@ __all__ = [
     "class_weights",
     "load_examples",
     "make_replay",
+    "replay_centroids",
     "replay_examples",
     "split_validation",
 ]

@@ -25,6 +25,7 @@ from grasptune.learn.data import (
     GraspExamples,
     load_examples,
     make_replay,
+    replay_centroids,
     replay_examples,
     split_validation,
 )
@@ -360,19 +361,12 @@ def _merge_replay(old: dict | None, new: dict) -> dict:
     shift = len(old["names"])
     return {
         "points_u8": np.concatenate([old["points_u8"], new["points_u8"]]),
-        "centroids": np.concatenate([_replay_centroids(old), new["centroids"]]),
+        "centroids": np.concatenate([replay_centroids(old), new["centroids"]]),
         "box": old["box"],
         "labels": np.concatenate([old["labels"], new["labels"]]),
         "source": np.concatenate([old["source"], new["source"] + shift]),
         "names": list(old["names"]) + list(new["names"]),
     }
-
-
-def _replay_centroids(replay: dict) -> np.ndarray:
-    """(N, 3) float32 centroids of a replay set; NaN for sets written before they were kept."""
-    if "centroids" in replay:
-        return np.asarray(replay["centroids"], dtype=np.float32)
-    return np.full((len(replay["labels"]), 3), np.nan, dtype=np.float32)
 
 
 def _drop_partial(out: Path) -> None:

@@ -143,13 +143,12 @@ def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None
 
 
 def _centroid_tensor(model, centroids: np.ndarray | None, index):
-    """The rows ``index`` of (N, 3) centroids as a tensor, or None for a model without them."""
+    """The rows ``index`` of (N, 3) centroids as a tensor; None for a model without the input,
+    or when none were given (the model then refuses to run)."""
     import torch
 
-    if not model.config.centroid_input:
+    if not model.config.centroid_input or centroids is None:
         return None
-    if centroids is None:
-        raise GrasptuneError("this model also needs each grasp's object centroid")
     return torch.from_numpy(np.ascontiguousarray(centroids[index], np.float32))
 
 
