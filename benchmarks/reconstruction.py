@@ -250,8 +250,8 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
     from grasptune.io.mesh import load_object
     from grasptune.pipeline import (
         GenerateConfig,
+        default_max_friction,
         generate,
-        sidecar_max_friction,
         sidecar_observation,
     )
     from grasptune.reconstruct.capture import read_capture
@@ -304,7 +304,7 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
             dataset = work / f"{obj.name}_rec.h5"
             # As `grasptune generate rec.obj` does: the sidecar's friction limit, the check.
             config = GenerateConfig(num_grasps=num_grasps, seed=0,
-                                    max_friction=sidecar_max_friction(out))  # fmt: skip
+                                    max_friction=default_max_friction(out)[0])  # fmt: skip
             start = time.perf_counter()
             gen = generate(out, dataset, config)
             entry["generate_s"] = time.perf_counter() - start

@@ -72,15 +72,17 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, help="Keep the run folder here.")
     parser.add_argument("--captures", action="store_true", help="Start from a synthetic capture.")
     args, extra = parser.parse_known_args()
+    commit = _commit()  # taken now: others may commit while it runs
 
     grasptune = str(Path(sys.executable).with_name("grasptune"))
     work = Path(tempfile.mkdtemp(prefix="grasptune-run-"))
     run_dir = work / args.object.stem
     source = args.object
     if args.captures:
-        import trimesh
+        from grasptune.io.mesh import load_object
 
-        size = float(np.linalg.norm(trimesh.load(args.object, force="mesh").extents))
+        # in metres, as render-capture will load it (a millimetre mesh is rescaled)
+        size = float(np.linalg.norm(load_object(args.object).mesh.extents))
         plan, source = work / "plan.json", work / f"{args.object.stem}_captures"
         for step in (
             ["capture-plan", "--views", "32", "--object-size", f"{size:.3f}", "--out", str(plan)],
@@ -97,7 +99,7 @@ def main() -> None:
     report_bytes = (run_dir / "report.html").stat().st_size
 
     start = "a synthetic 32-view capture of " if args.captures else ""
-    lines = [f"commit {_commit()}, {start}{args.object.name}, {os.cpu_count()} CPUs", ""]
+    lines = [f"commit {commit}, {start}{args.object.name}, {os.cpu_count()} CPUs", ""]
     lines += ["| stage | wall s |", "|---|---|"]
     for name, stage in summary["stages"].items():
         lines.append(f"| {name} | {stage['wall_s']:.1f} |")
@@ -147,7 +149,7 @@ def main() -> None:
     name = "run_captures" if args.captures else "run"
     (RESULTS / f"{name}.md").write_text(text + "\n")
     record = {
-        "commit": _commit(),
+        "commit": commit,
         "object": str(args.object),
         "command_s": first,
         "resumed_s": second,

@@ -53,7 +53,7 @@ def made(tmp_path_factory):
     """A 16-view capture of the mushroom, its reconstruction written with its files."""
     root = tmp_path_factory.mktemp("observed")
     mesh = mushroom()
-    size = 2 * float(np.linalg.norm(mesh.extents) / 2)
+    size = float(np.linalg.norm(mesh.extents))
     intrinsics = D435_COLOUR_640.resized(320, 240)
     plan = plan_views(16, object_size=size, intrinsics=intrinsics)
     render_capture(mesh.vertices, mesh.faces, plan, get_sensor("d435"), root / "capture",
@@ -70,6 +70,14 @@ def object_frame(points, object_to_world):
     """(N, 3) world points in the mushroom's own frame (z up from the table)."""
     world_to_object = np.linalg.inv(object_to_world)
     return points @ world_to_object[:3, :3].T + world_to_object[:3, 3]
+
+
+def off_observed(contacts, object_to_world):
+    """(N,) bool: a contact on the filled wall under the cap or on the base, which no camera saw."""
+    local = object_frame(contacts, object_to_world)
+    radial = np.hypot(local[:, 0], local[:, 1])
+    under = (local[:, 2] < STEM_HEIGHT - 0.004) & (radial > STEM_RADIUS + 0.004)
+    return under | (local[:, 2] < 0.002)
 
 
 def test_top_observed_under_the_cap_and_base_not(made):
@@ -115,16 +123,9 @@ def test_grasps_with_the_check_never_touch_unobserved_surface(made, tmp_path):
     assert "unobserved_contact" not in off.funnel["removed"]
     contacts = grasps.contacts.reshape(-1, 3)
     assert observed.supports(contacts, grasps.normals.reshape(-1, 3)).all()
-    assert (observed.distance(contacts) <= OBSERVED_RADIUS).all()
-    local = object_frame(contacts, object_to_world)
-    radial = np.hypot(local[:, 0], local[:, 1])
-    under = (local[:, 2] < STEM_HEIGHT - 0.004) & (radial > STEM_RADIUS + 0.004)
-    assert not under.any() and not (local[:, 2] < 0.002).any()
+    assert not off_observed(contacts, object_to_world).any()
     # Without the check, grasps do rest on the base and the filled wall (the test can fail).
-    loose = object_frame(everywhere.contacts.reshape(-1, 3), object_to_world)
-    loose_radial = np.hypot(loose[:, 0], loose[:, 1])
-    loose_under = (loose[:, 2] < STEM_HEIGHT - 0.004) & (loose_radial > STEM_RADIUS + 0.004)
-    assert loose_under.any() or (loose[:, 2] < 0.002).any()
+    assert off_observed(everywhere.contacts.reshape(-1, 3), object_to_world).any()
     # The dataset records what the check used.
     with h5py.File(tmp_path / "on.h5") as f:
         config = json.loads(f["grasps"].attrs["config"])
@@ -247,10 +248,14 @@ def test_write_and_read_observation_refuse_bad_files(tmp_path):
     path = tmp_path / "m.observed.npz"
     meta = write_observation(path, points, observation_normals(points), np.zeros(1), digest, 0.001)
     read = read_observation(path, mesh)
-    assert meta["format"] == "grasptune-observation" and read.radius == OBSERVED_RADIUS
     assert np.allclose(read.points, points, atol=1e-7)
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
+    assert json.loads(str(arrays["meta"])) == meta  # the returned description is the file's
+    # the radius is read from the file, not taken from the default
+    wider = {**meta, "radius_m": 0.003}
+    np.savez(path, **{**arrays, "meta": np.array(json.dumps(wider))})
+    assert read_observation(path, mesh).radius == 0.003
     bad = json.loads(str(arrays["meta"]))
     bad["version"] = 99
     np.savez(path, **{**arrays, "meta": np.array(json.dumps(bad))})

@@ -43,16 +43,13 @@ from grasptune import __version__
 from grasptune.constants import MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 from grasptune.export import files, formats
-from grasptune.learn.labels import BAD_FRICTION, lost_object
+from grasptune.learn.labels import BAD, BAD_FRICTION, friction_classes, lost_object
 
 FORMATS = ("graspnet", "acronym", "pointnetgpd")
 SCORE_SOURCES = ("auto", "force-closure", "sim")
 SUFFIXES = {"graspnet": ".npy", "acronym": ".h5", "pointnetgpd": ".npz"}
 #: GraspNet stores the object id as a float32; ids above 2**24 would not survive.
 MAX_OBJECT_ID = 2**24
-#: μ at or above which the ACRONYM force-closure proxy calls a grasp a failure
-#: (PointNetGPD's bad class, as grasptune's own labels use it).
-FAILURE_FRICTION = BAD_FRICTION
 
 
 @dataclass(frozen=True)
@@ -255,10 +252,11 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> Non
         ours["sim_failure"] = result["failure"]
     else:
         mu = grasps.min_friction
-        flex = {"object_in_gripper": (np.isfinite(mu) & (mu < FAILURE_FRICTION)).astype(np.int64)}
+        # PointNetGPD's bad class (grasptune's own labels) is the proxy's failure
+        flex = {"object_in_gripper": (friction_classes(mu) != BAD).astype(np.int64)}
         flex_attrs = {
             "source": "grasptune force closure, no simulation (not NVIDIA FleX): 1 where the "
-            f"minimal friction coefficient is below {FAILURE_FRICTION} (PointNetGPD's bad "
+            f"minimal friction coefficient is below {BAD_FRICTION} (PointNetGPD's bad "
             "threshold); the key name is ACRONYM's so that its tools read it",
         }
     files.write_acronym(

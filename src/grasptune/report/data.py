@@ -298,7 +298,7 @@ def funnel_stages(funnel: dict[str, Any]) -> list[tuple[str, int]]:
 def method_funnels(run: RunData) -> list[tuple[str, dict]]:
     """(label, funnel) of the orientation method and, when there is one, the baseline."""
     out = []
-    for m in _methods(run):
+    for m in methods(run):
         funnel = m.funnel or (m.dataset.info["funnel"] if m.dataset else None)
         if funnel:
             out.append((m.label, funnel))
@@ -308,7 +308,7 @@ def method_funnels(run: RunData) -> list[tuple[str, dict]]:
 def generation_seconds(run: RunData) -> dict[str, tuple[float, int]]:
     """Generation wall time and grasp count: ``{"orientation": (s, n), "antipodal": (s, n)}``."""
     out: dict[str, tuple[float, int]] = {}
-    for m in _methods(run):
+    for m in methods(run):
         n = m.num_grasps or (len(m.dataset) if m.dataset else 0)
         seconds = m.wall_s
         if seconds is None and m.dataset is not None:
@@ -329,7 +329,7 @@ class _Method(NamedTuple):
     dataset: DatasetData | None
 
 
-def _methods(run: RunData) -> tuple[_Method, _Method]:
+def methods(run: RunData) -> tuple[_Method, _Method]:
     """The orientation method (grasp count and funnel at the summary's top level, timing under
     ``generate``) and the antipodal baseline (all under ``baseline``)."""
     s = run.summary

@@ -17,7 +17,13 @@ from matplotlib import rc_context
 from matplotlib.figure import Figure as MplFigure
 
 from grasptune.constants import POINTNETGPD_FRICTION_SWEEP
-from grasptune.report.data import RunData, funnel_stages, generation_seconds, method_funnels
+from grasptune.report.data import (
+    RunData,
+    funnel_stages,
+    generation_seconds,
+    method_funnels,
+    methods,
+)
 
 METHOD_COLOUR, BASELINE_COLOUR = "#1f77b4", "#ff7f0e"
 HELD_COLOUR, FAILED_COLOUR = "#2ca02c", "#d62728"
@@ -177,8 +183,9 @@ def timings_figure(run: RunData) -> Figure | None:
     """Wall time per stage, generate's steps per method, and seconds per grasp vs the paper."""
     stages = run.stages
     per_method = generation_seconds(run)
-    datasets = [("orientation", run.dataset), ("antipodal", run.baseline)]
-    steps = {name: ds.info["timings"]["generate"] for name, ds in datasets if ds is not None}
+    steps = {
+        m.key: m.dataset.info["timings"]["generate"] for m in methods(run) if m.dataset is not None
+    }
     if not stages and not per_method:
         return None
     fig, axes = _new(13.0, 3.6, 1, 3)
