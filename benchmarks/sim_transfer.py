@@ -71,10 +71,11 @@ class MatchedRandomPick:
         from scipy.spatial import cKDTree
 
         from grasptune.geometry.surface import sample_even
+        from grasptune.learn.scenes import TRUTH_SPACING
 
         self.poses, self.failure = poses, failure
         self.tree = cKDTree(poses[:, :3, 3])
-        self.surface = sample_even(mesh, 0.002, np.random.default_rng(seed)).points
+        self.surface = sample_even(mesh, TRUTH_SPACING, np.random.default_rng(seed)).points
         self.boxes = gripper.boxes().collision
         self.centre_of_mass = centre_of_mass
         self.mass = mass
@@ -82,17 +83,14 @@ class MatchedRandomPick:
         self.picks: list[dict] = []
 
     def __call__(self, candidates, context) -> np.ndarray:
-        from grasptune.geometry.collision import collides
-        from grasptune.geometry.point_grid import build_grid
         from grasptune.geometry.rotations import grasp_rotation_distance
         from grasptune.learn.evaluate import true_min_friction
-        from grasptune.learn.scenes import gravity_torque
+        from grasptune.learn.scenes import gravity_torque, truth_collisions
 
         rng = np.random.default_rng([self.seed, len(self.picks)])
         pose = context.object_pose
-        truth = build_grid(self.surface @ pose[:3, :3].T + pose[:3, 3], 0.005)
-        rotations, origins = candidates.poses[:, :3, :3], candidates.poses[:, :3, 3]
-        hit = collides(truth, rotations, origins, self.boxes)
+        origins = candidates.poses[:, :3, 3]
+        hit = truth_collisions(self.surface, pose, candidates.poses, self.boxes)
         good = np.flatnonzero(~hit & (true_min_friction(candidates, context) <= GOOD_FRICTION))
         scores = np.zeros(len(candidates))
         if len(good) == 0:

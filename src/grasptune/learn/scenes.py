@@ -64,6 +64,28 @@ def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -
     return np.abs(np.einsum("mi,mi->m", np.cross(arm, weight), poses[:, :3, 1]))
 
 
+def truth_collisions(
+    surface: np.ndarray, object_pose: np.ndarray, poses: np.ndarray, boxes: np.ndarray
+) -> np.ndarray:
+    """Which hands hold a point of the true, posed object in a palm or finger box.
+
+    Args:
+        surface: (S, 3) surface samples of the object, metres, object frame
+            (:data:`TRUTH_SPACING` apart).
+        object_pose: (4, 4) object-to-world.
+        poses: (M, 4, 4) grasp poses in the world.
+        boxes: (B, 2, 3) the gripper's collision boxes, grasp frame.
+
+    Returns:
+        (M,) bool.
+    """
+    from grasptune.geometry.collision import collides
+    from grasptune.geometry.point_grid import build_grid
+
+    truth = build_grid(surface @ object_pose[:3, :3].T + object_pose[:3, 3], 0.005)
+    return collides(truth, poses[:, :3, :3], poses[:, :3, 3], boxes)
+
+
 def scene_examples(
     mesh, gripper, num_views: int, num_points: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -83,8 +105,6 @@ def scene_examples(
         others whose gravity torque makes them bad).
     """
     from grasptune.errors import GrasptuneError
-    from grasptune.geometry.collision import collides
-    from grasptune.geometry.point_grid import build_grid
     from grasptune.geometry.surface import sample_even
     from grasptune.learn.evaluate import TrialContext, true_min_friction
     from grasptune.learn.model import resample_points
@@ -116,8 +136,7 @@ def scene_examples(
             continue  # nothing in view or no hand fits: this view adds nothing
         if len(candidates) == 0:
             continue
-        truth = build_grid(surface @ pose[:3, :3].T + pose[:3, 3], 0.005)
-        hit = collides(truth, candidates.poses[:, :3, :3], candidates.poses[:, :3, 3], boxes)
+        hit = truth_collisions(surface, pose, candidates.poses, boxes)
         mu = true_min_friction(candidates, TrialContext(mesh, pose, gripper.max_opening))
         classes = friction_classes(mu)
         centre = pose[:3, :3] @ inertia.com + pose[:3, 3]
