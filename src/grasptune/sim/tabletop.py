@@ -2,18 +2,20 @@
 
 The object rests on a table (the plane z = 0 of the world; the table is a static box below it) in
 a random stable pose (:func:`sample_resting_pose`), is let to come to rest (:func:`settle`), and a
-grasp pose in the world, chosen elsewhere, is executed (:func:`execute_grasp`):
+grasp pose in the world, chosen elsewhere, is executed (:func:`execute_grasps` runs many picks of
+one resting object as one batched ``mujoco.rollout``; :func:`execute_grasp` is a batch of one):
 
 1. **Check**: the open hand at the pre-grasp pose (the grasp pose moved back ``APPROACH_DISTANCE``
    along the grasp frame's −x) and at the grasp pose must not intersect the table or the object
    deeper than ``BLOCK_DEPTH``; else the trial ends as ``blocked`` without being stepped.
 2. **Approach**: the mocap target moves the open hand along the grasp frame's x to the grasp pose,
    minimum-jerk over ``APPROACH_DISTANCE / APPROACH_SPEED``. Contacts on the way may push the
-   object (as a real arm would); a hand that meets the table on the way is ``blocked`` too.
+   object (as a real arm would). The path is straight at a fixed rotation, so a hand clear of
+   the table at both ends is clear of it all the way.
 3. **Close**: the coupled fingers close at the gripper's finger speed, their force capped at the
    protocol's ``force_limit`` (per finger), until they stall on the object (both pads touching,
-   force saturated, fingers still, for the protocol's ``settle_time``), close fully on nothing
-   (``missed``) or the close timeout passes (then the lift decides).
+   force saturated, fingers still, for one chunk of the protocol's ``settle_time``), close fully
+   on nothing (``missed``) or the close timeout passes (then the lift decides).
 4. **Lift**: the hand rises ``LIFT_HEIGHT`` straight up (world +z), minimum-jerk over
    ``LIFT_TIME``, then holds still for ``HOLD_TIME``. The fingers keep squeezing at the cap.
 
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -148,7 +151,9 @@ class PickOutcome:
         opening: gap between the pads at the end, metres.
         sim_time: simulated seconds.
         push: displacement of the object's centre of mass over approach and close, metres.
-        warnings: MuJoCo warnings raised (0 is expected).
+        warnings: MuJoCo warnings raised (0 is expected; a batch's are counted on its first
+            executed pick).
+        blocked_by: for ``blocked``, what the open hand hit and where (:func:`check_picks`).
     """
 
     success: bool
@@ -158,6 +163,7 @@ class PickOutcome:
     sim_time: float
     push: float = 0.0
     warnings: int = 0
+    blocked_by: str = ""
 
 
 @dataclass(frozen=True)
@@ -351,48 +357,36 @@ class _Sim:
         pose[:3, 3] = self.data.xpos[body]
         return pose
 
-    def object_com(self) -> np.ndarray:
-        return self.data.xipos[self.t.object_body].copy()
-
-    def travel(self) -> float:
-        return float(self.data.qpos[self.left_q] + self.data.qpos[self.right_q])
-
-    def travel_rate(self) -> float:
-        return float(self.data.qvel[self.left_v] + self.data.qvel[self.right_v])
-
-    def touches(self) -> np.ndarray:
-        return np.array([self.data.sensordata[a] for a in self.touch])
-
     def diverged(self) -> bool:
         qvel = self.data.qvel
         return not (np.isfinite(self.data.qpos).all() and np.isfinite(qvel).all()) or bool(
             np.abs(qvel).max(initial=0.0) > RUNAWAY_SPEED
         )
 
-    def hand_penetration(self, table_only: bool = False) -> float:
-        """Deepest penetration of a hand geom into the table (and the object), metres (>= 0)."""
+    def deepest_hand_contact(self) -> tuple[float, bool]:
+        """Deepest penetration of a hand geom into the table or the object (metres, >= 0), and
+        whether that deepest contact is with the table."""
         data = self.data
         n = data.ncon
         if not n:
-            return 0.0
+            return 0.0, False
         geoms = np.stack([data.contact.geom1[:n], data.contact.geom2[:n]], axis=1)
         dist = np.asarray(data.contact.dist[:n])
         hand = np.isin(geoms, self.t.hand_geoms)
-        others = [self.t.table_geom] if table_only else [self.t.table_geom, *self.t.object_geoms]
-        other = np.isin(geoms, others)
+        other = np.isin(geoms, [self.t.table_geom, *self.t.object_geoms])
         pair = (hand[:, 0] & other[:, 1]) | (hand[:, 1] & other[:, 0])
         if not pair.any():
-            return 0.0
-        return float(max(0.0, -dist[pair].min()))
+            return 0.0, False
+        index = np.flatnonzero(pair)
+        deepest = index[np.argmin(dist[index])]
+        table = bool((geoms[deepest] == self.t.table_geom).any())
+        return float(max(0.0, -dist[deepest])), table
 
     def collide(self) -> None:
         import mujoco
 
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
-
-    def warnings(self) -> int:
-        return int(sum(w.number for w in self.data.warning))
 
 
 def _lowest_point(tabletop: TabletopScene, pose: np.ndarray) -> float:
@@ -469,6 +463,8 @@ def execute_grasp(
 ) -> PickOutcome:
     """Pick the object resting at ``object_pose`` with the grasp ``grasp_pose`` (world frame).
 
+    One pick of :func:`execute_grasps` (the same engine, a batch of one).
+
     Args:
         tabletop: from :func:`build_tabletop_scene`.
         object_pose: (4, 4) object-to-world transform, at rest on the table (from :func:`settle`).
@@ -479,90 +475,290 @@ def execute_grasp(
         lift_height: metres, world +z.
         data: an ``mujoco.MjData`` of the model to reuse (it is reset).
     """
+    grasp_pose = _check_pose(grasp_pose, "grasp_pose")
+    return execute_grasps(
+        tabletop,
+        object_pose,
+        grasp_pose[None],
+        approach_distance=approach_distance,
+        lift_height=lift_height,
+        data=data,
+    )[0]
+
+
+APPROACH, CLOSE, LIFT = 0, 1, 2
+"""Phases of a batched pick (the check runs before any stepping)."""
+
+
+def _check_poses(poses: np.ndarray) -> np.ndarray:
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.isfinite(poses).all():
+        raise GrasptuneError("grasp poses must be a finite (M, 4, 4) array")
+    r = poses[:, :3, :3]
+    gram = np.einsum("mji,mjk->mik", r, r)
+    if not np.allclose(gram, np.eye(3), atol=1e-5) or (np.linalg.det(r) < 0).any():
+        raise GrasptuneError("a grasp pose's rotation is not a proper rotation")
+    return poses
+
+
+def check_picks(
+    tabletop: TabletopScene,
+    object_pose: np.ndarray,
+    grasp_poses: np.ndarray,
+    *,
+    approach_distance: float = APPROACH_DISTANCE,
+    data=None,
+) -> list[str]:
+    """Which open hands intersect the table or the object's convex parts before closing.
+
+    Each hand is placed open at its grasp pose, then at its pre-grasp pose (``approach_distance``
+    back along −x). The approach is a straight line at a fixed rotation, so the hand's lowest
+    point is lowest at one of the two ends: a hand clear of the table at both is clear all the
+    way in.
+
+    Args:
+        grasp_poses: (M, 4, 4) grasp frames in the world.
+
+    Returns:
+        (M,) the block cause per hand, "" when clear: ``table_grasp``, ``table_pregrasp``,
+        ``object_grasp`` or ``object_pregrasp`` (where the open hand penetrates deeper than
+        :data:`BLOCK_DEPTH`, and into what).
+    """
+    sim = _Sim(tabletop, data)
+    sim.place_object(_check_pose(object_pose, "object_pose"))
+    causes = []
+    for pose in grasp_poses:
+        quat = _quat(pose[:3, :3])
+        cause = ""
+        for position, where in (
+            (pose[:3, 3], "grasp"),
+            (pregrasp_pose(pose, approach_distance)[:3, 3], "pregrasp"),
+        ):
+            sim.place_hand(position, quat)
+            sim.collide()
+            depth, table = sim.deepest_hand_contact()
+            if depth > BLOCK_DEPTH:
+                cause = f"{'table' if table else 'object'}_{where}"
+                break
+        causes.append(cause)
+    return causes
+
+
+def execute_grasps(
+    tabletop: TabletopScene,
+    object_pose: np.ndarray,
+    grasp_poses: np.ndarray,
+    *,
+    approach_distance: float = APPROACH_DISTANCE,
+    lift_height: float = LIFT_HEIGHT,
+    data=None,
+    threads: int = 1,
+) -> list[PickOutcome]:
+    """Pick the object resting at ``object_pose`` with each of ``grasp_poses``, as one batch.
+
+    Every pick starts from the same resting object and runs alone in its own simulation (the
+    batch shares nothing but the model): the checks of :func:`check_picks`, then the approach,
+    close and lift of the module's protocol, stepped together for every pick in chunks of
+    :func:`grasptune.sim.engine.chunk_steps` steps with ``mujoco.rollout`` (no Python per step).
+    Between chunks each pick's phase advances: the close ends when the fingers stalled on the
+    object for a whole chunk (both pads touching, force saturated, fingers still; one chunk is
+    the protocol's ``settle_time``) or at the close timeout, and the lift is judged at the step
+    its hold ends. The solver's warm start is reset at each chunk, so a pick's outcome does not
+    depend on the other picks of its batch.
+
+    The force cap, servo gains and friction are read from the model, so a model whose physics
+    was changed (:func:`varied_physics`) is simulated and judged as it is.
+
+    Args:
+        tabletop: from :func:`build_tabletop_scene`.
+        object_pose: (4, 4) object-to-world transform, at rest (from :func:`settle`).
+        grasp_poses: (M, 4, 4) grasp frames in the world.
+        approach_distance: pre-grasp stand-off along −x, metres.
+        lift_height: metres, world +z.
+        data: an ``mujoco.MjData`` of the model to reuse for the checks (it is reset).
+        threads: rollout threads.
+
+    Returns:
+        M outcomes, in the order of ``grasp_poses``.
+    """
     import mujoco
+    from mujoco import rollout
+
+    from grasptune.geometry import quaternions as quaternion
+    from grasptune.sim.engine import chunk_steps
+    from grasptune.sim.trial import Layout
 
     object_pose = _check_pose(object_pose, "object_pose")
-    grasp_pose = _check_pose(grasp_pose, "grasp_pose")
+    poses = _check_poses(grasp_poses)
     if not (approach_distance >= 0 and lift_height > 0):
         raise GrasptuneError("approach_distance must be >= 0 and lift_height > 0")
+    if threads < 1:
+        raise GrasptuneError(f"threads must be at least 1, got {threads}")
+    causes = check_picks(
+        tabletop, object_pose, poses, approach_distance=approach_distance, data=data
+    )
+    outcomes: list[PickOutcome | None] = [
+        PickOutcome(False, "blocked", 0.0, tabletop.scene.gripper.max_opening, 0.0, blocked_by=c)
+        if c
+        else None
+        for c in causes
+    ]
+    run = np.flatnonzero([not c for c in causes])
+    if not len(run):
+        return outcomes  # type: ignore[return-value]
+
     scene = tabletop.scene
-    protocol = scene.protocol
+    model = scene.model
     gripper = scene.gripper
+    layout = Layout.of(model)
+    dt = float(model.opt.timestep)
+    cap = float(model.actuator_forcerange[0, 1])
+    kp = float(model.actuator_gainprm[0, 0])
+    kv = float(-model.actuator_biasprm[0, 2])
+    lead = kv * scene.closing_velocity / kp
+    approach_steps = round(approach_distance / APPROACH_SPEED / dt)
+    close_steps = round(scene.close_timeout / dt)
+    lift_steps = max(1, round(LIFT_TIME / dt))
+    end_steps = lift_steps + round(HOLD_TIME / dt)
+    chunk = chunk_steps(scene)
+    com_local = np.asarray(scene.inertia.com, dtype=float)
+
+    # Initial states: the resting object, the open hand at its pre-grasp pose.
     sim = _Sim(tabletop, data)
-    model, d = sim.model, sim.data
-    dt = model.opt.timestep
-    quat = _quat(grasp_pose[:3, :3])
-    grasp = grasp_pose[:3, 3].copy()
-    pre = pregrasp_pose(grasp_pose, approach_distance)[:3, 3]
-
-    def outcome(reason: str, lift: float = 0.0, push: float = 0.0) -> PickOutcome:
-        opening = gripper.max_opening - sim.travel() if np.isfinite(sim.travel()) else np.nan
-        return PickOutcome(
-            reason == "held", reason, lift, float(opening), float(d.time), push, sim.warnings()
-        )
-
-    # 1. Check: the open hand at the grasp pose, then at the pre-grasp pose (where it starts).
     sim.place_object(object_pose)
-    for position in (grasp, pre):
-        sim.place_hand(position, quat)
-        sim.collide()
-        if sim.hand_penetration() > BLOCK_DEPTH:
-            return outcome("blocked")
-    mujoco.mj_forward(model, d)
-    com0 = sim.object_com()
+    sim.place_hand(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    mujoco.mj_forward(model, sim.data)
+    template = np.zeros(layout.nstate)
+    mujoco.mj_getState(model, sim.data, template, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    template[layout.time] = 0.0
+    b = len(run)
+    grasp = poses[run, :3, 3]
+    pre = grasp - approach_distance * poses[run, :3, 0]
+    quats = quaternion.from_matrix(poses[run, :3, :3])
+    state = np.tile(template, (b, 1))
+    state[:, layout.hand_pos] = pre
+    state[:, layout.hand_quat] = quats
+    state[:, layout.fingers] = 0.0
+    com0 = object_pose[:3, :3] @ com_local + object_pose[:3, 3]
 
-    def step() -> bool:
-        mujoco.mj_step(model, d)
-        return sim.diverged()
-
-    # 2. Approach along x, minimum-jerk.
-    approach_time = approach_distance / APPROACH_SPEED
-    for i in range(round(approach_time / dt)):
-        s = min_jerk((i + 1) * dt / approach_time)
-        d.mocap_pos[sim.mocap] = pre + s * (grasp - pre)
-        if step():
-            return outcome("unstable")
-        if sim.hand_penetration(table_only=True) > BLOCK_DEPTH:
-            return outcome("blocked")
-    d.mocap_pos[sim.mocap] = grasp
-
-    # 3. Close with the force cap until stalled, fully closed or timed out.
-    cap = protocol.force_limit
-    stall_steps = max(1, round(protocol.settle_time / dt))
-    stalled = 0
-    t = 0.0
-    while t < scene.close_timeout - 1e-9:
-        t += dt
-        d.ctrl[0] = min(scene.ramp_lead + scene.closing_velocity * t, scene.max_target)
-        if step():
-            return outcome("unstable")
-        if sim.travel() >= gripper.max_opening - CLOSED_MARGIN:
-            return outcome("missed", push=float(np.linalg.norm(sim.object_com() - com0)))
-        holding = (
-            (sim.touches() > TOUCH_MIN).all()
-            and d.actuator_force[0] >= SATURATED * cap
-            and abs(sim.travel_rate()) < STALL_SPEED
-        )
-        stalled = stalled + 1 if holding else 0
-        if stalled >= stall_steps:
-            break
-    push = float(np.linalg.norm(sim.object_com() - com0))
-
-    # 4. Lift straight up, minimum-jerk, then hold; the fingers keep squeezing at the cap.
-    d.ctrl[0] = scene.max_target
-    z_start = sim.object_com()[2]
-    lift_steps = round(LIFT_TIME / dt)
+    step = np.zeros(b, dtype=np.int64)  # steps taken by each pick
+    lift_start = np.full(b, np.iinfo(np.int64).max // 2)  # step the lift began (or not yet)
+    z_start = np.zeros(b)
+    push = np.zeros(b)
+    alive = np.ones(b, dtype=bool)
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    runner = rollout.Rollout(nthread=threads) if threads > 1 else None
+    state_out = np.zeros((b, chunk, layout.nstate))
+    sensor_out = np.zeros((b, chunk, model.nsensordata))
+    limit = approach_steps + close_steps + end_steps + 3 * chunk
     up = np.array([0.0, 0.0, lift_height])
-    for i in range(lift_steps + round(HOLD_TIME / dt)):
-        d.mocap_pos[sim.mocap] = grasp + up * min_jerk((i + 1) / lift_steps)
-        if step():
-            return outcome("unstable", push=push)
-        if sim.travel() >= gripper.max_opening - CLOSED_MARGIN:
-            break  # the object fell out and the fingers met
-    mujoco.mj_forward(model, d)
-    rise = float(sim.object_com()[2] - z_start)
-    held = rise >= LIFT_FRACTION * lift_height and (sim.touches() > TOUCH_MIN).all()
-    return outcome("held" if held else "dropped", rise, push)
+
+    def com_z(states: np.ndarray) -> np.ndarray:
+        q = states[..., layout.object_quat]
+        q = q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), 1e-12)
+        return states[..., layout.object_pos] + quaternion.rotate(
+            q, np.broadcast_to(com_local, (*q.shape[:-1], 3))
+        )
+
+    def finish(i: int, reason: str, lift: float, travel: float, steps: int) -> None:
+        opening = gripper.max_opening - travel if np.isfinite(travel) else np.nan
+        outcomes[run[i]] = PickOutcome(
+            reason == "held", reason, float(lift), float(opening), steps * dt, float(push[i])
+        )
+        alive[i] = False
+
+    try:
+        while alive.any():
+            busy = np.flatnonzero(alive)
+            k = step[busy, None] + np.arange(chunk)  # (B, C) index of each step
+            in_approach = k < approach_steps
+            in_lift = k >= lift_start[busy, None]
+            ramp = lead + scene.closing_velocity * (k - approach_steps + 1) * dt
+            target = np.where(
+                in_approach,
+                0.0,
+                np.where(in_lift, scene.max_target, np.minimum(ramp, scene.max_target)),
+            )
+            s_in = min_jerk((k + 1) / max(approach_steps, 1))[..., None]
+            s_up = min_jerk((k - lift_start[busy, None] + 1) / lift_steps)[..., None]
+            mocap = np.where(
+                in_approach[..., None],
+                pre[busy, None] + s_in * (grasp[busy, None] - pre[busy, None]),
+                grasp[busy, None] + np.where(in_lift[..., None], s_up * up, 0.0),
+            )
+            ctrl = np.zeros((len(busy), chunk, layout.ncontrol))
+            ctrl[..., layout.ctrl] = target
+            ctrl[..., layout.mocap_pos] = mocap
+            ctrl[..., layout.mocap_quat] = quats[busy, None]
+            n = len(busy)
+            args = dict(
+                control_spec=layout.control_spec,
+                initial_warmstart=np.zeros((n, model.nv)),
+                state=state_out[:n],
+                sensordata=sensor_out[:n],
+                skip_checks=False,
+            )
+            if runner is None:
+                rollout.rollout(model, datas[0], state[busy], ctrl, **args)
+            else:
+                runner.rollout(model, datas, state[busy], ctrl, **args)
+            states, touch = state_out[:n], sensor_out[:n, :, :2]
+            state[busy] = states[:, -1]
+            finite = np.isfinite(states).all(axis=(1, 2)) & np.isfinite(touch).all(axis=(1, 2))
+            safe = np.where(np.isfinite(states), states, 0.0)
+            speed = np.abs(safe[..., layout.qvel]).max(axis=(1, 2), initial=0.0)
+            travel = safe[..., layout.fingers].sum(axis=-1)  # (B, C)
+            rate = safe[..., layout.finger_vel].sum(axis=-1)
+            closed = travel >= gripper.max_opening - CLOSED_MARGIN
+            both = (touch > TOUCH_MIN).all(axis=-1)
+            force = kp * (target - travel) - kv * rate
+            centre = com_z(safe)  # (B, C, 3)
+            for j, i in enumerate(busy):
+                k0 = int(step[i])
+                step[i] += chunk
+                if not finite[j] or speed[j] > RUNAWAY_SPEED:
+                    finish(i, "unstable", 0.0, np.nan, k0 + chunk)
+                    continue
+                closing = ~in_approach[j] & ~in_lift[j]
+                shut = np.flatnonzero(closed[j] & closing)
+                if len(shut):
+                    c = int(shut[0])
+                    push[i] = np.linalg.norm(centre[j, c] - com0)
+                    finish(i, "missed", 0.0, travel[j, c], k0 + c + 1)
+                    continue
+                if closing.all():
+                    stalled = (
+                        both[j] & (force[j] >= SATURATED * cap) & (np.abs(rate[j]) < STALL_SPEED)
+                    ).all()
+                    timed_out = k0 + chunk - approach_steps >= close_steps
+                    if stalled or timed_out:
+                        lift_start[i] = k0 + chunk
+                        z_start[i] = centre[j, -1, 2]
+                        push[i] = np.linalg.norm(centre[j, -1] - com0)
+                        continue
+                lifting = np.flatnonzero(in_lift[j])
+                if not len(lifting):
+                    if k0 + chunk > limit:  # guards against a bug: every phase has a timeout
+                        finish(i, "unstable", 0.0, travel[j, -1], k0 + chunk)
+                    continue
+                fell = np.flatnonzero(closed[j] & in_lift[j])
+                last = int(lift_start[i] + end_steps - 1 - k0)
+                if len(fell) and (last >= chunk or fell[0] <= last):
+                    c = int(fell[0])
+                    finish(i, "dropped", centre[j, c, 2] - z_start[i], travel[j, c], k0 + c + 1)
+                elif last < chunk:
+                    rise = centre[j, last, 2] - z_start[i]
+                    held = rise >= LIFT_FRACTION * lift_height and bool(both[j, last])
+                    reason = "held" if held else "dropped"
+                    finish(i, reason, rise, travel[j, last], k0 + last + 1)
+    finally:
+        if runner is not None:
+            runner.close()
+    warnings = int(sum(w.number for d in datas for w in d.warning))
+    if warnings:
+        first = run[0]
+        outcomes[first] = replace(outcomes[first], warnings=warnings)
+    return outcomes  # type: ignore[return-value]
 
 
 # --- one object, many trials -------------------------------------------------------------------
@@ -613,3 +809,73 @@ class TabletopSim:
 
     def execute(self, object_pose: np.ndarray, grasp_pose: np.ndarray, **kwargs) -> PickOutcome:
         return execute_grasp(self.scene, object_pose, grasp_pose, data=self.data, **kwargs)
+
+    def execute_many(
+        self, object_pose: np.ndarray, grasp_poses: np.ndarray, **kwargs
+    ) -> list[PickOutcome]:
+        """Every (M, 4, 4) grasp of ``grasp_poses`` on the object at ``object_pose``, batched."""
+        return execute_grasps(self.scene, object_pose, grasp_poses, data=self.data, **kwargs)
+
+    def physics(self, variation: PhysicsDraw | None):
+        """Context in which the model simulates ``variation`` (None: nominal physics)."""
+        return varied_physics(self.scene, variation)
+
+
+@dataclass(frozen=True)
+class PhysicsDraw:
+    """Physics of one tabletop scene, relative to the compiled (nominal) model.
+
+    Attributes:
+        friction: Coulomb friction between the pads (and palm) and the object.
+        mass_scale: factor on the object's mass and inertia.
+        force_scale: factor on the finger force cap (and the servo gains, so the fingers close
+            at the same speed and saturate at the new cap).
+    """
+
+    friction: float
+    mass_scale: float = 1.0
+    force_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("friction", "mass_scale", "force_scale"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise GrasptuneError(f"{name} must be positive and finite, got {value}")
+
+
+@contextmanager
+def varied_physics(tabletop: TabletopScene, variation: PhysicsDraw | None):
+    """Change the compiled model's friction, object mass and force cap; restore them on exit.
+
+    Friction: the hand's and the object's geoms get ``variation.friction`` (MuJoCo combines two
+    geoms' friction by their maximum; the table keeps its own by contact priority).
+    """
+    if variation is None:
+        yield tabletop
+        return
+    model = tabletop.model
+    body = tabletop.object_body
+    geoms = np.concatenate([tabletop.hand_geoms, tabletop.object_geoms])
+    saved = (
+        model.geom_friction[geoms, 0].copy(),
+        float(model.body_mass[body]),
+        model.body_inertia[body].copy(),
+        model.actuator_forcerange[0].copy(),
+        model.actuator_gainprm[0, 0],
+        model.actuator_biasprm[0, 1:3].copy(),
+    )
+    try:
+        model.geom_friction[geoms, 0] = variation.friction
+        model.body_mass[body] = saved[1] * variation.mass_scale
+        model.body_inertia[body] = saved[2] * variation.mass_scale
+        model.actuator_forcerange[0] = saved[3] * variation.force_scale
+        model.actuator_gainprm[0, 0] = saved[4] * variation.force_scale
+        model.actuator_biasprm[0, 1:3] = saved[5] * variation.force_scale
+        yield tabletop
+    finally:
+        model.geom_friction[geoms, 0] = saved[0]
+        model.body_mass[body] = saved[1]
+        model.body_inertia[body] = saved[2]
+        model.actuator_forcerange[0] = saved[3]
+        model.actuator_gainprm[0, 0] = saved[4]
+        model.actuator_biasprm[0, 1:3] = saved[5]
