@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from grasptune.geometry.dedup import deduplicate
 from grasptune.geometry.rotations import (
@@ -70,6 +71,7 @@ def test_kernel_equals_a_one_at_a_time_oracle(rng):
     assert 10 < len(keep) < len(rotations) - 10  # both outcomes occur
 
 
+@pytest.mark.slow
 def test_many_duplicates_on_a_tiny_object(rng):
     """100,000 grasps inside 2 mm (5e9 pairs): only kept grasps are compared, so this is quick."""
     rotations = _perturbed(np.repeat(random_rotation(rng)[None], 100_000, 0), rng, np.pi)

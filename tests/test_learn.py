@@ -89,6 +89,7 @@ def test_model_maps_regions_to_class_logits_for_any_point_count():
         assert plain(torch.zeros(4, 750, 3)).shape == (4, 3)
 
 
+@pytest.mark.slow
 def test_the_centroid_input_tells_apart_regions_that_look_alike(tmp_path):
     rng = np.random.default_rng(3)
     train, val = centred_examples(1024, rng), centred_examples(256, rng)
@@ -281,6 +282,7 @@ def test_wilson_interval_known_values():
     assert wilson_interval(30, 30)[1] == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_grasping_a_box_succeeds_with_force_closure_ranking_and_fails_with_the_worst():
     # 4 x 5 x 10 cm: in every resting pose some side fits the 8 cm opening with room to spare
     box = trimesh.creation.box((0.04, 0.05, 0.10))
@@ -311,6 +313,7 @@ def datasets(tmp_path_factory):
     return paths
 
 
+@pytest.mark.slow
 def test_train_finetune_evaluate_through_the_cli(datasets, tmp_path, capsys):
     box, can = datasets
     base = tmp_path / "base.pt"
@@ -412,6 +415,7 @@ def test_collision_negatives_all_collide_with_the_object(franka, rng):
     assert collides_oracle(dense, negatives[:, :3, :3], negatives[:, :3, 3], boxes).all()
 
 
+@pytest.mark.slow
 def test_finetune_and_evaluate_default_to_the_shipped_model(datasets, tmp_path, capsys):
     from grasptune.learn.stages import default_model_path
 
@@ -458,6 +462,7 @@ def test_datasets_of_two_grippers_cannot_train_one_model(datasets, tmp_path, cap
     assert "different grippers" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_finetune_can_replay_given_datasets(datasets, tmp_path):
     box, can = datasets
     base = tmp_path / "base.pt"

@@ -56,6 +56,7 @@ def box_candidates(box_views, franka):
     ]
 
 
+@pytest.mark.slow
 def test_hidden_finger_test_drops_hands_that_enter_the_unseen_box(box_views, franka):
     from grasptune.learn.online import hidden_finger_points
 

@@ -232,6 +232,7 @@ def test_table_found_by_ransac_when_not_recorded(box_capture, tmp_path):
     assert rec.mesh().is_watertight
 
 
+@pytest.mark.slow
 def test_more_views_and_less_noise_fit_better(tmp_path):
     mesh = trimesh.creation.cylinder(radius=0.03, height=0.07, sections=48)
     mesh.apply_translation((0, 0, 0.035))
@@ -246,6 +247,7 @@ def test_more_views_and_less_noise_fit_better(tmp_path):
     assert errors[16] < 0.0006 and errors[16] < 0.5 * errors[4], errors
 
 
+@pytest.mark.slow
 def test_real_scan_reconstruction_is_close_to_the_truth(tmp_path):
     paths = [p for p in shared_meshes() if p.stem == "006_mustard_bottle"]
     if not paths:

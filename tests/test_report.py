@@ -470,6 +470,7 @@ def _ink(png: bytes) -> tuple[float, np.ndarray]:
     return float((image.min(axis=2) < 235).mean()), image
 
 
+@pytest.mark.slow
 def test_report_in_headless_chromium(report):
     exe = _chromium()
     from playwright.sync_api import sync_playwright

@@ -144,6 +144,7 @@ def test_interrupted_run_resumes_where_it_stopped(dataset, tmp_path):
     assert not list(tmp_path.glob(".resumed.h5.*partial*")), "the checkpoint is removed at the end"
 
 
+@pytest.mark.slow
 def test_ray_local_cluster_gives_the_same_outcomes(dataset, tmp_path):
     pytest.importorskip("ray")
     local = copy_of(dataset, tmp_path)

@@ -100,6 +100,7 @@ def test_the_cli_resumes_a_finished_run_and_prints_the_summary(finished_run, box
     assert "held in simulation" in err
 
 
+@pytest.mark.slow
 def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run, box_mesh):
     run_dir, _, _ = finished_run
     copy = run_dir.parent / "box_more_trials"
@@ -157,6 +158,7 @@ def test_a_modified_output_is_redone(finished_run, box_mesh):
     assert dict(hooks.finished)["finetune"] == "skipped"
 
 
+@pytest.mark.slow
 def test_an_edited_mesh_reruns_every_stage(finished_run, tmp_path):
     run_dir, _, _ = finished_run
     copy = tmp_path / "box_edited"
@@ -212,6 +214,7 @@ def test_layout_names_every_file_after_the_object(tmp_path):
     assert layout.relative(layout.model) == "drill.pt"
 
 
+@pytest.mark.slow
 def test_a_capture_folder_is_reconstructed_then_run_and_evaluated_on_the_true_mesh(tmp_path):
     box = tmp_path / "box_true.obj"
     trimesh.creation.box((0.05, 0.04, 0.07)).export(box)
