@@ -440,13 +440,16 @@ def test_scene_examples_label_hidden_collisions_bad(franka, rng):
     from grasptune.learn.scenes import scene_examples
 
     brick = trimesh.creation.box((0.05, 0.075, 0.05))
-    points, centroids, labels, info = scene_examples(brick, franka, 3, 128, rng)
+    points, centroids, labels, info = scene_examples(
+        brick, franka, 3, 128, rng, labels="force-closure", per_view=200
+    )
     assert points.shape == (len(labels), 128, 3) and info["scene_candidates"] == len(labels)
     assert centroids.shape == (len(labels), 3) and np.all(np.isfinite(centroids))
     # a hand's region lies between its pads; the seen brick's centroid is within its size
     assert np.all(np.linalg.norm(centroids, axis=1) < 0.1)
-    assert 0 < info["scene_hidden"] < len(labels)  # some hands hit the hidden side
-    assert np.sum(labels == BAD) >= info["scene_hidden"]
+    hidden = info["scene_outcomes"]["hidden"]
+    assert 0 < hidden < len(labels)  # some hands hit the hidden side
+    assert np.sum(labels == BAD) >= hidden
     assert np.any(labels == GOOD)  # a box has force-closed, collision-free hands too
 
 

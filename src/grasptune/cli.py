@@ -59,6 +59,10 @@ def generate(
             "saw (its .observed.npz); no effect on other meshes.",
         ),
     ] = True,
+    mass: Annotated[
+        float | None,
+        typer.Option(help="Object mass, kg, stored with the dataset for simulate/finetune."),
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Generate force-closed, collision-free, distinct grasps for one object."""
@@ -88,6 +92,7 @@ def generate(
         dedup_angle_deg=dedup_angle,
         max_friction=max_friction,
         observed_only=observed_only,
+        mass=mass,
     )
     with progress_bar(console) as bar:
         task = bar.add_task(f"{method} grasps", total=num_grasps)
@@ -188,7 +193,9 @@ def simulate(
         str | None,
         typer.Option(help="Ray cluster address ('auto' for a running one, 'local' to start one)."),
     ] = None,
-    mass: Annotated[float | None, typer.Option(help="Object mass, kg.")] = None,
+    mass: Annotated[
+        float | None, typer.Option(help="Object mass, kg (default: the dataset's, if recorded).")
+    ] = None,
     density: Annotated[
         float | None, typer.Option(help="Object density, kg/m^3 (default 500 without --mass).")
     ] = None,

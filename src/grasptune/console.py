@@ -43,3 +43,25 @@ def exit_on_interrupt(bar, message: str = "interrupted"):
         bar.stop()
         print(f"grasptune: {message}", file=sys.stderr)
         raise typer.Exit(130) from None
+
+
+SUCCESS_COLUMNS = ("successes", "rate", "95 % CI", "ceiling", "ranking gap", "failures")
+"""Columns of :func:`success_cells`."""
+
+
+def success_cells(summary: dict) -> list[str]:
+    """Table cells of one evaluation summary (:func:`grasptune.learn.evaluate.summarise`)."""
+    failures = ", ".join(f"{k} {v}" for k, v in summary["reasons"].items() if k != "held")
+    if summary.get("ceiling_k"):
+        ceiling = f"{summary['ceiling_trials']}/{summary['trials']} (K={summary['ceiling_k']})"
+        gap = str(summary["ranking_gap"])
+    else:
+        ceiling = gap = "-"
+    return [
+        f"{summary['successes']}/{summary['trials']}",
+        f"{summary['success_rate']:.0%}",
+        f"{summary['ci95'][0]:.0%}–{summary['ci95'][1]:.0%}",
+        ceiling,
+        gap,
+        failures or "-",
+    ]

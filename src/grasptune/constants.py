@@ -38,3 +38,7 @@ MILLIMETRE_DIAGONAL_THRESHOLD = 3.0
 #: Default surface sample spacing: fine enough that every finger box (>= 10 mm thick) holds
 #: several samples of any surface passing through it.
 DEFAULT_SPACING = 0.003
+
+PHYSICS_SETTINGS = ("perturbed", "nominal")
+"""The evaluation's physics (:mod:`grasptune.learn.variation`): drawn per trial from ranges
+around the nominal values, or the nominal values themselves."""

@@ -53,6 +53,10 @@ class GenerateConfig:
     max_friction: float = MAX_LABELLED_FRICTION
     """Keep grasps force-closed at this μ or less (PointNetGPD's sweep tops at 2.0; a
     reconstruction's sidecar recommends 1.6, see :func:`sidecar_max_friction`)."""
+    mass: float | None = None
+    """The object's mass, kg, stored with the dataset (``/object`` attribute ``mass``), where
+    ``simulate``, ``finetune`` and ``evaluate`` read it; None: unknown (they fall back to a
+    density)."""
     observed_only: bool = True
     """On a reconstruction (a mesh with a ``.reconstruction.json`` sidecar that names an
     observation file), keep only grasps whose both contacts rest on surface a camera saw
@@ -74,6 +78,8 @@ class GenerateConfig:
         _within("--directions", self.num_directions, 1, 65_536)
         _within("--rolls", self.num_rolls, 2, 1024)
         _within("--max-friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
+        if self.mass is not None:
+            _within("--mass", self.mass, 1e-4, 1000.0, "kg")
         if self.num_rolls % 2:
             raise GrasptuneError(
                 f"--rolls must be even (so the set holds each grasp's 180° flip), got "
@@ -306,7 +312,7 @@ def generate(
     )
     with timer("write"):
         try:
-            write_generation(out, obj, gripper, grasps, regions, record)
+            write_generation(out, obj, gripper, grasps, regions, record, mass=config.mass)
         except OSError as exc:
             raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
     timings = dict(timer.steps)

@@ -3,7 +3,7 @@
 ```
 /                        attrs: schema_version, code_version, created
 /object                  attrs: name, source, sha256, unit_scale, watertight, volume, area,
-                                com, inertia_unit_density, notes
+                                com, inertia_unit_density, notes, [mass]
 /object/mesh             vertices (V, 3) metres · faces (F, 3): the checked mesh grasps refer to
 /gripper                 attrs: name, spec (JSON of every field)
 /grasps                  poses (N, 4, 4) · widths (N,) · contacts (N, 2, 3) · normals (N, 2, 3)
@@ -23,8 +23,11 @@
 own group (a refinement of ``DESIGN.md``, which lists them under ``/object``: a stage never
 rewrites an earlier stage's group, and two simulations of one file may use different masses);
 generation records the geometry they act on (volume, centre of mass, inertia of unit
-density). Files are written to a temporary name beside the target and renamed into place once
-complete, so an interrupted write never leaves a partial dataset.
+density) and, when the user gives it (``generate --mass``), the object's real mass in kg: a
+property of the object that the later stages read (:func:`object_mass`) unless told otherwise.
+Files without it are read as before (mass unknown). Files are written to a temporary name
+beside the target and renamed into place once complete, so an interrupted write never leaves a
+partial dataset.
 """
 
 from __future__ import annotations
@@ -93,8 +96,14 @@ def write_generation(
     grasps: Grasps,
     regions: ClosingRegions,
     record: GenerationRecord,
+    *,
+    mass: float | None = None,
 ) -> None:
-    """Write a new dataset file with the generate stage's groups, atomically."""
+    """Write a new dataset file with the generate stage's groups, atomically.
+
+    Args:
+        mass: the object's mass, kg (None: not recorded).
+    """
     import h5py
 
     n = len(grasps)
@@ -108,7 +117,7 @@ def write_generation(
 
         g = f.create_group("object")
         mesh = obj.mesh
-        mass = mesh.mass_properties  # trimesh: density 1 unless set
+        properties = mesh.mass_properties  # trimesh: density 1 unless set
         g.attrs.update(
             {
                 "name": obj.name,
@@ -118,12 +127,14 @@ def write_generation(
                 "watertight": obj.watertight,
                 "volume": float(mesh.volume),
                 "area": float(mesh.area),
-                "com": np.asarray(mass["center_mass"], dtype=float),
-                "inertia_unit_density": np.asarray(mass["inertia"], dtype=float)
-                / max(float(mass["density"]), 1e-12),
+                "com": np.asarray(properties["center_mass"], dtype=float),
+                "inertia_unit_density": np.asarray(properties["inertia"], dtype=float)
+                / max(float(properties["density"]), 1e-12),
                 "notes": json.dumps(list(obj.notes)),
             }
         )
+        if mass is not None:
+            g.attrs["mass"] = float(mass)
         _stamp(g, {"units": record.config.get("units")})
         m = g.create_group("mesh")
         m.create_dataset("vertices", data=np.asarray(mesh.vertices, dtype=np.float64))
@@ -344,9 +355,19 @@ def read_mesh(path: str | Path):
         vertices = f["object/mesh/vertices"][()]
         faces = f["object/mesh/faces"][()]
         name = str(f["object"].attrs["name"])
+        mass = f["object"].attrs.get("mass")
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     mesh.metadata["name"] = name
+    if mass is not None:
+        mesh.metadata["mass"] = float(mass)
     return mesh
+
+
+def object_mass(path: str | Path) -> float | None:
+    """The object's mass recorded in a dataset, kg (None when the file has none)."""
+    with _open(path) as f:
+        mass = f["object"].attrs.get("mass")
+    return None if mass is None else float(mass)
 
 
 def read_scores(path: str | Path) -> dict[str, np.ndarray]:

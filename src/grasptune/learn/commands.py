@@ -14,7 +14,13 @@ from typing import Annotated
 
 import typer
 
-from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
+from grasptune.console import (
+    SUCCESS_COLUMNS,
+    exit_on_interrupt,
+    progress_bar,
+    stderr_console,
+    success_cells,
+)
 from grasptune.errors import GrasptuneError
 from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
@@ -30,7 +36,16 @@ EpochsOption = Annotated[int, typer.Option(help="Passes over the data.")]
 RateOption = Annotated[float, typer.Option(help="Adam's initial step size.")]
 MaxGraspsOption = Annotated[int | None, typer.Option(help="Per object, at most this many grasps.")]
 SceneViewsOption = Annotated[
-    int, typer.Option(help="Simulated table views per object, labelled by its mesh.")
+    int, typer.Option(help="Simulated table views per object (their candidates join the examples).")
+]
+SceneLabelsOption = Annotated[
+    str,
+    typer.Option(
+        help="Table-view labels: executed (MuJoCo, with the table) or force-closure (true mesh)."
+    ),
+]
+ScenePhysicsOption = Annotated[
+    str, typer.Option(help="Executed views' physics: training (drawn per view) or nominal.")
 ]
 SeedOption = Annotated[int, typer.Option(help="Random seed.")]
 OverwriteOption = Annotated[bool, typer.Option(help="Replace an existing model file.")]
@@ -96,6 +111,8 @@ def register(app: typer.Typer) -> None:
             bool, typer.Option(help="Train on the stored whole-mesh regions, not single views.")
         ] = False,
         scene_views: SceneViewsOption = SCENE_VIEWS,
+        scene_labels: SceneLabelsOption = "force-closure",
+        scene_physics: ScenePhysicsOption = "training",
         centroid: Annotated[
             bool,
             typer.Option(
@@ -122,6 +139,8 @@ def register(app: typer.Typer) -> None:
             max_grasps=max_grasps,
             partial_views=not full_regions,
             scene_views=0 if full_regions else scene_views,
+            scene_labels=scene_labels,
+            scene_physics=scene_physics,
             seed=seed,
         )
         _run_training(
@@ -153,6 +172,8 @@ def register(app: typer.Typer) -> None:
         ] = None,
         max_grasps: MaxGraspsOption = None,
         scene_views: SceneViewsOption = SCENE_VIEWS,
+        scene_labels: SceneLabelsOption = "executed",
+        scene_physics: ScenePhysicsOption = "training",
         seed: SeedOption = 0,
         overwrite: OverwriteOption = False,
     ) -> None:
@@ -160,7 +181,14 @@ def register(app: typer.Typer) -> None:
         from grasptune.learn.stages import DataOptions, finetune_model
 
         config = replace(FINETUNE_DEFAULTS, epochs=epochs, learning_rate=learning_rate, seed=seed)
-        data = DataOptions(labels=labels, max_grasps=max_grasps, scene_views=scene_views, seed=seed)
+        data = DataOptions(
+            labels=labels,
+            max_grasps=max_grasps,
+            scene_views=scene_views,
+            scene_labels=scene_labels,
+            scene_physics=scene_physics,
+            seed=seed,
+        )
         _run_training(
             lambda cb: finetune_model(
                 datasets,
@@ -190,6 +218,22 @@ def register(app: typer.Typer) -> None:
                 "force-closure-worst."
             ),
         ] = "model",
+        ceiling: Annotated[
+            int,
+            typer.Option(
+                help="Also execute this many further candidates per trial (reference order) for "
+                "the ceiling and the ranking gap."
+            ),
+        ] = 0,
+        physics: Annotated[
+            str, typer.Option(help="perturbed (drawn per trial around nominal) or nominal.")
+        ] = "perturbed",
+        mass: Annotated[
+            float | None, typer.Option(help="Object mass, kg (default: a dataset's, or density).")
+        ] = None,
+        density: Annotated[
+            float | None, typer.Option(help="Object density, kg/m^3 (default 500 without mass).")
+        ] = None,
         out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
         details: Annotated[bool, typer.Option(help="Keep every trial in the JSON.")] = False,
@@ -205,7 +249,14 @@ def register(app: typer.Typer) -> None:
 
         if scorer not in SCORERS:
             raise GrasptuneError(f"--scorer must be one of {', '.join(SCORERS)}, got {scorer!r}")
-        config = EvaluateConfig(trials=trials, seed=seed)
+        config = EvaluateConfig(
+            trials=trials,
+            seed=seed,
+            ceiling=ceiling,
+            physics=physics,
+            mass=mass,
+            density=density,
+        )
         if scorer == "model":
             loaded = load_default_or(model)
             chosen = NetworkScorer(loaded.model)
@@ -222,7 +273,14 @@ def register(app: typer.Typer) -> None:
 
             with exit_on_interrupt(bar):
                 results = evaluate_objects(objects, {"s": chosen}, config, on_trial=on_trial)
-        table = {"model": model_name, "trials": trials, "seed": seed, "objects": {}}
+        table = {
+            "model": model_name,
+            "trials": trials,
+            "seed": seed,
+            "ceiling_k": ceiling,
+            "physics": physics,
+            "objects": {},
+        }
         for name, by_scorer in results.items():
             summary = dict(by_scorer["s"])
             records = summary.pop("records")
@@ -238,18 +296,11 @@ def register(app: typer.Typer) -> None:
             return
         from rich.table import Table
 
-        view = Table(title=f"grasp success in simulation · {model_name}")
-        for column in ("object", "successes", "rate", "95 % CI", "failures"):
+        view = Table(title=f"grasp success in simulation · {model_name} · {physics} physics")
+        for column in ("object", *SUCCESS_COLUMNS):
             view.add_column(column)
         for name, s in table["objects"].items():
-            failures = ", ".join(f"{k} {v}" for k, v in s["reasons"].items() if k != "held")
-            view.add_row(
-                name,
-                f"{s['successes']}/{s['trials']}",
-                f"{s['success_rate']:.0%}",
-                f"{s['ci95'][0]:.0%}–{s['ci95'][1]:.0%}",
-                failures or "-",
-            )
+            view.add_row(name, *success_cells(s))
         from rich.console import Console
 
         Console().print(view)

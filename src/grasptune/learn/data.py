@@ -46,6 +46,8 @@ class GraspExamples:
         source: (N,) int64 index into ``names``.
         names: object names, one per source.
         sources: per object, what the examples were made from (file, sha256, label source, counts).
+        table_view: (N,) bool, the example is a candidate of a simulated table view
+            (:mod:`grasptune.learn.scenes`), not a dataset grasp (None: none is).
     """
 
     points: np.ndarray
@@ -54,6 +56,7 @@ class GraspExamples:
     source: np.ndarray
     names: list[str]
     sources: list[dict] = field(default_factory=list)
+    table_view: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -66,7 +69,14 @@ class GraspExamples:
             self.source[index],
             self.names,
             self.sources,
+            None if self.table_view is None else self.table_view[index],
         )
+
+    def is_table_view(self) -> np.ndarray:
+        """(N,) bool: :attr:`table_view`, all False when None."""
+        if self.table_view is None:
+            return np.zeros(len(self), dtype=bool)
+        return self.table_view
 
     def class_counts(self) -> dict[str, int]:
         counts = np.bincount(self.labels, minlength=len(CLASS_NAMES))
@@ -88,6 +98,7 @@ class GraspExamples:
             np.concatenate(shifted),
             names,
             sources,
+            np.concatenate([p.is_table_view() for p in parts]),
         )
 
 
@@ -143,6 +154,9 @@ def load_examples(
     seed: int = 0,
     negatives: bool = True,
     scene_views: int = 0,
+    scene_labels: str = "executed",
+    scene_physics: str = "training",
+    scorer=None,
 ) -> GraspExamples:
     """Examples of one dataset file.
 
@@ -155,8 +169,10 @@ def load_examples(
         seed: seeds the subset, the views and the resampling.
         negatives: add colliding hands (:func:`collision_negatives`), :data:`NEGATIVE_FRACTION`
             of the grasps, with class bad.
-        scene_views: add the online candidates of this many simulated views of the object,
-            labelled by the true mesh (:func:`grasptune.learn.scenes.scene_examples`).
+        scene_views: add the online candidates of this many simulated views of the object
+            (:func:`grasptune.learn.scenes.scene_examples`), labelled as ``scene_labels``
+            (executed in MuJoCo under ``scene_physics``, or by the true mesh), chosen with
+            ``scorer`` (the model being trained) when given.
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
 
@@ -224,12 +240,20 @@ def load_examples(
     if scene_views > 0:
         from grasptune.learn.scenes import scene_examples
 
-        scene_points, scene_centroids, scene_labels, scene_info = scene_examples(
-            mesh, gripper, scene_views, num_points, rng
+        scene_points, scene_centroids, scene_classes, scene_info = scene_examples(
+            mesh,
+            gripper,
+            scene_views,
+            num_points,
+            rng,
+            labels=scene_labels,
+            physics=scene_physics,
+            scorer=scorer,
         )
         points = np.concatenate([points, scene_points])
         centroids = np.concatenate([centroids, scene_centroids])
-        labels_kept = np.concatenate([labels_kept, scene_labels])
+        labels_kept = np.concatenate([labels_kept, scene_classes])
+    table_view = np.arange(len(labels_kept)) >= int(keep.sum())
     info = {
         "file": str(path),
         "sha256": file_sha256(path),
@@ -242,8 +266,37 @@ def load_examples(
         "classes": {n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(labels_kept, minlength=3))},
     }
     return GraspExamples(
-        points, centroids, labels_kept, np.zeros(len(labels_kept), dtype=np.int64), [name], [info]
+        points,
+        centroids,
+        labels_kept,
+        np.zeros(len(labels_kept), dtype=np.int64),
+        [name],
+        [info],
+        table_view,
     )
+
+
+def weight_table_views(
+    examples: GraspExamples, share: float, max_repeat: int, rng: np.random.Generator
+) -> GraspExamples:
+    """Repeat the table-view examples so that they make up about ``share`` of each object's.
+
+    The executed table views are few (about 2,700 per object, against about 6,000 dataset
+    grasps) and they are the only examples labelled by what happens at grasp time, so they are
+    weighted up by repetition, at most ``max_repeat`` times each; the order is shuffled.
+    """
+    view = examples.is_table_view()
+    chosen = [np.arange(len(examples))]
+    for s in np.unique(examples.source):
+        mine = examples.source == s
+        views = np.flatnonzero(mine & view)
+        others = int((mine & ~view).sum())
+        if not len(views) or not others:
+            continue
+        repeat = min(max_repeat, max(1, round(share / (1 - share) * others / len(views))))
+        chosen += [views] * (repeat - 1)
+    index = np.concatenate(chosen)
+    return examples.take(rng.permutation(index))
 
 
 def split_validation(

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
 from grasptune.learn.online import Candidates
 
@@ -47,11 +48,26 @@ class TrialContext:
         mesh: the object's ``trimesh.Trimesh``, metres, object frame.
         object_pose: (4, 4) object-to-world of the settled object.
         max_opening: the gripper's W, metres.
+        surface: (S, 3) surface samples of the mesh, object frame, metres
+            (:data:`grasptune.learn.scenes.TRUTH_SPACING` apart), for collision tests.
+        boxes: (B, 2, 3) the gripper's collision boxes, grasp frame, metres.
     """
 
     mesh: Any
     object_pose: np.ndarray
     max_opening: float
+    surface: np.ndarray | None = None
+    boxes: np.ndarray | None = None
+
+    def truth_collisions(self, poses: np.ndarray) -> np.ndarray:
+        """(M,) bool: the hands at (M, 4, 4) world poses hold a point of the true object."""
+        from grasptune.learn.scenes import truth_collisions
+
+        if self.surface is None or self.boxes is None:
+            raise GrasptuneError("this trial context has no surface samples for collision tests")
+        if len(poses) == 0:
+            return np.zeros(0, dtype=bool)
+        return truth_collisions(self.surface, self.object_pose, poses, self.boxes)
 
 
 class Scorer(Protocol):
@@ -156,21 +172,41 @@ class EvaluateConfig:
         trials: trials per object.
         seed: seeds the poses, views, noise and sampling (trial t uses ``(seed, t)``).
         num_samples: cloud points GPG grows hands from per view.
-        density: object density, kg/m³ (None: the simulation default).
+        density: object density, kg/m³ (used when ``mass`` is None; None: the simulation
+            default).
+        mass: object mass, kg (None: from ``density``).
         gripper: built-in gripper name or YAML path.
+        ceiling: K, the candidates executed per trial after the scorer's pick, in the
+            reference order of :func:`ceiling_order` (0: the pick only).
+        physics: ``nominal`` or ``perturbed`` (:mod:`grasptune.learn.variation`).
     """
 
     trials: int = 30
     seed: int = 0
     num_samples: int = 100
     density: float | None = None
+    mass: float | None = None
     gripper: str = "franka"
+    ceiling: int = 0
+    physics: str = "perturbed"
 
     def __post_init__(self) -> None:
         if self.trials < 1:
             raise GrasptuneError(f"trials must be at least 1, got {self.trials}")
         if self.num_samples < 1:
             raise GrasptuneError(f"num_samples must be at least 1, got {self.num_samples}")
+        if self.ceiling < 0:
+            raise GrasptuneError(f"ceiling must be 0 or more, got {self.ceiling}")
+        if self.seed < 0:
+            raise GrasptuneError(f"seed must be 0 or more, got {self.seed}")
+        if self.mass is not None and self.density is not None:
+            raise GrasptuneError("give the object's mass or its density, not both")
+        if self.mass is not None and not (np.isfinite(self.mass) and self.mass > 0):
+            raise GrasptuneError(f"mass must be a positive number of kg, got {self.mass}")
+        if self.physics not in PHYSICS_SETTINGS:
+            raise GrasptuneError(
+                f"physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {self.physics!r}"
+            )
 
 
 def wilson_interval(successes: int, trials: int, z: float = WILSON_Z) -> tuple[float, float]:
@@ -182,6 +218,69 @@ def wilson_interval(successes: int, trials: int, z: float = WILSON_Z) -> tuple[f
     centre = (p + z * z / (2 * trials)) / denominator
     half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
     return (max(0.0, float(centre - half)), min(1.0, float(centre + half)))
+
+
+def mcnemar_exact(gains: int, losses: int) -> float:
+    """Two-sided exact McNemar p-value of paired trials.
+
+    Args:
+        gains: trials the second model won and the first lost.
+        losses: trials the first model won and the second lost.
+
+    Returns:
+        ``P`` of a split at least this uneven among ``gains + losses`` discordant trials when
+        either model is equally likely to win each (binomial, p = 1/2); 1 with none.
+    """
+    from scipy.stats import binomtest
+
+    n = gains + losses
+    if n == 0:
+        return 1.0
+    return float(binomtest(gains, n, 0.5).pvalue)
+
+
+def paired_comparison(before: Sequence[dict], after: Sequence[dict]) -> dict:
+    """Paired comparison of two scorers' records of the same trials (by ``trial``).
+
+    Returns:
+        {trials, before, after, gains, losses, p_value (:func:`mcnemar_exact`), regression
+        (a loss that is significant at p < 0.05 or larger than 5 points)}.
+    """
+    a = {r["trial"]: bool(r["success"]) for r in before}
+    b = {r["trial"]: bool(r["success"]) for r in after}
+    if set(a) != set(b):
+        raise GrasptuneError("paired records must cover the same trials")
+    gains = sum(b[t] and not a[t] for t in a)
+    losses = sum(a[t] and not b[t] for t in a)
+    n = len(a)
+    p = mcnemar_exact(gains, losses)
+    drop = (losses - gains) / n if n else 0.0
+    return {
+        "trials": n,
+        "before": sum(a.values()),
+        "after": sum(b.values()),
+        "gains": gains,
+        "losses": losses,
+        "p_value": p,
+        "regression": bool(losses > gains and (p < 0.05 or drop > 0.05)),
+    }
+
+
+def ceiling_order(candidates: Candidates, context: TrialContext) -> np.ndarray:
+    """The fixed order in which a trial's further candidates are executed for its ceiling.
+
+    Candidates clear of the true, posed mesh (:func:`grasptune.learn.scenes.truth_collisions`)
+    come first, each group by the smallest friction μ at which the true mesh force-closes them
+    (:func:`true_min_friction`), ties by index: the reference ranking of a scorer that knows the
+    object, independent of the models compared, so both meet the same further candidates.
+
+    Returns:
+        (M,) int candidate indices.
+    """
+    collided = context.truth_collisions(candidates.poses)
+    mu = true_min_friction(candidates, context)
+    mu = np.where(np.isfinite(mu), mu, np.inf)
+    return np.lexsort((np.arange(len(mu)), mu, collided))
 
 
 def load_evaluation_object(path: str | Path):
@@ -209,7 +308,13 @@ def evaluate_object(
     on_trial: TrialFn | None = None,
     completed: dict[str, list[dict]] | None = None,
 ) -> dict[str, dict]:
-    """Run ``config.trials`` trials of every scorer on one object, paired (same poses, views).
+    """Run ``config.trials`` trials of every scorer on one object, paired.
+
+    Every scorer meets the same poses, views, candidates and physics. Per trial, the pick of
+    every scorer and the first ``config.ceiling`` candidates of :func:`ceiling_order` are
+    executed together in one batch (:func:`grasptune.sim.tabletop.execute_grasps`); a candidate
+    two scorers pick is executed once. A scorer's trial succeeds when its pick is held; its
+    ``any_success`` also counts the ceiling's candidates it did not pick.
 
     Args:
         completed: per scorer, the records of trials 0 … k−1 from an interrupted run (the same
@@ -217,8 +322,9 @@ def evaluate_object(
             ``(seed, t)`` alone, so resuming gives the records an uninterrupted run would.
 
     Returns:
-        scorer name → {trials, successes, success_rate, ci95, reasons, records, seconds}.
+        scorer name → :func:`summarise` of its records.
     """
+    from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
     from grasptune.learn.online import (
         capture_cloud,
@@ -227,11 +333,20 @@ def evaluate_object(
         table_scene,
         view_camera,
     )
+    from grasptune.learn.scenes import TRUTH_SPACING
+    from grasptune.learn.variation import evaluation_draw
     from grasptune.reconstruct.render import Renderer
+    from grasptune.reconstruct.sensor import get_sensor
     from grasptune.sim.tabletop import TabletopSim
 
     gripper = load_gripper(config.gripper)
-    sim = TabletopSim(mesh, gripper, density=config.density)
+    mass = config.mass
+    if mass is None and config.density is None:
+        mass = mesh.metadata.get("mass")  # a dataset's recorded mass
+    sim = TabletopSim(mesh, gripper, mass=mass, density=config.density)
+    surface = sample_even(mesh, TRUTH_SPACING, np.random.default_rng(0)).points
+    boxes = gripper.boxes().collision
+    sensor = get_sensor("d435")
     completed = completed or {}
     records: dict[str, list[dict]] = {s: list(completed.get(s, [])) for s in scorers}
     done = {len(r) for r in records.values()}
@@ -242,54 +357,128 @@ def evaluate_object(
     for trial in range(first, config.trials):
         started = time.perf_counter()
         rng = np.random.default_rng([config.seed, trial])
-        pose = sim.sample_pose(rng)
+        draw = evaluation_draw(config.physics, config.seed, trial)
+        with sim.physics(draw.physics):
+            pose = sim.sample_pose(rng)
         scene = table_scene(mesh.vertices, mesh.faces, pose)
-        target = scene.vertices.mean(axis=0)
-        camera = view_camera(target, rng)
-        cloud = preprocess_cloud(capture_cloud(scene, camera, rng, renderer=Renderer(scene)))
+        target = scene.vertices.mean(axis=0) + np.asarray(draw.aim_offset)
+        camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
+        trial_sensor = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
+        cloud = preprocess_cloud(
+            capture_cloud(scene, camera, rng, trial_sensor, renderer=Renderer(scene))
+        )
         try:
             candidates = sample_candidates(cloud, gripper, rng, num_samples=config.num_samples)
         except GrasptuneError:
             candidates = None
-        shared = time.perf_counter() - started
-        context = TrialContext(mesh, pose, gripper.max_opening)
-        for scorer_name, scorer in scorers.items():
-            started = time.perf_counter()
-            record: dict[str, Any] = {"trial": trial, "candidates": 0}
-            if candidates is None or len(candidates) == 0:
-                record.update(success=False, reason=NO_CANDIDATE)
-            else:
+        context = TrialContext(mesh, pose, gripper.max_opening, surface, boxes)
+        picks: dict[str, tuple[int, float]] = {}
+        scoring: dict[str, float] = {}
+        further = np.zeros(0, dtype=np.int64)
+        outcomes: dict[int, Any] = {}
+        if candidates is not None and len(candidates):
+            for scorer_name, scorer in scorers.items():
+                tick = time.perf_counter()
                 scores = np.asarray(scorer(candidates, context), dtype=float)
                 best = int(np.argmax(scores))
-                outcome = sim.execute(pose, candidates.poses[best])
+                picks[scorer_name] = (best, float(scores[best]))
+                scoring[scorer_name] = time.perf_counter() - tick
+            if config.ceiling:
+                further = ceiling_order(candidates, context)[: config.ceiling + len(scorers)]
+            chosen = np.unique(np.concatenate([[b for b, _ in picks.values()], further]))
+            with sim.physics(draw.physics):
+                executed = sim.execute_many(pose, candidates.poses[chosen])
+            outcomes = dict(zip(chosen.tolist(), executed))
+            _refine_blocks(outcomes, candidates, context)
+        shared = time.perf_counter() - started - sum(scoring.values())
+        for scorer_name in scorers:
+            record: dict[str, Any] = {"trial": trial, "candidates": 0, "physics": draw.to_dict()}
+            if scorer_name not in picks:
+                record.update(success=False, reason=NO_CANDIDATE, any_success=False, executed=0)
+            else:
+                best, score = picks[scorer_name]
+                outcome = outcomes[best]
+                others = [int(i) for i in further if i != best][: config.ceiling]
                 record.update(
                     success=bool(outcome.success),
                     reason=outcome.reason,
                     candidates=len(candidates),
-                    score=float(scores[best]),
+                    pick=best,
+                    score=score,
                     lift=float(outcome.lift),
                     push=float(outcome.push),
+                    executed=1 + len(others),
+                    any_success=bool(outcome.success) or any(outcomes[i].success for i in others),
                 )
-            record["seconds"] = shared + time.perf_counter() - started
+                if outcome.reason == "blocked":
+                    record["blocked_by"] = outcome.blocked_by
+            record["seconds"] = shared / len(scorers) + scoring.get(scorer_name, 0.0)
             seconds[scorer_name] += record["seconds"]
             records[scorer_name].append(record)
             if on_trial is not None:
                 on_trial(name, trial, {"scorer": scorer_name, **record})
-    return {s: _summarise(records[s], seconds[s]) for s in scorers}
+    summaries = {s: summarise(records[s], seconds[s]) for s in scorers}
+    for s in summaries.values():
+        s.update(
+            ceiling_k=config.ceiling, physics=config.physics, mass=sim.scene.scene.inertia.mass
+        )
+    return summaries
 
 
-def _summarise(records: list[dict], seconds: float) -> dict:
+DECOMPOSITION_BLOCK = "decomposition"
+"""Block cause of a hand that hit the object's convex parts where the true mesh is free."""
+
+
+def _refine_blocks(outcomes: dict, candidates: Candidates, context: TrialContext) -> None:
+    """Relabel ``object_*`` blocks whose hand is clear of the true mesh as decomposition
+    artefacts (the convex parts bulge out of a concave mesh)."""
+    from grasptune.sim.tabletop import pregrasp_pose
+
+    blocked = [i for i, o in outcomes.items() if o.blocked_by.startswith("object_")]
+    if not blocked:
+        return
+    poses = candidates.poses[blocked]
+    at = np.array([outcomes[i].blocked_by == "object_grasp" for i in blocked])
+    checked = np.where(at[:, None, None], poses, np.stack([pregrasp_pose(p) for p in poses]))
+    free = ~context.truth_collisions(checked)
+    for i, clear in zip(blocked, free):
+        if clear:
+            outcomes[i] = replace(outcomes[i], blocked_by=DECOMPOSITION_BLOCK)
+
+
+def summarise(records: list[dict], seconds: float) -> dict:
+    """One scorer's summary of its trial records.
+
+    Returns:
+        {trials, successes, success_rate, ci95 (Wilson), ceiling (share of trials where the pick
+        or a ceiling candidate held), ceiling_trials, ceiling_ci95, ranking_gap (trials where a
+        candidate held but the pick failed), no_success (trials where no executed candidate
+        held, including trials without candidates), reasons, blocked_by (block causes of the
+        picks), seconds, records}.
+    """
+    n = len(records)
     successes = sum(r["success"] for r in records)
+    reachable = sum(bool(r.get("any_success", r["success"])) for r in records)
+    gap = sum(bool(r.get("any_success", r["success"])) and not r["success"] for r in records)
     reasons: dict[str, int] = {}
+    blocked_by: dict[str, int] = {}
     for r in records:
         reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
-    lo, hi = wilson_interval(successes, len(records))
+        if r.get("blocked_by"):
+            blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
+    lo, hi = wilson_interval(successes, n)
     return {
-        "trials": len(records),
+        "trials": n,
         "successes": int(successes),
-        "success_rate": successes / len(records) if records else 0.0,
+        "success_rate": successes / n if n else 0.0,
         "ci95": [lo, hi],
+        "ceiling": reachable / n if n else 0.0,
+        "ceiling_trials": int(reachable),
+        "ceiling_ci95": list(wilson_interval(reachable, n)),
+        "ranking_gap": int(gap),
+        "no_success": int(n - reachable),
         "reasons": reasons,
+        "blocked_by": blocked_by,
         "seconds": seconds,
         "records": records,
     }

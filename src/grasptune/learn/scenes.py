@@ -34,11 +34,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from grasptune.learn.labels import BAD, friction_classes
+from grasptune.learn.labels import BAD, GOOD, friction_classes
 
-SCENE_VIEWS = 12
-"""Simulated views per object (about 500 candidates each: ~6,000 examples per object, as many
-as its dataset)."""
+SCENE_VIEWS = 48
+"""Simulated views per object, :data:`SCENE_CANDIDATES` candidates labelled in each (about
+2,700 per object)."""
 TRUTH_SPACING = 0.002
 """Surface sample spacing of the true mesh for the collision labels, metres."""
 MAX_GRAVITY_TORQUE = 0.2
@@ -86,27 +86,80 @@ def truth_collisions(
     return collides(truth, poses[:, :3, :3], poses[:, :3, 3], boxes)
 
 
+SCENE_LABELS = ("executed", "force-closure")
+"""How table-view candidates are labelled: by their outcome when executed in MuJoCo with the
+table, or by the true mesh (collision, force closure, weight torque)."""
+SCENE_PHYSICS = ("training", "nominal")
+"""Physics of the executed views: drawn per view from
+:data:`grasptune.learn.variation.TRAINING`, or the nominal values."""
+SCENE_CANDIDATES = 56
+"""Candidates labelled per view: the scorer's top :data:`SCENE_TOP` and a uniform random draw of
+the others (a view holds ~500)."""
+SCENE_TOP = 16
+"""Of a view's labelled candidates, how many are the scorer's best (the picks it would make)."""
+
+
+def _chosen(scores: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of the candidates a view labels: the top :data:`SCENE_TOP` by ``scores`` (M,)
+    and random others, ``count`` in all (every candidate when there are fewer)."""
+    return np.arange(len(scores)) if len(scores) <= count else _pick(scores, count, rng)
+
+
+def _pick(scores: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    top = np.argsort(-scores, kind="stable")[:SCENE_TOP]
+    rest = np.setdiff1d(np.arange(len(scores)), top)
+    extra = rng.choice(rest, size=count - len(top), replace=False)
+    return np.sort(np.concatenate([top, extra]))
+
+
 def scene_examples(
-    mesh, gripper, num_views: int, num_points: int, rng: np.random.Generator
+    mesh,
+    gripper,
+    num_views: int,
+    num_points: int,
+    rng: np.random.Generator,
+    *,
+    labels: str = "executed",
+    physics: str = "training",
+    scorer=None,
+    per_view: int = SCENE_CANDIDATES,
+    threads: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
-    """Online candidates on ``num_views`` simulated views of ``mesh``, labelled by the truth.
+    """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
+
+    Each view puts the mesh on the table in a random stable pose, captures one depth view and
+    samples GPG candidates on it exactly as :mod:`grasptune.learn.evaluate` does. Of each
+    view's candidates, ``per_view`` are labelled (:func:`_chosen`: the scorer's best and random
+    others).
+
+    ``labels="executed"``: each chosen candidate is executed in MuJoCo with the table, batched
+    per view (:func:`grasptune.sim.tabletop.execute_grasps`), under the view's physics
+    (``physics``): ``held`` is good; ``dropped``, ``missed``, ``unstable`` and ``blocked`` are
+    bad, except a block by the convex decomposition where the true mesh is clear, which is
+    dropped (the outcome says nothing about the real object). ``labels="force-closure"``: the
+    truth rules of the module docstring on the same candidates.
 
     Args:
-        mesh: ``trimesh.Trimesh``, metres, object frame.
+        mesh: ``trimesh.Trimesh``, metres, object frame; ``mesh.metadata["mass"]`` (kg) when
+            known, else the simulation's default density.
         gripper: the :class:`~grasptune.gripper.GripperSpec`.
         num_views: views (each a new random stable pose and camera).
         num_points: P per returned region.
-        rng: draws poses, cameras, noise and the sampler's choices.
+        rng: draws poses, cameras, noise, physics and the sampler's choices.
+        labels: one of :data:`SCENE_LABELS`.
+        physics: one of :data:`SCENE_PHYSICS`.
+        scorer: ``scorer(candidates) -> (M,) scores`` ranking a view's candidates (the model
+            being fine-tuned), or None (the chosen candidates are random).
+        per_view: candidates labelled per view.
+        threads: rollout threads of the executions.
 
     Returns:
         points (N, P, 3) float32 in the grasp frame, centroids (N, 3) float32 (the view's
-        centroid in each grasp frame, metres), labels (N,) int64, and counts by kind
-        (``scene_hidden``: candidates colliding with the true mesh; ``scene_turning``: the
-        others whose gravity torque makes them bad).
+        centroid in each grasp frame, metres), labels (N,) int64, and counts by kind.
     """
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.surface import sample_even
-    from grasptune.learn.evaluate import TrialContext, true_min_friction
+    from grasptune.learn.evaluate import DECOMPOSITION_BLOCK, TrialContext, true_min_friction
     from grasptune.learn.model import resample_points
     from grasptune.learn.online import (
         capture_cloud,
@@ -115,18 +168,33 @@ def scene_examples(
         table_scene,
         view_camera,
     )
+    from grasptune.learn.variation import NOMINAL_DRAW, TRAINING
     from grasptune.reconstruct.render import Renderer
     from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia
-    from grasptune.sim.tabletop import sample_resting_pose
+    from grasptune.sim.tabletop import TabletopSim, pregrasp_pose, sample_resting_pose
 
-    inertia = object_inertia(mesh, density=DEFAULT_DENSITY)  # as the tabletop simulation
+    if labels not in SCENE_LABELS:
+        raise GrasptuneError(f"scene labels must be one of {', '.join(SCENE_LABELS)}: {labels!r}")
+    if physics not in SCENE_PHYSICS:
+        raise GrasptuneError(
+            f"scene physics must be one of {', '.join(SCENE_PHYSICS)}: {physics!r}"
+        )
+    if per_view < SCENE_TOP:
+        raise GrasptuneError(f"per_view must be at least {SCENE_TOP}, got {per_view}")
+    mass = mesh.metadata.get("mass")
+    inertia = object_inertia(mesh, mass=mass, density=None if mass is not None else DEFAULT_DENSITY)
+    sim = TabletopSim(mesh, gripper, mass=inertia.mass) if labels == "executed" else None
     surface = sample_even(mesh, TRUTH_SPACING, rng).points
     boxes = gripper.boxes().collision
-    points, centroids, labels = [], [], []
-    collided = turning = 0
+    points, centroids, classes_all = [], [], []
+    counts: dict[str, int] = {}
     for _ in range(num_views):
+        draw = TRAINING.draw(rng) if physics == "training" else NOMINAL_DRAW
         pose = sample_resting_pose(mesh, rng)
+        if sim is not None:
+            with sim.physics(draw.physics):
+                pose = sim.settle(pose)
         scene = table_scene(mesh.vertices, mesh.faces, pose)
         camera = view_camera(scene.vertices.mean(axis=0), rng)
         try:
@@ -136,25 +204,61 @@ def scene_examples(
             continue  # nothing in view or no hand fits: this view adds nothing
         if len(candidates) == 0:
             continue
-        hit = truth_collisions(surface, pose, candidates.poses, boxes)
-        mu = true_min_friction(candidates, TrialContext(mesh, pose, gripper.max_opening))
-        classes = friction_classes(mu)
-        centre = pose[:3, :3] @ inertia.com + pose[:3, 3]
-        turns = gravity_torque(candidates.poses, centre, inertia.mass) >= MAX_GRAVITY_TORQUE
-        classes[hit | turns] = BAD
-        collided += int(hit.sum())
-        turning += int((turns & ~hit).sum())
-        points.append(resample_points(candidates.points, num_points, rng))
-        centroids.append(candidates.centroids)
-        labels.append(classes)
+        scores = (
+            np.asarray(scorer(candidates), dtype=float)
+            if scorer is not None
+            else rng.uniform(size=len(candidates))
+        )
+        chosen = _chosen(scores, per_view, rng)
+        poses = candidates.poses[chosen]
+        if sim is not None:
+            with sim.physics(draw.physics):
+                outcomes = sim.execute_many(pose, poses, threads=threads)
+            classes = np.array([GOOD if o.success else BAD for o in outcomes], dtype=np.int64)
+            keep = np.ones(len(chosen), dtype=bool)
+            object_blocked = [
+                i for i, o in enumerate(outcomes) if o.blocked_by.startswith("object_")
+            ]
+            if object_blocked:
+                checked = np.stack(
+                    [
+                        poses[i]
+                        if outcomes[i].blocked_by == "object_grasp"
+                        else pregrasp_pose(poses[i])
+                        for i in object_blocked
+                    ]
+                )
+                clear = ~truth_collisions(surface, pose, checked, boxes)
+                keep[np.asarray(object_blocked)[clear]] = False
+                counts[DECOMPOSITION_BLOCK] = counts.get(DECOMPOSITION_BLOCK, 0) + int(clear.sum())
+            for o, k in zip(outcomes, keep):
+                if k:
+                    counts[o.reason] = counts.get(o.reason, 0) + 1
+        else:
+            hit = truth_collisions(surface, pose, poses, boxes)
+            context = TrialContext(mesh, pose, gripper.max_opening)
+            mu = true_min_friction(candidates, context)[chosen]
+            classes = friction_classes(mu)
+            centre = pose[:3, :3] @ inertia.com + pose[:3, 3]
+            turns = gravity_torque(poses, centre, inertia.mass) >= MAX_GRAVITY_TORQUE
+            classes[hit | turns] = BAD
+            counts["hidden"] = counts.get("hidden", 0) + int(hit.sum())
+            counts["turning"] = counts.get("turning", 0) + int((turns & ~hit).sum())
+            keep = np.ones(len(chosen), dtype=bool)
+        index = chosen[keep]
+        points.append(resample_points(candidates.points[index], num_points, rng))
+        centroids.append(candidates.centroids[index])
+        classes_all.append(classes[keep])
     if not points:
         empty = np.zeros((0, num_points, 3), np.float32)
         return empty, np.zeros((0, 3), np.float32), np.zeros(0, np.int64), {}
-    labels_all = np.concatenate(labels)
+    labels_all = np.concatenate(classes_all)
     info = {
         "scene_views": num_views,
+        "scene_labels": labels,
+        "scene_physics": physics if labels == "executed" else None,
         "scene_candidates": len(labels_all),
-        "scene_hidden": collided,
-        "scene_turning": turning,
+        "scene_outcomes": counts,
+        "scene_mass": inertia.mass,
     }
     return np.concatenate(points), np.concatenate(centroids), labels_all, info

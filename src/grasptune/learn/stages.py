@@ -28,6 +28,7 @@ from grasptune.learn.data import (
     replay_centroids,
     replay_examples,
     split_validation,
+    weight_table_views,
 )
 from grasptune.learn.labels import CLASS_NAMES
 from grasptune.learn.model import (
@@ -49,6 +50,12 @@ from grasptune.learn.train import (
     fit,
 )
 
+TABLE_VIEW_SHARE = 0.5
+"""Share of the new object's fine-tuning examples that are table-view candidates (repeated up
+to :data:`TABLE_VIEW_MAX_REPEAT` times, :func:`grasptune.learn.data.weight_table_views`); the
+replay then joins one to one, so an epoch is about 1/4 dataset grasps, 1/4 executed table-view
+candidates and 1/2 replay of the base model's objects."""
+TABLE_VIEW_MAX_REPEAT = 4
 REPLAY_PER_OBJECT = 100
 """Grasps per object kept in a model file for replay."""
 VALIDATION_FRACTION = 0.1
@@ -91,8 +98,12 @@ class DataOptions:
         partial_views: regions as one depth view sees them (:mod:`grasptune.learn.views`).
         negatives: add colliding hands as bad examples
             (:func:`grasptune.learn.data.collision_negatives`).
-        scene_views: simulated tabletop views per object whose online candidates, labelled by
-            the true mesh, join the examples (:mod:`grasptune.learn.scenes`).
+        scene_views: simulated tabletop views per object whose online candidates join the
+            examples (:mod:`grasptune.learn.scenes`).
+        scene_labels: how they are labelled: ``executed`` in MuJoCo with the table, or
+            ``force-closure`` on the true mesh.
+        scene_physics: the executed views' physics, ``training`` (drawn per view) or
+            ``nominal``.
         seed: seeds subsets, views and resampling.
     """
 
@@ -101,9 +112,23 @@ class DataOptions:
     partial_views: bool = True
     negatives: bool = True
     scene_views: int = SCENE_VIEWS
+    scene_labels: str = "executed"
+    scene_physics: str = "training"
     seed: int = 0
 
     def __post_init__(self) -> None:
+        from grasptune.learn.scenes import SCENE_LABELS, SCENE_PHYSICS
+
+        if self.scene_labels not in SCENE_LABELS:
+            raise GrasptuneError(
+                f"--scene-labels must be one of {', '.join(SCENE_LABELS)}, got "
+                f"{self.scene_labels!r}"
+            )
+        if self.scene_physics not in SCENE_PHYSICS:
+            raise GrasptuneError(
+                f"--scene-physics must be one of {', '.join(SCENE_PHYSICS)}, got "
+                f"{self.scene_physics!r}"
+            )
         if self.max_grasps is not None and self.max_grasps < 1:
             raise GrasptuneError(f"max_grasps must be at least 1, got {self.max_grasps}")
         if self.scene_views < 0:
@@ -127,7 +152,11 @@ class StageResult:
 
 
 def _load_all(
-    paths: Sequence[str | Path], options: DataOptions, num_points: int, callbacks: Callbacks
+    paths: Sequence[str | Path],
+    options: DataOptions,
+    num_points: int,
+    callbacks: Callbacks,
+    scorer=None,
 ) -> GraspExamples:
     if not paths:
         raise GrasptuneError("no dataset files given")
@@ -144,12 +173,23 @@ def _load_all(
                 partial_views=options.partial_views,
                 negatives=options.negatives and options.partial_views,
                 scene_views=options.scene_views,
+                scene_labels=options.scene_labels,
+                scene_physics=options.scene_physics,
+                scorer=scorer,
                 seed=options.seed + i,
             )
         )
     if callbacks.on_file is not None:
         callbacks.on_file(len(paths), len(paths), "")
     return GraspExamples.concatenate(parts)
+
+
+def _view_scorer(model):
+    """``candidates -> scores`` of ``model`` for choosing the table-view candidates to label."""
+    from grasptune.learn.evaluate import NetworkScorer
+
+    scorer = NetworkScorer(model)
+    return lambda candidates: scorer(candidates, None)
 
 
 def _check_out(out: Path, overwrite: bool) -> None:
@@ -264,9 +304,10 @@ def finetune_model(
             f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the datasets are "
             f"for '{gripper.name}'"
         )
-    examples = _load_all(paths, data, num_points, callbacks)
+    examples = _load_all(paths, data, num_points, callbacks, scorer=_view_scorer(model))
     rng = np.random.default_rng(data.seed)
     train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+    train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
     if replay_paths:
         replay_options = DataOptions(
             labels="friction",

@@ -230,12 +230,15 @@ def simulate(
     protocol = config.protocol
     if config.density is not None and config.mass is not None:
         raise GrasptuneError("give the object's --mass or its --density, not both")
+    mass = config.mass
+    if mass is None and config.density is None:
+        mass = mesh.metadata.get("mass")  # the dataset's, when generate recorded one
     density = (
         None
-        if config.mass is not None
+        if mass is not None
         else (DEFAULT_DENSITY if config.density is None else config.density)
     )
-    group = result_name(protocol, config.mass, density)
+    group = result_name(protocol, mass, density)
     if group in sim_groups(dataset) and not overwrite:
         raise GrasptuneError(
             f"{dataset} already holds simulation results '{group}'; use --overwrite to replace them"
@@ -244,7 +247,7 @@ def simulate(
     if n_all == 0:
         raise GrasptuneError(f"{dataset} holds no grasps to simulate")
     n = min(n_all, config.limit or n_all)
-    inertia = object_inertia(mesh, mass=config.mass, density=density)
+    inertia = object_inertia(mesh, mass=mass, density=density)
     say(f"decomposing {mesh.metadata.get('name', 'object')} into convex parts")
     with timer("decompose"):
         parts = decompose(mesh, config.decomposition)

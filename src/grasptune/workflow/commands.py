@@ -13,8 +13,9 @@ from typing import Annotated
 
 import typer
 
-from grasptune.console import exit_on_interrupt, stderr_console
+from grasptune.console import SUCCESS_COLUMNS, exit_on_interrupt, stderr_console, success_cells
 from grasptune.learn.scenes import SCENE_VIEWS
+from grasptune.workflow.stages import RUN_CEILING
 
 
 class ConsoleHooks:
@@ -100,17 +101,16 @@ def _summary_tables(summary: dict, console) -> None:
             title=f"grasp success in simulation, {evaluation['trials']} paired trials "
             f"on {Path(evaluation['object']).name}"
         )
-        for column in ("model", "successes", "rate", "95 % CI", "failures"):
+        for column in ("model", *SUCCESS_COLUMNS):
             view.add_column(column)
         for label, key in (("base (before)", "before"), ("fine-tuned (after)", "after")):
-            s = evaluation[key]
-            failures = ", ".join(f"{k} {v}" for k, v in s["reasons"].items() if k != "held")
-            view.add_row(
-                label,
-                f"{s['successes']}/{s['trials']}",
-                f"{s['success_rate']:.0%}",
-                f"{s['ci95'][0]:.0%}–{s['ci95'][1]:.0%}",
-                failures or "-",
+            view.add_row(label, *success_cells(evaluation[key]))
+        paired = evaluation.get("paired")
+        if paired:
+            view.caption = (
+                f"{evaluation.get('physics', 'nominal')} physics; paired: fine-tuning won "
+                f"{paired['gains']} and lost {paired['losses']} trials "
+                f"(McNemar exact p = {paired['p_value']:.2g})"
             )
         console.print(view)
     console.print(f"total time this run: {summary['wall_s']:.1f} s")
@@ -147,6 +147,12 @@ def register(app: typer.Typer) -> None:
             int, typer.Option(help="Simulated table views added to the fine-tuning data.")
         ] = SCENE_VIEWS,
         trials: Annotated[int, typer.Option(help="Evaluation trials per model.")] = 30,
+        ceiling: Annotated[
+            int, typer.Option(help="Further candidates executed per trial (ceiling, ranking gap).")
+        ] = RUN_CEILING,
+        physics: Annotated[
+            str, typer.Option(help="Evaluation physics: perturbed (drawn per trial) or nominal.")
+        ] = "perturbed",
         eval_object: Annotated[
             Path | None, typer.Option(help="Mesh to evaluate on (default: the object).")
         ] = None,
@@ -175,6 +181,8 @@ def register(app: typer.Typer) -> None:
             epochs=epochs,
             scene_views=scene_views,
             trials=trials,
+            ceiling=ceiling,
+            physics=physics,
             eval_object=eval_object,
             report_max_grasps=report_max_grasps,
         )

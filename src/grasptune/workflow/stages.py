@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from grasptune import __version__
+from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import file_sha256
 from grasptune.learn.scenes import SCENE_VIEWS
@@ -64,6 +65,10 @@ class SilentHooks:
         pass
 
 
+RUN_CEILING = 4
+"""Candidates ``run`` executes per evaluation trial after each model's pick (its ceiling)."""
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Settings of ``grasptune run`` (each is the default of the stage's own verb).
@@ -83,6 +88,10 @@ class RunConfig:
         epochs: fine-tuning epochs (None: ``finetune``'s default).
         scene_views: simulated table views of the object added to the fine-tuning data.
         trials: evaluation trials per model.
+        ceiling: candidates executed per evaluation trial after each model's pick, for the
+            ceiling and the ranking gap (:func:`grasptune.learn.evaluate.ceiling_order`).
+        physics: the evaluation's physics, ``perturbed`` or ``nominal``
+            (:mod:`grasptune.learn.variation`).
         eval_object: mesh to evaluate on (None: the input mesh; for captures, the true mesh a
             synthetic capture records, else the reconstruction).
         report_max_grasps: grasps drawn in the report's 3D view.
@@ -102,6 +111,8 @@ class RunConfig:
     epochs: int | None = None
     scene_views: int = SCENE_VIEWS
     trials: int = 30
+    ceiling: int = RUN_CEILING
+    physics: str = "perturbed"
     eval_object: Path | None = None
     report_max_grasps: int = 600
 
@@ -110,6 +121,12 @@ class RunConfig:
             raise GrasptuneError(f"--num-grasps must be at least 1, got {self.num_grasps}")
         if self.trials < 1:
             raise GrasptuneError(f"--trials must be at least 1, got {self.trials}")
+        if self.ceiling < 0:
+            raise GrasptuneError(f"--ceiling must be 0 or more, got {self.ceiling}")
+        if self.physics not in PHYSICS_SETTINGS:
+            raise GrasptuneError(
+                f"--physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {self.physics!r}"
+            )
         if self.epochs is not None and self.epochs < 1:
             raise GrasptuneError(f"--epochs must be at least 1, got {self.epochs}")
         if self.report_max_grasps < 1:
@@ -228,6 +245,7 @@ def _generate_config(ctx: RunContext, method: str):
         num_grasps=ctx.config.num_grasps,
         seed=ctx.config.seed,
         max_friction=max_friction,
+        mass=ctx.config.mass,
     )
 
 
@@ -459,7 +477,10 @@ def _evaluate_key(ctx: RunContext) -> str:
             "trials": ctx.config.trials,
             "seed": ctx.config.seed,
             "gripper": ctx.config.gripper,
+            "mass": ctx.config.mass,
             "density": ctx.config.density,
+            "ceiling": ctx.config.ceiling,
+            "physics": ctx.config.physics,
             "v": __version__,
         }
     )
@@ -496,6 +517,7 @@ def _evaluate(ctx: RunContext) -> StageOutput:
         NetworkScorer,
         evaluate_object,
         load_evaluation_object,
+        paired_comparison,
     )
     from grasptune.learn.model import load_model
 
@@ -514,7 +536,10 @@ def _evaluate(ctx: RunContext) -> StageOutput:
         trials=ctx.config.trials,
         seed=ctx.config.seed,
         gripper=ctx.config.gripper,
+        mass=ctx.config.mass,
         density=ctx.config.density,
+        ceiling=ctx.config.ceiling,
+        physics=ctx.config.physics,
     )
     pending: dict[str, dict] = {}
     done = len(completed.get("before", []))
@@ -541,6 +566,9 @@ def _evaluate(ctx: RunContext) -> StageOutput:
             "object_why": why,
             "trials": config.trials,
             "seed": config.seed,
+            "ceiling_k": config.ceiling,
+            "physics": config.physics,
+            "paired": paired_comparison(results["before"]["records"], results["after"]["records"]),
             "models": {"before": str(base_model_path(ctx)), "after": str(ctx.layout.model)},
             "results": results,
         },
@@ -558,6 +586,9 @@ def _evaluate(ctx: RunContext) -> StageOutput:
             "object_why": why,
             "trials": config.trials,
             "seed": config.seed,
+            "ceiling_k": config.ceiling,
+            "physics": config.physics,
+            "paired": paired_comparison(results["before"]["records"], results["after"]["records"]),
             "base_model": str(base_model_path(ctx)),
             **summaries,
         },
