@@ -1,11 +1,16 @@
 # Two commands on a fresh machine: `make demo` (the main job on the bundled example) and
-# `make test` (lint, format check and the test suite). Both create .venv when it is missing.
+# `make test` (lint, format check and the whole test suite; `make test-fast` skips the tests
+# marked slow). Both create .venv, with every optional extra, when it is missing.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# PyTorch is installed before grasptune so that pip never resolves `torch>=...` to a CUDA build
+# of several GB: torch 2.13.0 is the CPU build on these machines (a local wheel). Elsewhere,
+# e.g. TORCH='torch --index-url https://download.pytorch.org/whl/cpu', or a CUDA index.
+TORCH ?= 'torch==2.13.0'
 
-.PHONY: demo test lint bench base-model clean
+.PHONY: demo test test-fast lint bench base-model clean
 
 # open3d-cpu (RGB-D reconstruction) needs Debian's libusb-1.0-0 at import time.
 $(STAMP): pyproject.toml
@@ -13,7 +18,8 @@ $(STAMP): pyproject.toml
 		(apt-get update && apt-get install -y libusb-1.0-0)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet $(TORCH)
+	$(BIN)/python -m pip install --quiet -e '.[all,dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -27,6 +33,12 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc
 
+# About a minute: the tests not marked slow.
+test-fast: lint
+	$(BIN)/python -m pytest -m "not slow"
+
+# Prints each benchmark's tables and writes them to benchmarks/results/ (git-ignored); the
+# committed figures are in benchmarks/RESULTS.md, updated by hand from these runs.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
 	$(BIN)/python benchmarks/simulation.py

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.extras import require
 from grasptune.reconstruct.camera import Intrinsics, check_rigid, opengl_to_opencv
 
 CAPTURE_FORMAT = "grasptune-capture"
@@ -95,7 +96,7 @@ class Capture:
 
 
 def _image_io():
-    import open3d as o3d
+    o3d = require("open3d", "reading and writing capture images")
 
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     return o3d

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from grasptune.extras import require
 from grasptune.geometry.surface import sample_uniform
 
 if TYPE_CHECKING:
@@ -42,7 +43,7 @@ class SurfaceComparison(NamedTuple):
 
 def surface_distance(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
     """Distance from (N, 3) points (metres) to the nearest point of ``mesh``: (N,) metres."""
-    import open3d as o3d
+    o3d = require("open3d", "comparing a reconstruction with its true mesh")
 
     scene = o3d.t.geometry.RaycastingScene()
     centre = mesh.bounds.mean(axis=0)  # float32 precision relative to the object

@@ -50,6 +50,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.extras import require
 from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays, project
 from grasptune.reconstruct.capture import Capture, Plane, load_depth
 from grasptune.reconstruct.observed import ObservedSurface, observation_normals
@@ -196,7 +197,7 @@ def table_frame(plane: Plane, centre: np.ndarray) -> np.ndarray:
 
 def find_table(points: np.ndarray, eyes: np.ndarray, config: FusionConfig) -> Plane:
     """The dominant plane of (N, 3) world points, normal towards the (M, 3) camera centres."""
-    import open3d as o3d
+    o3d = require("open3d", "reconstruct")
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     o3d.utility.random.seed(config.seed)
@@ -287,8 +288,8 @@ def integrate_tsdf(
 
     Returns (tsdf (X, Y, Z) float32 in [-1, 1], weight (X, Y, Z) float32, origin index (3,) int).
     """
-    import open3d as o3d
-    import open3d.core as o3c
+    o3d = require("open3d", "reconstruct")
+    o3c = require("open3d.core", "reconstruct")
 
     v = config.voxel_size
     res = 8

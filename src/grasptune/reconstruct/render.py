@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.extras import require
 from grasptune.reconstruct.camera import Intrinsics, pixel_rays
 from grasptune.reconstruct.capture import Plane, write_capture_json, write_image
 from grasptune.reconstruct.plan import CapturePlan
@@ -32,6 +33,11 @@ SHADOW_RAY_OFFSET = 2e-4
 OBJECT_ALBEDO = np.array([0.85, 0.5, 0.2])
 TABLE_ALBEDO = (np.array([0.55, 0.55, 0.55]), np.array([0.35, 0.35, 0.38]))
 CHECKER_SIZE = 0.05
+
+_PURPOSE = "depth rendering (render-capture, evaluate, the table views of train and finetune)"
+# Checked on import as well as on use: a caller that skips a view on a GrasptuneError (nothing
+# in view) must still stop at a missing Open3D rather than train without its table views.
+require("open3d", _PURPOSE)
 
 
 @dataclass(frozen=True)
@@ -92,7 +98,7 @@ class Renderer:
     """Ray casting of one :class:`TableScene` (object is geometry 0, table geometry 1)."""
 
     def __init__(self, scene: TableScene):
-        import open3d as o3d
+        o3d = require("open3d", _PURPOSE)
 
         self.scene = scene
         self._o3d = o3d

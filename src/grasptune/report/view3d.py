@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from grasptune.extras import require
 from grasptune.gripper import GripperSpec
 from grasptune.report.data import NOT_SIMULATED, DatasetData
 
@@ -107,7 +108,7 @@ def _finite(values: np.ndarray, digits: int = 4) -> list[float]:
 
 def _grasp_trace(name: str, line: dict[str, Any]):
     """An empty line trace of grasp skeletons, which :data:`VIEW_SCRIPT` fills."""
-    import plotly.graph_objects as go
+    go = require("plotly.graph_objects", "the report's 3D view")
 
     return go.Scatter3d(
         x=[],
@@ -141,8 +142,8 @@ class View:
 
 def build_view(dataset: DatasetData, max_grasps: int) -> View:
     """The figure and grasp data of the 3D view of ``dataset`` (which must have its geometry)."""
-    import plotly.graph_objects as go
-    import plotly.io as pio
+    go = require("plotly.graph_objects", "the report's 3D view")
+    pio = require("plotly.io", "the report's 3D view")
 
     if dataset.poses is None or dataset.gripper is None or dataset.vertices is None:
         raise ValueError("build_view needs a dataset read with its geometry")

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from grasptune.errors import GrasptuneError
+from grasptune.extras import require
 from grasptune.gripper import GripperSpec
 from grasptune.io.hashing import file_sha256
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions
@@ -373,10 +374,7 @@ def _pad(outcomes: TrialOutcomes, score: np.ndarray, n_all: int):
 
 
 def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, resumed: int) -> None:
-    try:
-        import ray
-    except ImportError as exc:  # pragma: no cover - ray is a dependency
-        raise GrasptuneError("--ray needs the 'ray' package") from exc
+    ray = require("ray", "simulate --ray")
     started_here = False
     if not ray.is_initialized():
         try:
