@@ -269,6 +269,12 @@ def _reasons(reasons: Any) -> str:
     return ", ".join(f"{_e(k)} {v}" for k, v in failures) or "none"
 
 
+def _ceiling(r: dict) -> str:
+    if not r.get("ceiling_k"):
+        return "–"
+    return f"{_e(r.get('ceiling_trials', '–'))} / {_e(r.get('trials', '–'))}"
+
+
 def _evaluation(run: RunData) -> str:
     title = '<section id="evaluation"><h2>Evaluation: grasp success in simulation</h2>'
     ev = run.evaluation
@@ -281,10 +287,12 @@ def _evaluation(run: RunData) -> str:
     for label, model in (("before", base), ("after", tuned)):
         r = ev[label]
         seconds = r.get("seconds")
+        gap = r.get("ranking_gap") if r.get("ceiling_k") else None
         rows.append(
             f'<tr><td>{label}</td><td class="l">{_e(Path(str(model)).name)}</td>'
             f"<td>{_e(r.get('successes', '–'))} / {_e(r.get('trials', '–'))}</td>"
             f"<td>{_pct(r.get('success_rate'))}</td><td>{_ci(r.get('ci95'))}</td>"
+            f"<td>{_ceiling(r)}</td><td>{'–' if gap is None else _e(gap)}</td>"
             f"<td>{'–' if seconds is None else f'{float(seconds):.1f}'}</td>"
             f'<td class="l">{_reasons(r.get("reasons"))}</td></tr>'
         )
@@ -295,11 +303,25 @@ def _evaluation(run: RunData) -> str:
         else f"<p>Change: {100 * (float(a) - float(b)):+.1f} percentage points over the same "
         f"{_e(ev.get('trials', ev['before'].get('trials')))} paired trials (seed "
         f"{_e(ev.get('seed', '–'))}: each trial places the object and the camera the same way "
-        "for both models).</p>"
+        f"for both models), under {_e(ev.get('physics', 'nominal'))} physics.</p>"
     )
+    paired = ev.get("paired")
+    if paired:
+        change += (
+            f"<p>Paired: fine-tuning won {_e(paired['gains'])} trials and lost "
+            f"{_e(paired['losses'])} (McNemar exact p = {float(paired['p_value']):.2g}).</p>"
+        )
+    k = ev["before"].get("ceiling_k")
+    if k:
+        change += (
+            f"<p>Ceiling: a trial counts when the pick or one of {_e(k)} further candidates "
+            "(those force closure on the true mesh ranks best) held; the ranking gap counts "
+            "the trials where one held but the pick failed.</p>"
+        )
     return (
         title + '<table><tr><th>model</th><th class="l">file</th><th>successes / trials</th>'
-        "<th>rate</th><th>95 % CI (Wilson)</th><th>time (s)</th>"
+        "<th>rate</th><th>95 % CI (Wilson)</th><th>ceiling</th><th>ranking gap</th>"
+        "<th>time (s)</th>"
         '<th class="l">failure reasons</th></tr>'
         + "".join(rows)
         + "</table>"

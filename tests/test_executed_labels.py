@@ -1,0 +1,212 @@
+"""Issue 13: the evaluation's ceiling, perturbed physics, real masses and executed labels."""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasptune.gripper import load_gripper
+from grasptune.learn.evaluate import (
+    EvaluateConfig,
+    ForceClosureScorer,
+    evaluate_object,
+    mcnemar_exact,
+    paired_comparison,
+)
+from grasptune.learn.labels import BAD, GOOD
+from grasptune.learn.variation import NOMINAL_DRAW, PERTURBED, TRAINING, evaluation_draw
+from grasptune.sim.tabletop import TabletopSim, execute_grasps
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+FRANKA = load_gripper("franka")
+
+
+def top_down(origin, closing=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """(4, 4) world grasp pose approaching along world −z, closing along ``closing``."""
+    x = np.array([0.0, 0.0, -1.0])
+    y = np.asarray(closing, float)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
+    pose[:3, 3] = origin
+    return pose
+
+
+@pytest.fixture(scope="module")
+def brick():
+    mesh = trimesh.creation.box((0.05, 0.065, 0.05))
+    mesh.metadata["mass"] = 0.2
+    return mesh
+
+
+@pytest.fixture(scope="module")
+def brick_trials(brick):
+    """The same three trials with no further candidates and with four, perturbed physics."""
+    scorers = {"fc": ForceClosureScorer(), "worst": ForceClosureScorer(worst=True)}
+    config = EvaluateConfig(trials=3, seed=5, physics="perturbed")
+    without = evaluate_object(brick, scorers, config)
+    with_k = evaluate_object(brick, scorers, replace(config, ceiling=4))
+    return without, with_k
+
+
+def test_ceiling_equals_success_without_further_candidates(brick_trials):
+    without, _ = brick_trials
+    for summary in without.values():
+        assert summary["ceiling_trials"] == summary["successes"]
+        assert summary["ranking_gap"] == 0
+        assert summary["no_success"] == summary["trials"] - summary["successes"]
+
+
+def test_ceiling_is_at_least_success_and_the_pick_does_not_change(brick_trials):
+    without, with_k = brick_trials
+    for name, summary in with_k.items():
+        assert summary["ceiling_trials"] >= summary["successes"]
+        assert summary["ranking_gap"] == summary["ceiling_trials"] - summary["successes"]
+        assert summary["no_success"] == summary["trials"] - summary["ceiling_trials"]
+        for a, b in zip(without[name]["records"], summary["records"]):
+            # the pick's outcome does not depend on what else its batch executed
+            assert (a["pick"], a["success"], a["reason"]) == (b["pick"], b["success"], b["reason"])
+            assert b["any_success"] >= b["success"]
+            assert b["executed"] <= 1 + 4
+
+
+def test_the_worst_ranking_leaves_a_gap_the_reference_closes(brick_trials):
+    _, with_k = brick_trials
+    fc, worst = with_k["fc"], with_k["worst"]
+    assert fc["successes"] == fc["trials"]  # a brick on a table: the best force closure holds
+    assert worst["ranking_gap"] >= 1  # the worst pick fails where a better candidate held
+
+
+def test_perturbed_physics_is_seeded_and_paired(brick_trials):
+    _, with_k = brick_trials
+    fc, worst = with_k["fc"]["records"], with_k["worst"]["records"]
+    for a, b in zip(fc, worst):
+        assert a["physics"] == b["physics"]  # both models meet the same physics per trial
+    frictions = [r["physics"]["friction"] for r in fc]
+    assert len(set(frictions)) == len(frictions)
+    assert evaluation_draw("perturbed", 5, 1) == evaluation_draw("perturbed", 5, 1)
+    assert evaluation_draw("perturbed", 5, 1) != evaluation_draw("perturbed", 6, 1)
+    assert evaluation_draw("nominal", 5, 1) is NOMINAL_DRAW
+    draws = [PERTURBED.draw(np.random.default_rng(i)) for i in range(200)]
+    friction = np.array([d.physics.friction for d in draws])
+    assert PERTURBED.friction[0] <= friction.min() and friction.max() <= PERTURBED.friction[1]
+    # the evaluation reaches frictions the training's views never draw
+    assert (friction < TRAINING.friction[0]).any() and (friction > TRAINING.friction[1]).any()
+    offsets = np.array([np.linalg.norm(d.aim_offset) for d in draws])
+    assert offsets.max() <= PERTURBED.aim_offset + 1e-12
+
+
+def test_mcnemar_exact_and_the_regression_rule():
+    assert mcnemar_exact(8, 1) == pytest.approx(2 * 10 / 512)
+    assert mcnemar_exact(0, 0) == 1.0
+    before = [{"trial": t, "success": t < 50} for t in range(100)]
+    after = [{"trial": t, "success": t < 40} for t in range(100)]
+    paired = paired_comparison(before, after)
+    assert (paired["gains"], paired["losses"]) == (0, 10)
+    assert paired["regression"] and paired["p_value"] < 0.01
+    same = paired_comparison(before, before)
+    assert not same["regression"] and same["p_value"] == 1.0
+
+
+def test_executed_pick_labels_on_a_box(brick):
+    sim = TabletopSim(brick, FRANKA, mass=0.2)
+    rest = sim.settle(np.eye(4) + _lift(0.025))
+    top = rest[2, 3] + 0.025
+    half_pad = FRANKA.pad_length / 2
+    centred = top_down([rest[0, 3], rest[1, 3], top - half_pad - 0.005])
+    through_table = top_down([rest[0, 3] - 0.12, rest[1, 3], 0.0], closing=(0.0, 1.0, 0.0))
+    beside = top_down([rest[0, 3] + 0.12, rest[1, 3], 0.03])
+    outcomes = sim.execute_many(rest, np.stack([centred, through_table, beside]))
+    assert outcomes[0].reason == "held", outcomes[0]
+    assert outcomes[1].reason == "blocked" and outcomes[1].blocked_by == "table_grasp"
+    assert outcomes[2].reason == "missed"
+    # a batch of one gives the same outcomes
+    assert [sim.execute(rest, p) for p in (centred, through_table, beside)] == outcomes
+
+
+def _lift(height: float) -> np.ndarray:
+    offset = np.zeros((4, 4))
+    offset[2, 3] = height
+    return offset
+
+
+def test_executed_scene_labels_on_a_box(brick, rng):
+    from grasptune.learn.scenes import scene_examples
+
+    points, centroids, labels, info = scene_examples(brick, FRANKA, 2, 64, rng)
+    assert set(np.unique(labels)) <= {BAD, GOOD}
+    outcomes = info["scene_outcomes"]
+    executed = sum(v for k, v in outcomes.items() if k != "decomposition")
+    assert executed == len(labels) == info["scene_candidates"]
+    assert np.sum(labels == GOOD) == outcomes.get("held", 0) > 0
+    assert info["scene_mass"] == pytest.approx(0.2)  # the mesh's mass, not a density
+
+
+def test_dataset_mass_reaches_the_simulation(tmp_path):
+    import mujoco
+
+    from grasptune.io.dataset import object_mass, read_mesh, read_sim
+    from grasptune.learn.evaluate import load_evaluation_object
+    from grasptune.pipeline import GenerateConfig, generate
+    from grasptune.sim.runner import SimulateConfig, simulate
+
+    mesh_path = tmp_path / "brick.obj"
+    trimesh.creation.box((0.05, 0.065, 0.05)).export(mesh_path)
+    dataset = tmp_path / "brick.h5"
+    generate(mesh_path, dataset, GenerateConfig(num_grasps=40, mass=0.8))
+    assert object_mass(dataset) == pytest.approx(0.8)
+    simulate(dataset, SimulateConfig(limit=8))
+    assert read_sim(dataset)["attrs"]["mass"] == pytest.approx(0.8)
+    mesh = load_evaluation_object(dataset)
+    assert mesh.metadata["mass"] == pytest.approx(0.8)
+    # the weight the table carries in the tabletop simulation is the dataset's mass times g
+    sim = TabletopSim(mesh, FRANKA, mass=mesh.metadata["mass"])
+    sim.settle(_lift(0.025) + np.eye(4))
+    model, data = sim.scene.model, sim.data
+    force = np.zeros(6)
+    normal = 0.0
+    for i in range(data.ncon):
+        mujoco.mj_contactForce(model, data, i, force)
+        normal += abs(force[0]) * abs(data.contact.frame[i][2])
+    assert normal == pytest.approx(0.8 * 9.81, rel=0.03)
+    assert read_mesh(dataset).metadata["mass"] == pytest.approx(0.8)
+
+
+@pytest.mark.slow
+def test_finetuning_on_executed_labels_ranks_held_above_dropped():
+    from grasptune.learn.data import GraspExamples, replay_examples
+    from grasptune.learn.labels import class_scores
+    from grasptune.learn.scenes import scene_examples
+    from grasptune.learn.stages import load_default_or
+    from grasptune.learn.train import FINETUNE_DEFAULTS, fit, predict_probabilities
+
+    # A long heavy bar: held near its centre, turned out of the pads further out, although the
+    # closing regions look alike (only the centroid input tells them apart).
+    bar = trimesh.creation.box((0.3, 0.03, 0.03))
+    bar.metadata["mass"] = 1.0
+    train = scene_examples(bar, FRANKA, 8, 256, np.random.default_rng(0), physics="nominal")
+    test = scene_examples(
+        bar, FRANKA, 3, 256, np.random.default_rng(1), physics="nominal", per_view=120
+    )
+    loaded = load_default_or(None)
+    model = loaded.model
+
+    def auc() -> float:
+        scores = class_scores(predict_probabilities(model, test[0], test[1]))
+        good, bad = scores[test[2] == GOOD], scores[test[2] == BAD]
+        return float((good[:, None] > bad[None, :]).mean())
+
+    before = auc()
+    examples = GraspExamples(train[0], train[1], train[2], np.zeros(len(train[2]), int), ["bar"])
+    replay = replay_examples(loaded.extra["replay"], 256, np.random.default_rng(0))
+    with tempfile.TemporaryDirectory() as folder:
+        config = replace(FINETUNE_DEFAULTS, epochs=2)
+        fit(model, examples, {}, config, out=Path(folder) / "m.pt", key="t", replay=replay)
+    after = auc()
+    assert after > before + 0.05, (before, after)
+    assert after > 0.7, (before, after)
