@@ -20,7 +20,7 @@ from grasptune.learn.evaluate import (
 )
 from grasptune.learn.labels import BAD, GOOD
 from grasptune.learn.variation import NOMINAL_DRAW, PERTURBED, TRAINING, evaluation_draw
-from grasptune.sim.tabletop import TabletopSim, execute_grasps
+from grasptune.sim.tabletop import TabletopSim
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -138,7 +138,7 @@ def _lift(height: float) -> np.ndarray:
 def test_executed_scene_labels_on_a_box(brick, rng):
     from grasptune.learn.scenes import scene_examples
 
-    points, centroids, labels, info = scene_examples(brick, FRANKA, 2, 64, rng)
+    _, _, labels, info = scene_examples(brick, FRANKA, 2, 64, rng)
     assert set(np.unique(labels)) <= {BAD, GOOD}
     outcomes = info["scene_outcomes"]
     executed = sum(v for k, v in outcomes.items() if k != "decomposition")
