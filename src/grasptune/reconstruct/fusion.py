@@ -24,9 +24,9 @@
    subdivided until no edge is longer than ``max_edge``: a uniform density at or above what
    grasp sampling needs. Smoothing is umbrella (Laplacian) smoothing, 10 passes of λ = 0.5, by
    default: grasp generation takes each contact's *face* normal, and marching tetrahedra on a
-   noisy field leave facets whose normals are several degrees off (median 6–12° at the contacts
-   of generated grasps with Taubin's filter of 10 passes, 4–6° with this; measured on three
-   YCB scans). The volume is restored after each pass (trimesh's volume constraint:
+   noisy field leave facets whose normals are several degrees off; this filter brings them
+   closer to the object's than Taubin's does (figures: ``docs/reconstruction.md``). The volume
+   is restored after each pass (trimesh's volume constraint:
    a scaling about the centre of mass), so the filter's shrinkage does not add up. Taubin's
    λ|μ filter (shrink-free by design, but it keeps more of the facets) is
    ``smoothing_filter="taubin"``.

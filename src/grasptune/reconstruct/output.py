@@ -45,11 +45,10 @@ SIDECAR_OBSERVATION_KEYS = (
 )
 
 #: Friction limit recommended for grasps generated on a reconstruction, instead of generation's
-#: μ = 2. The face normals of a fused mesh differ from the object's by a few degrees (median
-#: 4–6° at the contacts), and near μ = 2 one degree is Δμ ≈ 0.09 (dμ/dα = 1 + μ²): about 40 % of
-#: the grasps needing 1.8–2.0 on a reconstruction fail on the true mesh. With 1.6, 84 % of the
-#: grasps hold on the truth against 80 % with 2.0 (mean of the 20 shared YCB scans,
-#: ``benchmarks/reconstruction.py``). ``grasptune generate`` reads it from the sidecar.
+#: μ = 2. The face normals of a fused mesh differ from the object's by a few degrees, and near
+#: μ = 2 one degree is Δμ ≈ 0.09 (dμ/dα = 1 + μ²), so grasps that need almost μ = 2 on the
+#: reconstruction are the likeliest to fail on the object (``benchmarks/RESULTS.md``,
+#: "Reconstruction"). ``grasptune generate`` reads it from the sidecar.
 RECOMMENDED_MAX_FRICTION = 1.6
 
 
