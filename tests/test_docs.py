@@ -126,3 +126,31 @@ def test_quick_start_commands_have_the_documented_options():
         for option in options:
             assert option in result.stdout, f"`grasptune {verb}` has no option {option}"
         assert (REPO / argv[2]).exists(), f"the quick start's input {argv[2]} is missing"
+
+
+@pytest.mark.parametrize(
+    ("module", "extra"),
+    [("open3d", "reconstruct"), ("plotly.graph_objects", "report"), ("ray", "ray")],
+)
+def test_a_missing_extra_is_one_error_naming_it(module, extra, monkeypatch, capsys):
+    """The README's promise: without an extra, the command fails with one line naming it."""
+    from grasptune.cli import app
+    from grasptune.errors import GrasptuneError
+    from grasptune.extras import require
+
+    for name in {module, module.split(".")[0]}:
+        monkeypatch.setitem(sys.modules, name, None)  # as if not installed
+    with pytest.raises(GrasptuneError, match=rf"pip install 'grasptune\[{extra}\]'$") as error:
+        require(module, "this command")
+    assert isinstance(error.value, ImportError)  # `except ImportError` fallbacks still apply
+
+    @app.command("needs-extra", hidden=True)
+    def _needs_extra() -> None:
+        require(module, "this command")
+
+    try:
+        assert main(["needs-extra"]) == 2
+    finally:
+        app.registered_commands.pop()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("grasptune: error: this command needs "), err
