@@ -1,24 +1,31 @@
-"""Benchmark of fine-tuning: grasp success in simulation before and after, per novel object.
+"""Benchmark of fine-tuning: success, ceiling and ranking gap before and after, per novel object.
 
-The paper's table (real robot, 3 trials per object, before/after fine-tuning) in simulation with
-many more trials. For every novel object (left out of the base model's training set):
+For every novel object (not in the base model's training set: the five shared scans held out of
+it and procedurally generated pybullet objects), with its real mass (published YCB masses; the
+URDF's for pybullet objects):
 
-* fine-tunes the base model on the object's data, three ways (the ablation):
-  (a) antipodal grasps + force-closure labels, (b) orientation-sampled + force closure,
-  (c) orientation-sampled + force closure + simulation rescoring (the method); each fine-tune is
-  timed;
-* evaluates, paired (same poses, same views, same candidates), the base model, (a), (b), (c) and a
-  reference ranking by force closure on the true mesh, ``--trials`` per object
-  (:mod:`grasptune.learn.evaluate`);
-* then evaluates every (c) model and the base model on objects of the base set to show whether
-  fine-tuning on one object costs the others (> 5 points is a regression).
+* generates 6,500 grasps (orientation method, ``--mass``) and simulates them at 25 N;
+* fine-tunes the base model on them, once per variant of the fine-tuning data (the ablation):
 
-The datasets come from ``benchmarks/results/simulation_work/`` (``benchmarks/simulation.py``
-leaves them there: 6,500 grasps per object and method, simulated at 25 N); missing ones are made
-with the same settings. Timings are reported, never asserted. Run from the repository root with
-nothing else running (2 cores)::
+  - ``dataset``: the dataset's grasps with their simulation labels, no table views;
+  - ``views_fc``: + the table-view candidates labelled by force closure on the true mesh;
+  - ``views_exec_nominal``: + the same candidates executed in MuJoCo at nominal physics;
+  - ``views_exec``: + executed under physics drawn per view (the default of ``finetune``);
 
-    .venv/bin/python benchmarks/finetune.py --trials 30
+* evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
+  same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
+  friction, mass, force cap, camera and depth noise drawn per trial from ranges wider than the
+  training's), executing ``--ceiling`` further candidates per trial for the ceiling and the
+  ranking gap (:mod:`grasptune.learn.evaluate`); McNemar's exact test per object and pooled;
+* evaluates the base model and each object's ``views_exec`` model on objects of the base set
+  (the replay must hold them).
+
+Training scenes use the generators ``default_rng(seed + i)`` of ``finetune``; the evaluation uses
+``default_rng([eval_seed, trial])`` with ``--eval-seed`` (default 1000) so no evaluation trial
+reuses a training scene's stream. Timings are reported, never asserted. Run from the repository
+root with nothing else running (2 cores)::
+
+    .venv/bin/python benchmarks/finetune.py --trials 100
 """
 
 from __future__ import annotations
@@ -26,192 +33,263 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_OBJECTS = REPO_ROOT.parent / "shared" / "objects"
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
-NOVEL = ("006_mustard_bottle", "010_potted_meat_can", "048_hammer", "061_foam_brick", "065-a_cups")
-REGRESSION = ("002_master_chef_can", "005_tomato_soup_can", "009_gelatin_box", "013_apple")
+NOVEL = (
+    "006_mustard_bottle",
+    "010_potted_meat_can",
+    "048_hammer",
+    "061_foam_brick",
+    "065-a_cups",
+    "pybullet_000",
+    "pybullet_003",
+    "pybullet_009",
+)
+REGRESSION = ("005_tomato_soup_can", "009_gelatin_box", "013_apple", "037_scissors")
 VARIANTS = {
-    "a_antipodal_fc": ("antipodal", "friction"),
-    "b_orientation_fc": ("orientation", "friction"),
-    "c_orientation_fc_sim": ("orientation", "auto"),
+    "dataset": {"scene_views": 0},
+    "views_fc": {"scene_labels": "force-closure"},
+    "views_exec_nominal": {"scene_labels": "executed", "scene_physics": "nominal"},
+    "views_exec": {"scene_labels": "executed", "scene_physics": "training"},
 }
-REGRESSION_POINTS = 0.05
+HEADLINE = "views_exec"
 
 
-def dataset(work: Path, objects: Path, name: str, method: str) -> Path:
-    """The object's dataset for ``method`` with simulation scores (made when missing)."""
+def dataset(work: Path, name: str) -> tuple[Path, Path, float | None]:
+    """The object's mesh, its simulated orientation dataset (made when missing) and mass."""
     from grasptune.io.dataset import sim_groups
     from grasptune.pipeline import GenerateConfig, generate
     from grasptune.sim.runner import SimulateConfig, simulate
+    from novel_objects import object_file
 
-    path = work / f"{name}_{method}.h5"
+    mesh, mass = object_file(name, work)
+    path = work / f"{name}_orientation_mass.h5"
     if not path.exists():
-        print(f"  generating {path.name}", flush=True)
-        generate(objects / f"{name}.obj", path, GenerateConfig(method=method))
+        print(f"  generating {path.name} (mass {mass} kg)", flush=True)
+        generate(mesh, path, GenerateConfig(mass=mass))
     if not sim_groups(path):
         print(f"  simulating {path.name}", flush=True)
         simulate(path, SimulateConfig())
-    return path
+    return mesh, path, mass
 
 
 def rate(summary: dict) -> str:
     lo, hi = summary["ci95"]
-    share = f"{summary['success_rate']:.0%}, {lo:.0%}–{hi:.0%}"
-    return f"{summary['successes']}/{summary['trials']} ({share})"
+    return f"{summary['successes']}/{summary['trials']} ({lo:.0%}–{hi:.0%})"
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--objects", type=Path, default=DEFAULT_OBJECTS)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--base", type=Path, default=None, help="default: the shipped model")
     parser.add_argument("--novel", nargs="*", default=list(NOVEL))
     parser.add_argument("--regression", nargs="*", default=list(REGRESSION))
-    parser.add_argument("--trials", type=int, default=30)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--ceiling", type=int, default=6)
+    parser.add_argument("--physics", default="perturbed")
+    parser.add_argument("--seed", type=int, default=0, help="fine-tuning seed")
+    parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    parser.add_argument("--tag", default="finetune", help="name of the results files")
     args = parser.parse_args()
+    sys.path.insert(0, str(Path(__file__).parent))
 
     from grasptune.learn.evaluate import (
         EvaluateConfig,
-        ForceClosureScorer,
         NetworkScorer,
         evaluate_object,
         load_evaluation_object,
+        mcnemar_exact,
+        paired_comparison,
     )
     from grasptune.learn.stages import DataOptions, finetune_model, load_default_or
 
-    work = args.out / "simulation_work"
-    models_dir = args.out / "finetune_models"
+    work = args.out / "finetune_work"
     work.mkdir(parents=True, exist_ok=True)
-    models_dir.mkdir(parents=True, exist_ok=True)
     base = load_default_or(args.base)
-    config = EvaluateConfig(trials=args.trials, seed=args.seed)
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO_ROOT
+    ).stdout.strip()
     results: dict = {
+        "command": " ".join(["benchmarks/finetune.py", *sys.argv[1:]]),
+        "commit": commit,
         "machine": {"platform": platform.platform(), "python": sys.version.split()[0]},
         "base": str(base.path),
-        "base_objects": base.meta.get("objects", []),
         "trials": args.trials,
+        "ceiling_k": args.ceiling,
+        "physics": args.physics,
         "seed": args.seed,
+        "eval_seed": args.eval_seed,
+        "variants": args.variants,
         "novel": {},
         "regression": {},
     }
-    tuned_c: dict[str, object] = {}
+    headline: dict[str, object] = {}
     for name in args.novel:
-        print(f"{name}", flush=True)
-        if name in results["base_objects"]:
+        print(name, flush=True)
+        if name in base.meta.get("objects", []):
             print(f"  warning: {name} is in the base model's training set", flush=True)
-        entry: dict = {"finetune": {}}
+        mesh_path, path, mass = dataset(work, name)
+        entry: dict = {"mass": mass, "finetune": {}}
         scorers = {"base": NetworkScorer(base.model)}
         for variant in args.variants:
-            method, labels = VARIANTS[variant]
-            path = dataset(work, args.objects, name, method)
-            out = models_dir / f"{name}_{variant}.pt"
+            out = work / f"{name}_{variant}_s{args.seed}.pt"
             started = time.perf_counter()
-            result = finetune_model(
-                [path],
-                out,
-                base=base.path,
-                data=DataOptions(labels=labels),
-                overwrite=True,
-            )
-            wall = time.perf_counter() - started
-            last = result.history[-1]
+            if not out.exists():
+                finetune_model(
+                    [path],
+                    out,
+                    base=base.path,
+                    data=DataOptions(seed=args.seed, **VARIANTS[variant]),
+                    overwrite=True,
+                )
+            loaded = load_default_or(out)
+            source = loaded.meta["sources"][0]
             entry["finetune"][variant] = {
-                "wall_s": wall,
-                "labels": result.meta["sources"][0]["labels"],
-                "grasps": result.meta["sources"][0]["grasps"],
-                "classes": result.meta["sources"][0]["classes"],
-                "val": last["val"],
-                "replay_val": last["replay_val"],
+                "wall_s": time.perf_counter() - started,
+                "classes": source["classes"],
+                "scene_outcomes": source.get("scene_outcomes"),
             }
+            print(f"  fine-tune {variant}: {time.perf_counter() - started:.0f} s", flush=True)
+            scorers[variant] = NetworkScorer(loaded.model)
+            if variant == HEADLINE:
+                headline[name] = loaded.model
+        config = EvaluateConfig(
+            trials=args.trials,
+            seed=args.eval_seed,
+            ceiling=args.ceiling,
+            physics=args.physics,
+            mass=mass,
+        )
+        started = time.perf_counter()
+        summary = evaluate_object(load_evaluation_object(mesh_path), scorers, config, name=name)
+        entry["evaluate_wall_s"] = time.perf_counter() - started
+        entry["paired"] = {
+            v: paired_comparison(summary["base"]["records"], summary[v]["records"])
+            for v in args.variants
+        }
+        entry["records"] = {k: s.pop("records") for k, s in summary.items()}
+        entry["success"] = summary
+        for scorer_name, s in summary.items():
             print(
-                f"  fine-tune {variant}: {wall:.0f} s, val bal.acc "
-                f"{last['val']['balanced_accuracy']:.3f}, replay bal.acc "
-                f"{last['replay_val']['balanced_accuracy']:.3f}",
+                f"  {scorer_name}: {rate(s)} ceiling {s['ceiling_trials']} gap "
+                f"{s['ranking_gap']} {s['reasons']}",
                 flush=True,
             )
-            loaded = load_default_or(out)
-            scorers[variant] = NetworkScorer(loaded.model)
-            if variant == "c_orientation_fc_sim":
-                tuned_c[name] = loaded.model
-        scorers["force_closure_truth"] = ForceClosureScorer()
-        mesh = load_evaluation_object(args.objects / f"{name}.obj")
-        started = time.perf_counter()
-        summary = evaluate_object(mesh, scorers, config, name=name)
-        entry["evaluate_wall_s"] = time.perf_counter() - started
-        for scorer_name, s in summary.items():
-            s.pop("records")
-            print(f"  {scorer_name}: {rate(s)} {s['reasons']}", flush=True)
-        entry["success"] = summary
         results["novel"][name] = entry
-        write(args.out, results)
+        write(args.out, args.tag, results)
 
-    if tuned_c and args.regression:
+    if headline and args.regression:
         scorers = {"base": NetworkScorer(base.model)}
-        scorers.update({f"tuned_{n}": NetworkScorer(m) for n, m in tuned_c.items()})
+        scorers.update({f"tuned_{n}": NetworkScorer(m) for n, m in headline.items()})
         for name in args.regression:
             print(f"regression {name}", flush=True)
-            mesh = load_evaluation_object(args.objects / f"{name}.obj")
-            summary = evaluate_object(mesh, scorers, config, name=name)
-            for scorer_name, s in summary.items():
+            mesh_path, _, mass = dataset(work, name)
+            config = EvaluateConfig(
+                trials=args.trials, seed=args.eval_seed, physics=args.physics, mass=mass
+            )
+            summary = evaluate_object(load_evaluation_object(mesh_path), scorers, config)
+            entry = {
+                "mass": mass,
+                "paired": {
+                    k: paired_comparison(summary["base"]["records"], s["records"])
+                    for k, s in summary.items()
+                    if k != "base"
+                },
+            }
+            for s in summary.values():
                 s.pop("records")
-                print(f"  {scorer_name}: {rate(s)}", flush=True)
-            results["regression"][name] = summary
-            write(args.out, results)
-    write(args.out, results)
+            entry["success"] = summary
+            results["regression"][name] = entry
+            print("  " + ", ".join(f"{k} {s['successes']}" for k, s in summary.items()))
+            write(args.out, args.tag, results)
+
+    pooled = {}
+    for variant in args.variants:
+        gains = sum(e["paired"][variant]["gains"] for e in results["novel"].values())
+        losses = sum(e["paired"][variant]["losses"] for e in results["novel"].values())
+        p_value = mcnemar_exact(gains, losses)
+        pooled[variant] = {"gains": gains, "losses": losses, "p_value": p_value}
+    results["pooled"] = pooled
+    write(args.out, args.tag, results)
+    print(markdown(results))
     return 0
 
 
-def write(out: Path, results: dict) -> None:
-    (out / "finetune.json").write_text(json.dumps(results, indent=2) + "\n")
-    (out / "finetune.md").write_text(markdown(results))
+def write(out: Path, tag: str, results: dict) -> None:
+    (out / f"{tag}.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out / f"{tag}.md").write_text(markdown(results))
+
+
+def closed_share(base: dict, tuned: dict) -> str:
+    """Share of the base model's ranking gap that the tuned model closed (gap points)."""
+    gap = base["ranking_gap"]
+    if gap == 0:
+        return "–"
+    return f"{(gap - tuned['ranking_gap']) / gap:+.0%}"
 
 
 def markdown(results: dict) -> str:
+    variants = results["variants"]
     lines = [
-        f"Grasp success in simulation, {results['trials']} trials per object, seed "
-        f"{results['seed']} (paired: every model meets the same poses and views).",
+        f"`{results['command']}` at commit {results['commit']}: {results['trials']} paired trials "
+        f"per object, {results['physics']} physics, ceiling K = {results['ceiling_k']}, "
+        f"evaluation seed {results['eval_seed']}, fine-tuning seed {results['seed']}.",
         "",
-        "| novel object | base | (a) antipodal+FC | (b) orientation+FC | (c) +simulation | "
-        "FC on truth | fine-tune (c) |",
-        "|---|---|---|---|---|---|---|",
+        "Success (95 % CI), ceiling and ranking gap (trials where an executed candidate held "
+        "but the pick failed), base model against each fine-tuned variant; p: McNemar exact, "
+        "paired with the base.",
+        "",
+        "| object (mass) | base | ceiling | gap | "
+        + " | ".join(f"{v} | gap (closed) | p" for v in variants)
+        + " |",
+        "|---|---|---|---|" + "---|---|---|" * len(variants),
     ]
     for name, entry in results["novel"].items():
         s = entry["success"]
-
-        def cell(key: str, s=s) -> str:
-            return rate(s[key]) if key in s else "–"
-
-        ft = entry["finetune"].get("c_orientation_fc_sim", {})
-        lines.append(
-            f"| {name} | {cell('base')} | {cell('a_antipodal_fc')} | {cell('b_orientation_fc')}"
-            f" | {cell('c_orientation_fc_sim')} | {cell('force_closure_truth')} | "
-            f"{ft.get('wall_s', float('nan')):.0f} s |"
-        )
+        b = s["base"]
+        mass = entry["mass"]
+        cells = [
+            f"{name} ({'density' if mass is None else f'{1000 * mass:.0f} g'})",
+            rate(b),
+            f"{b['ceiling_trials']}",
+            f"{b['ranking_gap']}",
+        ]
+        for v in variants:
+            t = s[v]
+            cells += [
+                rate(t),
+                f"{t['ranking_gap']} ({closed_share(b, t)})",
+                f"{entry['paired'][v]['p_value']:.2g}",
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
+    if results.get("pooled"):
+        lines += ["", "Pooled over the novel objects (paired trials won / lost, against the base):"]
+        lines.append("")
+        for v, p in results["pooled"].items():
+            lines.append(f"- {v}: +{p['gains']} / −{p['losses']}, p = {p['p_value']:.2g}")
     if results["regression"]:
-        tuned = [k for k in next(iter(results["regression"].values())) if k != "base"]
+        tuned = [k for k in next(iter(results["regression"].values()))["success"] if k != "base"]
         lines += [
             "",
-            "Other objects (in the base set): base model against each (c) model "
-            f"(regression: more than {REGRESSION_POINTS:.0%} lower).",
+            "Objects of the base set: the base model against each object's "
+            f"{HEADLINE} model (⚠: a paired loss with p < 0.05 or more than 5 points).",
             "",
             "| object | base | " + " | ".join(t.removeprefix("tuned_") for t in tuned) + " |",
             "|---|---|" + "---|" * len(tuned),
         ]
-        for name, s in results["regression"].items():
-            b = s["base"]["success_rate"]
+        for name, entry in results["regression"].items():
+            s = entry["success"]
             cells = []
             for t in tuned:
-                r = s[t]["success_rate"]
-                flag = " ⚠" if r < b - REGRESSION_POINTS else ""
-                cells.append(f"{r:.0%}{flag}")
-            lines.append(f"| {name} | {b:.0%} | " + " | ".join(cells) + " |")
+                flag = " ⚠" if entry["paired"][t]["regression"] else ""
+                cells.append(f"{s[t]['successes']}{flag}")
+            lines.append(f"| {name} | {s['base']['successes']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

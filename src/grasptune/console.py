@@ -51,7 +51,17 @@ SUCCESS_COLUMNS = ("successes", "rate", "95 % CI", "ceiling", "ranking gap", "fa
 
 def success_cells(summary: dict) -> list[str]:
     """Table cells of one evaluation summary (:func:`grasptune.learn.evaluate.summarise`)."""
-    failures = ", ".join(f"{k} {v}" for k, v in summary["reasons"].items() if k != "held")
+    causes = summary.get("blocked_by") or {}
+    failures = ", ".join(
+        f"{k} {v}"
+        + (
+            f" ({', '.join(f'{c} {n}' for c, n in causes.items())})"
+            if k == "blocked" and causes
+            else ""
+        )
+        for k, v in summary["reasons"].items()
+        if k != "held"
+    )
     if summary.get("ceiling_k"):
         ceiling = f"{summary['ceiling_trials']}/{summary['trials']} (K={summary['ceiling_k']})"
         gap = str(summary["ranking_gap"])

@@ -82,9 +82,10 @@ def write_report(
 
 def render_report(run: RunData, max_grasps: int = DEFAULT_MAX_GRASPS) -> str:
     """The whole page as one string."""
-    from plotly.offline import get_plotlyjs
-
+    from grasptune.extras import require
     from grasptune.report.view3d import VIEW_SCRIPT, build_view
+
+    get_plotlyjs = require("plotly.offline", "the report").get_plotlyjs
 
     ds = run.dataset
     view = build_view(ds, max_grasps) if ds is not None and len(ds) else None

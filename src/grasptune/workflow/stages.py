@@ -392,6 +392,12 @@ def _train_config(ctx: RunContext):
     return replace(FINETUNE_DEFAULTS, epochs=epochs, seed=ctx.config.seed)
 
 
+def _data_options(ctx: RunContext):
+    from grasptune.learn.stages import DataOptions
+
+    return DataOptions(labels="auto", scene_views=ctx.config.scene_views, seed=ctx.config.seed)
+
+
 def _finetune_key(ctx: RunContext) -> str:
     from grasptune.learn.train import config_dict
 
@@ -405,14 +411,14 @@ def _finetune_key(ctx: RunContext) -> str:
             "base": file_sha256(base),
             "train": config_dict(_train_config(ctx)),
             "seed": ctx.config.seed,
-            "scene_views": ctx.config.scene_views,
+            "data": asdict(_data_options(ctx)),
             "v": __version__,
         }
     )
 
 
 def _finetune(ctx: RunContext) -> StageOutput:
-    from grasptune.learn.stages import Callbacks, DataOptions, finetune_model
+    from grasptune.learn.stages import Callbacks, finetune_model
 
     config = _train_config(ctx)
     epochs = config.epochs
@@ -432,7 +438,7 @@ def _finetune(ctx: RunContext) -> StageOutput:
         ctx.layout.model,
         base=base_model_path(ctx),
         train_config=config,
-        data=DataOptions(labels="auto", scene_views=ctx.config.scene_views, seed=ctx.config.seed),
+        data=_data_options(ctx),
         overwrite=True,
         callbacks=Callbacks(on_batch=on_batch, on_epoch=on_epoch),
     )
