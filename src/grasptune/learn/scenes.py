@@ -95,6 +95,9 @@ SCENE_PHYSICS = ("training", "nominal")
 SCENE_CANDIDATES = 56
 """Candidates labelled per view: the scorer's top :data:`SCENE_TOP` and a uniform random draw of
 the others (a view holds ~500)."""
+EXECUTION_THREADS = 2
+"""Rollout threads of the executed views (56 picks of a view: 33 picks/s on one thread, 57 on
+two, 2-core machine, ``benchmarks/tabletop.py``)."""
 SCENE_TOP = 16
 """Of a view's labelled candidates, how many are the scorer's best (the picks it would make)."""
 
@@ -123,7 +126,7 @@ def scene_examples(
     physics: str = "training",
     scorer=None,
     per_view: int = SCENE_CANDIDATES,
-    threads: int = 1,
+    threads: int = EXECUTION_THREADS,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
 
