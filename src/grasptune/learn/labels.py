@@ -11,19 +11,10 @@ removed from the good ones, as the method removes them:
   friction; the physics showed the object leaves the hand (or the hand cannot get there).
 * **Disturbed** (:data:`DISTURBED_FAILURES`: pushed, turned, no_stall) and **held**: their
   friction class. The free-floating trial closes with gravity off, so nothing holds the object
-  while the fingers push it; on a table the support and the object's weight resist the push.
-  ``benchmarks/sim_transfer.py`` measured this. It executes random tabletop candidates that are
-  collision-free and force-closed (μ ≤ 0.5 on the true mesh), and looks up the free-floating
-  outcome of the nearest dataset grasp. Near a lost grasp, candidates held less often on the
-  table than near a held one, on every object measured. Near a pushed, turned or stalled grasp
-  they held about as often on the hammer and the foam brick, but less often on the potted meat
-  can (README, "Simulation outcomes on a table"). With every failed trial bad (the first rule),
-  ``benchmarks/finetune.py --seed 0`` at commit 0ee40de gave the fine-tuned hammer and foam
-  brick 85 and 91 of 100, against 89 and 95 with friction labels alone; with only lost trials
-  bad, the seed-1 figures in the README put (c) within 2 trials of friction labels on every
-  novel object. (Disturbed trials one class lower was also tried, and not kept.)
-  A held grasp keeps its friction class too: holding once at μ = 1 does not make a μ = 1.9
-  grasp as robust as a μ = 0.4 one, and the network ranks by class.
+  while the fingers push it; on a table the support and the object's weight resist the push
+  (``benchmarks/sim_transfer.py`` compares the free-floating outcomes with tabletop picks:
+  ``docs/learning.md``). A held grasp keeps its friction class too: holding once at μ = 1 does
+  not make a μ = 1.9 grasp as robust as a μ = 0.4 one, and the network ranks by class.
 * Grasps beyond a simulation's ``--limit`` (failure code −1) keep their friction class.
 
 The network's score for ranking candidates is the expected class value

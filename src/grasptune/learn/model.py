@@ -14,7 +14,7 @@ measured on this project's 2-core CPU:
   few centimetres between the pads, so a grasp at the end of a hammer's handle and one next to
   its head look alike, and so does a hand whose far finger enters the hidden side of a box. Both
   fail in simulation (``dropped``, ``blocked``), and what tells them apart is where the grasp
-  sits on the object. The README's fine-tuning figures measure the input;
+  sits on the object (what the input buys: ``docs/learning.md``);
 * per-point widths 64-128-256 instead of 64-128-1024 and a 256-128 head instead of 512-256: with
   PointNetGPD's widths and layers the classifier trained 39 examples/s against 241/s for ours
   (P = 750, batch 64, 2 threads; ``benchmarks/learning.py``), and the model is

@@ -1,33 +1,31 @@
-"""Training examples from simulated tabletop views: the online candidates, labelled by the truth.
+"""Training examples from simulated tabletop views: the online candidates, labelled.
 
 The dataset's grasps are made on the whole mesh, so every one of them is collision-free, and
 their single-view regions (:mod:`grasptune.learn.views`) only approximate what the online
-sampler proposes. At grasp time the sampler sees one side of the object and proposes hands whose
-far finger may end inside the hidden side: with the first models, 24 of 30 picks on the mustard
-bottle lying on its side were such hands, all ``blocked``. Their regions look like good grasps
-seen from one side, and nothing in the datasets says how often that gamble loses on this object.
+sampler proposes at grasp time: hands seen from one side, whose far finger may end inside the
+hidden side, whose grasp may hold the force but not the weight's torque, on an object resting on
+a table. So the object's own mesh (which the user has: it is what the grasps were generated
+from) is put on the virtual table in random stable poses, seen by the evaluation's camera, and
+the online sampler runs on each view exactly as in :mod:`grasptune.learn.evaluate`. Of each
+view's candidates, :data:`SCENE_CANDIDATES` are labelled: the :data:`SCENE_TOP` that the model
+being fine-tuned ranks best (the picks it would make) and a random draw of the others. The
+examples come with the regions the network will see.
 
-So the object's own mesh (which the user has: it is what the grasps were generated from) is also
-put on the virtual table in random stable poses, seen by the same camera, and the online sampler
-runs on each view exactly as in :mod:`grasptune.learn.evaluate`. Every candidate is labelled by
-the truth: a palm or finger box that holds a point of the true mesh (2 mm surface samples) makes
-it bad, and so does a gravity torque about the closing axis of :data:`MAX_GRAVITY_TORQUE` or
-more (:func:`gravity_torque`); otherwise its class comes from force closure on the true mesh
-(:func:`grasptune.learn.evaluate.true_min_friction`, the friction classes of
-:mod:`grasptune.learn.labels`). The examples come with the regions the network will see, in
-the proportions it will see them.
+Labels (:data:`SCENE_LABELS`):
 
-The torque rule: force closure says the pads can hold the contact forces, not that they can
-stop the object turning between them when it is lifted. Its weight, off the closing axis, turns
-it about that axis, and only the pads' torsional friction resists. ``benchmarks/sim_transfer.py``
-executed random collision-free candidates force-closed at μ ≤ 0.5 on the table. Those with
-0.2 N m or more held 48 % of the time on the hammer and 18 % on the mustard bottle, against
-85 % and 90 % between 0.05 and 0.2 N m (README, "Simulation outcomes on a table"). The mass is the
-tabletop simulation's (:func:`grasptune.sim.scene.object_inertia` at
-:data:`grasptune.sim.protocol.DEFAULT_DENSITY`).
+* ``executed``: each chosen candidate is picked in MuJoCo with the table
+  (:func:`grasptune.sim.tabletop.execute_grasps`, a view's candidates as one batch), under
+  physics drawn per view from :data:`grasptune.learn.variation.TRAINING` (or the nominal
+  physics): held is good, anything else bad, and a hand blocked only by the convex
+  decomposition (clear of the true mesh) is left out.
+* ``force-closure``: the truth rules: a palm or finger box that holds a point of the true mesh
+  (2 mm surface samples) makes a candidate bad, and so does a weight torque about the closing
+  axis of :data:`MAX_GRAVITY_TORQUE` or more (:func:`gravity_torque`); otherwise its class is
+  that of force closure on the true mesh (:func:`grasptune.learn.evaluate.true_min_friction`).
 
-These examples are the same for every kind of dataset (the ablation of fine-tuning data compares
-the datasets' grasps and labels on top of them); ``--scene-views 0`` turns them off.
+The object's mass is ``mesh.metadata["mass"]`` (a dataset's recorded mass) or, without one,
+:data:`grasptune.sim.protocol.DEFAULT_DENSITY`. ``--scene-views 0`` turns the views off. Why
+these labels and what they buy: ``docs/learning.md``.
 """
 
 from __future__ import annotations
@@ -42,8 +40,8 @@ SCENE_VIEWS = 48
 TRUTH_SPACING = 0.002
 """Surface sample spacing of the true mesh for the collision labels, metres."""
 MAX_GRAVITY_TORQUE = 0.2
-"""Gravity torque about the closing axis, N m, from which a candidate is bad (the pads at the
-25 N force cap: ``benchmarks/sim_transfer.py``)."""
+"""Gravity torque about the closing axis, N m, from which a force-closure label is bad (the pads
+at the 25 N force cap; measured by ``benchmarks/sim_transfer.py``)."""
 
 
 def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -> np.ndarray:
