@@ -22,8 +22,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[all,dev]'
 	touch $(STAMP)
 
+# The bundled mustard bottle at its published YCB mass (603 g, ../shared/objects/MASSES.md).
 demo: $(STAMP)
-	$(BIN)/grasptune run examples/006_mustard_bottle.obj --out runs/006_mustard_bottle
+	$(BIN)/grasptune run examples/006_mustard_bottle.obj --mass 0.603 --out runs/006_mustard_bottle
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
@@ -43,7 +44,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
 	$(BIN)/python benchmarks/simulation.py
 	$(BIN)/python benchmarks/learning.py
-	$(BIN)/python benchmarks/finetune.py --trials 100 --seed 1
+	$(BIN)/python benchmarks/tabletop.py
+	$(BIN)/python benchmarks/finetune.py --trials 100
 	$(BIN)/python benchmarks/sim_transfer.py --names 048_hammer 006_mustard_bottle 010_potted_meat_can 061_foam_brick --trials 400
 	$(BIN)/python benchmarks/run.py
 
@@ -60,6 +62,7 @@ build/base/%_antipodal.h5: $(SHARED)/%.obj | $(STAMP)
 
 base-model: $(BASE_DATA)
 	$(BIN)/grasptune train $(BASE_DATA) --labels friction --max-grasps 3000 --epochs 5 --seed 0 \
+		--scene-views 12 --scene-candidates 0 --scene-labels force-closure \
 		--out src/grasptune/models/base.pt --overwrite
 
 clean:

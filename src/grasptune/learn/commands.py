@@ -47,6 +47,9 @@ SceneLabelsOption = Annotated[
 ScenePhysicsOption = Annotated[
     str, typer.Option(help="Executed views' physics: training (drawn per view) or nominal.")
 ]
+SceneCandidatesOption = Annotated[
+    int | None, typer.Option(help="Candidates labelled per table view (default 56; 0: all).")
+]
 SeedOption = Annotated[int, typer.Option(help="Random seed.")]
 OverwriteOption = Annotated[bool, typer.Option(help="Replace an existing model file.")]
 
@@ -113,6 +116,7 @@ def register(app: typer.Typer) -> None:
         scene_views: SceneViewsOption = SCENE_VIEWS,
         scene_labels: SceneLabelsOption = "force-closure",
         scene_physics: ScenePhysicsOption = "training",
+        scene_candidates: SceneCandidatesOption = None,
         centroid: Annotated[
             bool,
             typer.Option(
@@ -141,6 +145,7 @@ def register(app: typer.Typer) -> None:
             scene_views=0 if full_regions else scene_views,
             scene_labels=scene_labels,
             scene_physics=scene_physics,
+            scene_candidates=scene_candidates,
             seed=seed,
         )
         _run_training(
@@ -174,6 +179,7 @@ def register(app: typer.Typer) -> None:
         scene_views: SceneViewsOption = SCENE_VIEWS,
         scene_labels: SceneLabelsOption = "executed",
         scene_physics: ScenePhysicsOption = "training",
+        scene_candidates: SceneCandidatesOption = None,
         seed: SeedOption = 0,
         overwrite: OverwriteOption = False,
     ) -> None:
@@ -187,6 +193,7 @@ def register(app: typer.Typer) -> None:
             scene_views=scene_views,
             scene_labels=scene_labels,
             scene_physics=scene_physics,
+            scene_candidates=scene_candidates,
             seed=seed,
         )
         _run_training(

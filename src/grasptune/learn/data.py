@@ -156,6 +156,7 @@ def load_examples(
     scene_views: int = 0,
     scene_labels: str = "executed",
     scene_physics: str = "training",
+    scene_candidates: int | None = None,
     scorer=None,
 ) -> GraspExamples:
     """Examples of one dataset file.
@@ -172,7 +173,8 @@ def load_examples(
         scene_views: add the online candidates of this many simulated views of the object
             (:func:`grasptune.learn.scenes.scene_examples`), labelled as ``scene_labels``
             (executed in MuJoCo under ``scene_physics``, or by the true mesh), chosen with
-            ``scorer`` (the model being trained) when given.
+            ``scorer`` (the model being trained) when given, ``scene_candidates`` per view
+            (None: :data:`grasptune.learn.scenes.SCENE_CANDIDATES`; 0: all).
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
 
@@ -238,7 +240,7 @@ def load_examples(
     points, centroids = points[keep], centroids[keep]
     scene_info: dict = {}
     if scene_views > 0:
-        from grasptune.learn.scenes import scene_examples
+        from grasptune.learn.scenes import SCENE_CANDIDATES, scene_examples
 
         scene_points, scene_centroids, scene_classes, scene_info = scene_examples(
             mesh,
@@ -249,6 +251,7 @@ def load_examples(
             labels=scene_labels,
             physics=scene_physics,
             scorer=scorer,
+            per_view=SCENE_CANDIDATES if scene_candidates is None else (scene_candidates or None),
         )
         points = np.concatenate([points, scene_points])
         centroids = np.concatenate([centroids, scene_centroids])

@@ -100,13 +100,16 @@ SCENE_TOP = 16
 """Of a view's labelled candidates, how many are the scorer's best (the picks it would make)."""
 
 
-def _chosen(scores: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices of the candidates a view labels: the top :data:`SCENE_TOP` by ``scores`` (M,)
-    and random others, ``count`` in all (every candidate when there are fewer)."""
-    return np.arange(len(scores)) if len(scores) <= count else _pick(scores, count, rng)
-
-
-def _pick(scores: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+def _chosen(candidates, scorer, count: int | None, rng: np.random.Generator) -> np.ndarray:
+    """Indices of the candidates a view labels: every one when ``count`` is None or there are
+    no more; else the top :data:`SCENE_TOP` by ``scorer`` (random ones without a scorer) and
+    random others, ``count`` in all."""
+    m = len(candidates)
+    if count is None or m <= count:
+        return np.arange(m)
+    scores = (
+        np.asarray(scorer(candidates), dtype=float) if scorer is not None else rng.uniform(size=m)
+    )
     top = np.argsort(-scores, kind="stable")[:SCENE_TOP]
     rest = np.setdiff1d(np.arange(len(scores)), top)
     extra = rng.choice(rest, size=count - len(top), replace=False)
@@ -123,7 +126,7 @@ def scene_examples(
     labels: str = "executed",
     physics: str = "training",
     scorer=None,
-    per_view: int = SCENE_CANDIDATES,
+    per_view: int | None = SCENE_CANDIDATES,
     threads: int = EXECUTION_THREADS,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
@@ -151,7 +154,7 @@ def scene_examples(
         physics: one of :data:`SCENE_PHYSICS`.
         scorer: ``scorer(candidates) -> (M,) scores`` ranking a view's candidates (the model
             being fine-tuned), or None (the chosen candidates are random).
-        per_view: candidates labelled per view.
+        per_view: candidates labelled per view (None: all of them).
         threads: rollout threads of the executions.
 
     Returns:
@@ -181,17 +184,21 @@ def scene_examples(
         raise GrasptuneError(
             f"scene physics must be one of {', '.join(SCENE_PHYSICS)}: {physics!r}"
         )
-    if per_view < SCENE_TOP:
+    if per_view is not None and per_view < SCENE_TOP:
         raise GrasptuneError(f"per_view must be at least {SCENE_TOP}, got {per_view}")
     mass = mesh.metadata.get("mass")
     inertia = object_inertia(mesh, mass=mass, density=None if mass is not None else DEFAULT_DENSITY)
     sim = TabletopSim(mesh, gripper, mass=inertia.mass) if labels == "executed" else None
     surface = sample_even(mesh, TRUTH_SPACING, rng).points
+    # The physics draws have a stream of their own: they do not shift the poses, views and
+    # candidates drawn from ``rng`` (the force-closure labels draw the same as without them).
+    physics_rng = rng.spawn(1)[0]
     boxes = gripper.boxes().collision
     points, centroids, classes_all = [], [], []
     counts: dict[str, int] = {}
     for _ in range(num_views):
-        draw = TRAINING.draw(rng) if physics == "training" else NOMINAL_DRAW
+        executed = sim is not None and physics == "training"
+        draw = TRAINING.draw(physics_rng) if executed else NOMINAL_DRAW
         pose = sample_resting_pose(mesh, rng)
         if sim is not None:
             with sim.physics(draw.physics):
@@ -205,12 +212,7 @@ def scene_examples(
             continue  # nothing in view or no hand fits: this view adds nothing
         if len(candidates) == 0:
             continue
-        scores = (
-            np.asarray(scorer(candidates), dtype=float)
-            if scorer is not None
-            else rng.uniform(size=len(candidates))
-        )
-        chosen = _chosen(scores, per_view, rng)
+        chosen = _chosen(candidates, scorer, per_view, rng)
         poses = candidates.poses[chosen]
         if sim is not None:
             with sim.physics(draw.physics):

@@ -45,6 +45,7 @@ from grasptune.learn.train import (
     EpochFn,
     ProgressFn,
     TrainConfig,
+    check_seed,
     config_dict,
     fingerprint,
     fit,
@@ -104,6 +105,8 @@ class DataOptions:
             ``force-closure`` on the true mesh.
         scene_physics: the executed views' physics, ``training`` (drawn per view) or
             ``nominal``.
+        scene_candidates: candidates labelled per view (None:
+            :data:`grasptune.learn.scenes.SCENE_CANDIDATES`; 0: every candidate).
         seed: seeds subsets, views and resampling.
     """
 
@@ -114,11 +117,20 @@ class DataOptions:
     scene_views: int = SCENE_VIEWS
     scene_labels: str = "executed"
     scene_physics: str = "training"
+    scene_candidates: int | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
-        from grasptune.learn.scenes import SCENE_LABELS, SCENE_PHYSICS
+        from grasptune.learn.scenes import SCENE_LABELS, SCENE_PHYSICS, SCENE_TOP
 
+        check_seed(self.seed)
+        if self.scene_candidates is not None and not (
+            self.scene_candidates == 0 or self.scene_candidates >= SCENE_TOP
+        ):
+            raise GrasptuneError(
+                f"--scene-candidates must be 0 (all) or at least {SCENE_TOP}, got "
+                f"{self.scene_candidates}"
+            )
         if self.scene_labels not in SCENE_LABELS:
             raise GrasptuneError(
                 f"--scene-labels must be one of {', '.join(SCENE_LABELS)}, got "
@@ -175,6 +187,7 @@ def _load_all(
                 scene_views=options.scene_views,
                 scene_labels=options.scene_labels,
                 scene_physics=options.scene_physics,
+                scene_candidates=options.scene_candidates,
                 scorer=scorer,
                 seed=options.seed + i,
             )
@@ -216,7 +229,7 @@ def _gripper_of(paths: Sequence[str | Path]):
 def _versions() -> dict[str, str]:
     import torch
 
-    return {"grasptune": __version__, "torch": torch.__version__}
+    return {"grasptune": __version__, "torch": str(torch.__version__)}
 
 
 def train_model(
