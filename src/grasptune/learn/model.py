@@ -171,16 +171,28 @@ def save_model(path: str | Path, model, meta: dict[str, Any], extra: dict | None
     import torch
 
     path = Path(path)
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    if not _finite(state):
+        raise GrasptuneError(
+            f"the model for {path} holds non-finite weights (NaN or infinity); nothing was "
+            "written (lower the learning rate, or check the datasets for damaged values)"
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": CHECKPOINT_FORMAT,
         "config": asdict(model.config),
-        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "state_dict": state,
         "meta": meta,
         "extra": extra or {},
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
+    try:  # what load_model can read back: tensors, plain values, numpy arrays
+        buffer.seek(0)
+        with torch.serialization.safe_globals(_safe_globals()):
+            torch.load(buffer, map_location="cpu", weights_only=True)
+    except Exception as error:
+        raise ValueError(f"model metadata must be plain values and arrays: {error}") from None
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -201,28 +213,85 @@ class LoadedModel:
     path: Path
 
 
-def load_model(path: str | Path) -> LoadedModel:
-    """Read a file written by :func:`save_model`; clear errors for anything else."""
+def _safe_globals() -> list:
+    """What a model file may hold besides tensors and plain Python values: numpy arrays (the
+    replay set) and torch's version string (``meta["versions"]`` of files written before it was
+    stored as a plain ``str``). None of them runs code when unpickled."""
+    import numpy._core.multiarray as multiarray
+    from torch.torch_version import TorchVersion
+
+    return [
+        np.ndarray,
+        np.dtype,
+        *(type(np.dtype(code)) for code in "?bBhHiIlLqQefdgFDG"),
+        multiarray._reconstruct,
+        (multiarray._reconstruct, "numpy.core.multiarray._reconstruct"),  # numpy 1 pickles
+        TorchVersion,
+    ]
+
+
+def safe_load(path: str | Path) -> Any:
+    """``torch.load`` restricted to tensors, plain values and :func:`_safe_globals`.
+
+    A ``.pt`` file is a pickle, and an unrestricted ``torch.load`` runs whatever code the file
+    names: this refuses any other object before it is built (``weights_only=True``), so a crafted
+    file given to ``--model`` or ``--base`` runs nothing. Raises the ``pickle.UnpicklingError``
+    or ``RuntimeError`` torch raises for a refused or unreadable file.
+    """
     import torch
+
+    with torch.serialization.safe_globals(_safe_globals()):
+        return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def load_model(path: str | Path) -> LoadedModel:
+    """Read a file written by :func:`save_model`; clear errors for anything else.
+
+    Only tensors, plain values and numpy arrays are read (:func:`safe_load`); a file holding
+    other objects is refused with one line, before any of them is built.
+    """
+    import pickle
 
     path = Path(path)
     if not path.is_file():
         raise GrasptuneError(f"model file {path} does not exist")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # any unpickling failure: not a model file
-        raise GrasptuneError(f"{path} is not a grasptune model file ({error})") from None
+        payload = safe_load(path)
+    except pickle.UnpicklingError as error:
+        refused = str(error).split("WeightsUnpickler error:")[-1].strip().splitlines()
+        reason = refused[0] if refused else "objects other than weights"
+        raise GrasptuneError(
+            f"{path} is not a grasptune model file: it holds objects a model file may not "
+            f"({reason.rstrip('.')}); grasptune reads only weights, numbers, text and arrays"
+        ) from None
+    except Exception as error:  # any other unpickling failure: not a model file
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise GrasptuneError(f"{path} is not a grasptune model file ({first})") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise GrasptuneError(
             f"{path} is not a grasptune model file (format {CHECKPOINT_FORMAT} expected)"
         )
-    model = build_model(ModelConfig.from_dict(payload["config"]))
     try:
+        model = build_model(ModelConfig.from_dict(payload["config"]))
         model.load_state_dict(payload["state_dict"])
-    except RuntimeError as error:
-        raise GrasptuneError(f"{path}: weights do not match the stored shape ({error})") from None
+    except (RuntimeError, KeyError, TypeError, ValueError) as error:
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise GrasptuneError(f"{path}: weights do not match the stored shape ({first})") from None
+    if not _finite(payload["state_dict"]):
+        raise GrasptuneError(f"{path} holds non-finite weights (NaN or infinity); retrain it")
     model.eval()
     return LoadedModel(model, payload.get("meta", {}), payload.get("extra", {}), path)
+
+
+def _finite(state_dict: dict) -> bool:
+    """Whether every floating-point tensor of a state dict is finite."""
+    import torch
+
+    return all(
+        bool(torch.isfinite(t).all())
+        for t in state_dict.values()
+        if isinstance(t, torch.Tensor) and t.is_floating_point()
+    )
 
 
 def resample_points(points: np.ndarray, num_points: int, rng: np.random.Generator) -> np.ndarray:

@@ -64,6 +64,7 @@ class TrainConfig:
     threads: int | None = None
 
     def __post_init__(self) -> None:
+        check_seed(self.seed)
         if self.epochs < 1:
             raise GrasptuneError(f"epochs must be at least 1, got {self.epochs}")
         if self.batch_size < 2:
@@ -74,6 +75,17 @@ class TrainConfig:
             raise GrasptuneError(f"train_points must be at least 16, got {self.train_points}")
         if self.decay_every < 1:
             raise GrasptuneError(f"decay_every must be at least 1, got {self.decay_every}")
+
+
+MAX_SEED = 2**32 - 1
+"""Largest ``--seed`` of training: every epoch seeds torch with ``seed * 1000 + epoch``, which
+must fit torch's 64-bit seed."""
+
+
+def check_seed(seed: int) -> None:
+    """Refuse a training seed outside [0, :data:`MAX_SEED`], naming the option."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise GrasptuneError(f"--seed must be between 0 and {MAX_SEED:,}, got {seed}")
 
 
 FINETUNE_DEFAULTS = TrainConfig(epochs=3, learning_rate=5e-4, decay_every=2)
@@ -250,8 +262,8 @@ def fit(
     history: list[dict] = []
     start_epoch = 0
     checkpoint = partial_path(out)
-    if checkpoint.exists():
-        state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    state = _read_checkpoint(checkpoint)
+    if state is not None:
         if state.get("key") == key:
             model.load_state_dict(state["model"])
             optimiser.load_state_dict(state["optimiser"])
@@ -279,6 +291,12 @@ def fit(
             x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
             y = torch.from_numpy(labels[index])
             loss = loss_fn(model(x, _centroid_tensor(model, centroids, index)), y)
+            if not torch.isfinite(loss):
+                raise GrasptuneError(
+                    f"training diverged: the loss is {float(loss.detach())} at epoch "
+                    f"{epoch + 1}, batch {b + 1}; no model was written (lower --learning-rate, "
+                    "or check the datasets for damaged values)"
+                )
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -310,6 +328,22 @@ def fit(
         if on_epoch is not None:
             on_epoch(record)
     return history
+
+
+def _read_checkpoint(path: Path) -> dict | None:
+    """The partial checkpoint beside a model file, or None when there is none or it cannot be
+    read as one (a torn write, another version's layout, a file holding anything but weights and
+    plain values: :func:`~grasptune.learn.model.safe_load` builds no other object). An
+    unreadable checkpoint is not an error: the run starts afresh and replaces it."""
+    from grasptune.learn.model import safe_load
+
+    if not path.is_file():
+        return None
+    try:
+        state = safe_load(path)
+    except Exception:
+        return None
+    return state if isinstance(state, dict) else None
 
 
 def config_dict(config: TrainConfig) -> dict:

@@ -1,0 +1,193 @@
+"""Fault injection: every bad input, damaged file or competing writer ends in one line, early.
+
+Each case asserts what a user sees (exit status 2, one ``grasptune: error:`` line on stderr, no
+traceback), that no output was written or replaced, and, where the check can come first, that
+no work ran before it (the work is replaced by a function that fails the test when called).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from conftest import REPO
+from grasptune.cli import main
+from grasptune.errors import GrasptuneError
+
+BASE_MODEL = REPO / "src" / "grasptune" / "models" / "base.pt"
+
+
+def run_cli(args, capsys) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def assert_refused(code: int, err: str, *words: str) -> str:
+    """Exit status 2 and one error line (naming ``words``) on stderr, no traceback."""
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert code == 2, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith("grasptune: error: "), err
+    assert "Traceback" not in err
+    for word in words:
+        assert word in lines[0], lines[0]
+    return lines[0]
+
+
+def forbid(monkeypatch, target: str, name: str) -> None:
+    """Replace ``target.name`` by a function that fails the test: work that must not start."""
+
+    def called(*args, **kwargs):
+        raise AssertionError(f"{target}.{name} ran before the check")
+
+    monkeypatch.setattr(f"{target}.{name}", called)
+
+
+def listing(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` and its bytes (what must not change)."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory) -> dict[str, Path]:
+    """A box mesh and a 60-grasp dataset of it, written once for the module (read-only use)."""
+    from grasptune.pipeline import GenerateConfig, generate
+
+    folder = tmp_path_factory.mktemp("small")
+    mesh = folder / "box.obj"
+    trimesh.creation.box(extents=(0.04, 0.06, 0.10)).export(mesh)
+    dataset = folder / "box.h5"
+    generate(mesh, dataset, GenerateConfig(num_grasps=60, region_points=64))
+    return {"mesh": mesh, "dataset": dataset, "folder": folder}
+
+
+@pytest.fixture()
+def work(small, tmp_path) -> dict[str, Path]:
+    """A private copy of the small mesh and dataset in ``tmp_path`` (free to damage)."""
+    mesh = tmp_path / "box.obj"
+    dataset = tmp_path / "box.h5"
+    mesh.write_bytes(small["mesh"].read_bytes())
+    dataset.write_bytes(small["dataset"].read_bytes())
+    return {"mesh": mesh, "dataset": dataset}
+
+
+# --- 1. model files never run code ------------------------------------------------------------
+
+
+class _Payload:
+    """Unpickling this writes ``marker``: what a crafted model file could do."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (exec, (f"open({str(self.marker)!r}, 'w').write('ran')",))
+
+
+def _crafted_model(path: Path, marker: Path) -> Path:
+    payload = torch.load(BASE_MODEL, map_location="cpu", weights_only=False)
+    payload["meta"]["note"] = _Payload(marker)
+    torch.save(payload, path)
+    return path
+
+
+def test_a_crafted_model_file_runs_nothing_in_evaluate(small, tmp_path, capsys, monkeypatch):
+    marker = tmp_path / "ran.txt"
+    model = _crafted_model(tmp_path / "evil.pt", marker)
+    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    code, _, err = run_cli(["evaluate", small["mesh"], "--model", model, "--trials", 1], capsys)
+    assert_refused(code, err, "evil.pt", "not a grasptune model file")
+    assert not marker.exists()
+
+
+def test_a_crafted_base_model_runs_nothing_in_finetune(small, tmp_path, capsys, monkeypatch):
+    marker = tmp_path / "ran.txt"
+    model = _crafted_model(tmp_path / "evil.pt", marker)
+    forbid(monkeypatch, "grasptune.learn.stages", "_load_all")
+    out = tmp_path / "tuned.pt"
+    args = ["finetune", small["dataset"], "--out", out, "--base", model, "--scene-views", 0]
+    code, _, err = run_cli(args, capsys)
+    assert_refused(code, err, "evil.pt")
+    assert not marker.exists() and not out.exists()
+
+
+def test_a_crafted_training_checkpoint_is_ignored_unread(tmp_path):
+    from grasptune.learn.train import _read_checkpoint
+
+    marker = tmp_path / "ran.txt"
+    checkpoint = tmp_path / ".m.pt.partial.pt"
+    torch.save({"key": "k", "model": _Payload(marker)}, checkpoint)
+    assert _read_checkpoint(checkpoint) is None
+    assert not marker.exists()
+
+
+def test_model_files_of_older_code_load_or_are_refused_in_one_line(tmp_path, capsys):
+    from grasptune.learn.model import load_model
+
+    payload = torch.load(BASE_MODEL, map_location="cpu", weights_only=False)
+    # As older grasptune wrote it: torch's version as a TorchVersion object, not a str.
+    payload["meta"]["versions"]["torch"] = torch.__version__
+    old = tmp_path / "old.pt"
+    torch.save(payload, old)
+    loaded = load_model(old)
+    expected = load_model(BASE_MODEL)
+    for name, tensor in expected.model.state_dict().items():
+        assert torch.equal(loaded.model.state_dict()[name], tensor)
+    # A layout this grasptune does not know, and bytes that are no model at all.
+    torch.save({**payload, "format": 0}, tmp_path / "format0.pt")
+    (tmp_path / "junk.pt").write_bytes(os.urandom(4096))
+    small_mesh = tmp_path / "cube.obj"
+    trimesh.creation.box(extents=(0.05, 0.05, 0.05)).export(small_mesh)
+    for name in ("format0.pt", "junk.pt"):
+        args = ["evaluate", small_mesh, "--model", tmp_path / name, "--trials", 1]
+        code, _, err = run_cli(args, capsys)
+        assert_refused(code, err, name, "not a grasptune model file")
+
+
+def test_the_shipped_model_holds_only_plain_metadata():
+    from grasptune.learn.model import safe_load
+
+    payload = safe_load(BASE_MODEL)  # weights_only: refuses anything but weights and values
+    assert type(payload["meta"]["versions"]["torch"]) is str
+
+
+def test_no_model_with_non_finite_weights_is_written(tmp_path):
+    from grasptune.learn.model import ModelConfig, build_model, save_model
+
+    model = build_model(ModelConfig())
+    with torch.no_grad():
+        model.head[0].weight[0, 0] = float("nan")
+    out = tmp_path / "nan.pt"
+    with pytest.raises(GrasptuneError, match="non-finite"):
+        save_model(out, model, {})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_nan_loss_stops_training_with_one_line(tmp_path):
+    from grasptune.learn.data import GraspExamples
+    from grasptune.learn.model import ModelConfig, build_model
+    from grasptune.learn.train import TrainConfig, fit
+
+    rng = np.random.default_rng(0)
+    n = 64
+    points = rng.normal(0, 0.01, (n, 32, 3)).astype(np.float32)
+    points[5] = np.nan
+    examples = GraspExamples(
+        points,
+        np.zeros((n, 3), np.float32),
+        rng.integers(0, 3, n),
+        np.zeros(n, np.int64),
+        ["x"],
+    )
+    model = build_model(ModelConfig(num_points=32))
+    config = TrainConfig(epochs=1, batch_size=n, train_points=16)
+    out = tmp_path / "m.pt"
+    with pytest.raises(GrasptuneError, match="diverged"):
+        fit(model, examples, {}, config, out=out, key="k")
+    assert list(tmp_path.iterdir()) == []
