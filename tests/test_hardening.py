@@ -191,3 +191,44 @@ def test_a_nan_loss_stops_training_with_one_line(tmp_path):
     with pytest.raises(GrasptuneError, match="diverged"):
         fit(model, examples, {}, config, out=out, key="k")
     assert list(tmp_path.iterdir()) == []
+
+
+# --- 6. the gripper's force limit is the simulation's ------------------------------------------
+
+
+def test_the_protocol_takes_the_gripper_force_limit_and_names_it(franka):
+    from dataclasses import replace
+
+    from grasptune.sim.decompose import decompose
+    from grasptune.sim.protocol import SimProtocol
+    from grasptune.sim.runner import result_name
+    from grasptune.sim.scene import build_scene, object_inertia
+
+    strong = replace(franka, name="strong", force_limit=40.0)
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    parts, inertia = decompose(box), object_inertia(box, mass=0.1)
+    for gripper, force in ((franka, 25.0), (strong, 40.0)):
+        scene = build_scene(parts, inertia, gripper, SimProtocol())
+        assert scene.protocol.force_limit == force
+        assert float(scene.model.actuator_forcerange[0, 1]) == pytest.approx(force)
+        resolved = SimProtocol().for_gripper(gripper)
+        assert result_name(resolved, None, 500.0) == f"lift_turn_{force:g}N"
+    # An explicit cap wins over the gripper's, and names the group.
+    assert SimProtocol(force_limit=30.0).for_gripper(strong).group_name == "lift_turn_30N"
+
+
+def test_simulate_uses_a_yaml_gripper_force_limit(small, tmp_path, capsys, franka):
+    import yaml
+
+    from grasptune.io.dataset import read_sim
+
+    spec = {**franka.to_dict(), "name": "strong", "force_limit": 40.0}
+    (tmp_path / "strong.yaml").write_text(yaml.safe_dump(spec))
+    out = tmp_path / "strong.h5"
+    args = ["generate", small["mesh"], "--gripper", tmp_path / "strong.yaml", "--out", out]
+    assert run_cli([*args, "--num-grasps", 20, "--region-points", 64], capsys)[0] == 0
+    code, _, err = run_cli(["simulate", out, "--limit", 2, "--workers", 1], capsys)
+    assert code == 0, err
+    sim = read_sim(out)
+    assert sim["name"] == "lift_turn_40N"
+    assert sim["attrs"]["protocol"]["force_limit"] == 40.0

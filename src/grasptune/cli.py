@@ -187,7 +187,10 @@ def info(
 @app.command()
 def simulate(
     dataset: Annotated[Path, typer.Argument(help="A dataset written by generate (.h5).")],
-    force_limit: Annotated[float, typer.Option(help="Finger force cap, newtons.")] = 25.0,
+    force_limit: Annotated[
+        float | None,
+        typer.Option(help="Finger force cap, N (default: the gripper's, 25 N for built-ins)."),
+    ] = None,
     workers: Annotated[int, typer.Option(help="Threads (or Ray CPUs with --ray local).")] = 2,
     ray: Annotated[
         str | None,

@@ -26,7 +26,7 @@ pad resting on a face gets a contact patch rather than a single point.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from grasptune.errors import GrasptuneError
 
@@ -59,7 +59,9 @@ class SimProtocol:
     Lengths in metres, angles in radians, times in seconds, forces in newtons.
     """
 
-    force_limit: float = 25.0
+    force_limit: float | None = None
+    """Per finger, newtons; None takes the gripper spec's ``force_limit`` (25 N for the built-in
+    grippers, the method's), as ``finger_speed`` does (:meth:`for_gripper`)."""
     friction: float = DEFAULT_FRICTION
     torsional_friction: float = 0.005
     """MuJoCo's torsional coefficient, metres: the radius of the contact patch's friction torque."""
@@ -95,7 +97,6 @@ class SimProtocol:
 
     def __post_init__(self) -> None:
         positive = (
-            "force_limit",
             "friction",
             "timestep",
             "solver_iterations",
@@ -123,6 +124,14 @@ class SimProtocol:
             raise GrasptuneError(
                 f"simulation: close_timeout must be positive: {self.close_timeout}"
             )
+        if self.force_limit is not None and not (
+            isinstance(self.force_limit, int | float)
+            and math.isfinite(self.force_limit)
+            and self.force_limit > 0
+        ):
+            raise GrasptuneError(
+                f"simulation: force_limit must be a positive number, not {self.force_limit}"
+            )
         if self.finger_speed is not None and not (self.finger_speed > 0):
             raise GrasptuneError(f"simulation: finger_speed must be positive: {self.finger_speed}")
         if self.timestep > 0.005:
@@ -130,16 +139,25 @@ class SimProtocol:
                 f"simulation: timestep {self.timestep} s is too coarse for grasping; "
                 "grasps slip at 5 ms steps that hold at 2 ms (use <= 0.005)"
             )
-        if self.force_limit > 1000:
+        if self.force_limit is not None and self.force_limit > 1000:
             raise GrasptuneError(f"simulation: force_limit {self.force_limit} N is not a gripper")
         if not (0 <= self.turn_angle <= math.pi):
             raise GrasptuneError("simulation: turn_angle must be within [0, pi] radians")
         if not self.name.replace("_", "").replace("-", "").isalnum():
             raise GrasptuneError(f"simulation: protocol name {self.name!r} must be alphanumeric")
 
+    def for_gripper(self, gripper) -> SimProtocol:
+        """This protocol with the force cap it runs with: its own, else the gripper spec's."""
+        if self.force_limit is not None:
+            return self
+        return replace(self, force_limit=float(gripper.force_limit))
+
     @property
     def group_name(self) -> str:
-        """Name of the result group under ``/scores/sim``: the protocol and its force cap."""
+        """Name of the result group under ``/scores/sim``: the protocol and the force cap used
+        (resolve a protocol without one first, :meth:`for_gripper`)."""
+        if self.force_limit is None:
+            raise ValueError("the protocol's force cap comes from the gripper: use for_gripper")
         return f"{self.name}_{self.force_limit:g}N".replace(".", "p")
 
     @property

@@ -116,7 +116,8 @@ class SimulateResult:
 def result_name(protocol: SimProtocol, mass: float | None, density: float | None) -> str:
     """Name of the result group: ``<protocol>_<force>N``, plus a short hash of every other
     setting that differs from the defaults (friction, thresholds, mass, ...), so that runs with
-    different settings never share a group or a checkpoint."""
+    different settings never share a group or a checkpoint. ``protocol`` carries the force cap
+    used (:meth:`SimProtocol.for_gripper`)."""
     default = SimProtocol(force_limit=protocol.force_limit, name=protocol.name)
     changed = {k: v for k, v in protocol.to_dict().items() if getattr(default, k) != v}
     if mass is not None:
@@ -228,7 +229,7 @@ def simulate(
         mesh = read_mesh(dataset)
         gripper = read_gripper(dataset)
         scores = read_scores(dataset)
-    protocol = config.protocol
+    protocol = config.protocol.for_gripper(gripper)
     if config.density is not None and config.mass is not None:
         raise GrasptuneError("give the object's --mass or its --density, not both")
     mass = config.mass

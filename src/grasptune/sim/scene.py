@@ -175,6 +175,7 @@ def build_scene(
     """Compile the trial scene; raises :class:`GrasptuneError` when MuJoCo rejects it."""
     import mujoco
 
+    protocol = protocol.for_gripper(gripper)  # the scene records the force cap it runs with
     speed = protocol.finger_speed or gripper.finger_speed
     force = protocol.force_limit
     kp = force / SERVO_LAG

@@ -137,7 +137,9 @@ def register(app: typer.Typer) -> None:
         baseline: Annotated[
             bool, typer.Option(help="Also time the antipodal baseline (a few seconds).")
         ] = True,
-        force_limit: Annotated[float, typer.Option(help="Finger force cap, N.")] = 25.0,
+        force_limit: Annotated[
+            float | None, typer.Option(help="Finger force cap, N (default: the gripper's).")
+        ] = None,
         mass: Annotated[float | None, typer.Option(help="Object mass, kg.")] = None,
         density: Annotated[float | None, typer.Option(help="Object density, kg/m^3.")] = None,
         workers: Annotated[int, typer.Option(help="Simulation threads.")] = 2,

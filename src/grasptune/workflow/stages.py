@@ -79,7 +79,7 @@ class RunConfig:
         seed: seeds generation, fine-tuning and evaluation (trial t uses ``(seed, t)``).
         max_friction: generate's friction limit (None: 2.0, or a reconstruction's advice).
         baseline: also generate with the antipodal sampler, for the timing comparison.
-        force_limit: finger force cap of the simulation, N.
+        force_limit: finger force cap of the simulation, N (None: the gripper spec's).
         mass: object mass, kg (None: ``density`` × volume).
         density: object density, kg/m³ (None: the simulation default, 500).
         workers: simulation threads.
@@ -102,7 +102,7 @@ class RunConfig:
     seed: int = 0
     max_friction: float | None = None
     baseline: bool = True
-    force_limit: float = 25.0
+    force_limit: float | None = None
     mass: float | None = None
     density: float | None = None
     workers: int = 2
