@@ -232,3 +232,30 @@ def test_simulate_uses_a_yaml_gripper_force_limit(small, tmp_path, capsys, frank
     sim = read_sim(out)
     assert sim["name"] == "lift_turn_40N"
     assert sim["attrs"]["protocol"]["force_limit"] == 40.0
+
+
+# --- 5. resume keys follow the code ----------------------------------------------------------
+
+
+def test_resume_and_checkpoint_keys_change_with_the_package_sources(small, tmp_path, monkeypatch):
+    import grasptune.io.hashing as hashing
+    from grasptune.learn.stages import _versions
+    from grasptune.workflow.layout import RunLayout
+    from grasptune.workflow.stages import (
+        RunConfig,
+        RunContext,
+        SilentHooks,
+        _generation_key,
+    )
+    from grasptune.workflow.state import RunState
+
+    layout = RunLayout(tmp_path, "box")
+    ctx = RunContext(
+        layout, RunConfig(), RunState(layout.state), SilentHooks(), small["mesh"], False
+    )
+    assert hashing.source_sha256() is hashing.source_sha256()  # computed once per process
+    keys = [_generation_key(ctx, "orientation"), _versions()["grasptune"]]
+    monkeypatch.setattr(hashing, "source_sha256", lambda: "0" * 64)  # other sources
+    changed = [_generation_key(ctx, "orientation"), _versions()["grasptune"]]
+    assert all(a != b for a, b in zip(keys, changed))
+    assert changed[1].endswith("+000000000000")

@@ -45,12 +45,12 @@ from typing import Any
 
 import numpy as np
 
-from grasptune import __version__
 from grasptune.constants import GRASPNET_FRICTION_SWEEP, POINTNETGPD_FRICTION_SWEEP, SCHEMA_VERSION
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.closing_region import ClosingRegions
 from grasptune.geometry.force_closure import graspnet_score, sweep_labels
 from grasptune.gripper import GripperSpec, spec_from_dict
+from grasptune.io.hashing import code_version
 from grasptune.io.mesh import ObjectModel
 from grasptune.types import Grasps
 
@@ -112,7 +112,7 @@ def write_generation(
     write_start = time.perf_counter()
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION
-        f.attrs["code_version"] = __version__
+        f.attrs["code_version"] = code_version()
         f.attrs["created"] = datetime.now(UTC).isoformat(timespec="seconds")
 
         g = f.create_group("object")
@@ -157,7 +157,7 @@ def write_generation(
                 "seed": record.seed,
                 "config": json.dumps(record.config),
                 "funnel": json.dumps(record.funnel),
-                "code_version": __version__,
+                "code_version": code_version(),
             }
         )
         r = g.create_group("closing_region")
@@ -205,7 +205,7 @@ def write_generation(
 def _stamp(group, config: dict, timings: dict | None = None) -> None:
     """Record on a group the config that made it, the code version and its timings."""
     group.attrs["config"] = json.dumps(config)
-    group.attrs["code_version"] = __version__
+    group.attrs["code_version"] = code_version()
     if timings is not None:
         group.attrs["timings"] = json.dumps(timings)
 
@@ -445,7 +445,7 @@ def write_sim_scores(
                 g.create_dataset(key, data=arrays[key])
             for key, value in attrs.items():
                 g.attrs[key] = json.dumps(value) if isinstance(value, dict | list) else value
-            g.attrs["code_version"] = __version__
+            g.attrs["code_version"] = code_version()
             g.attrs["created"] = datetime.now(UTC).isoformat(timespec="microseconds")
 
 

@@ -18,9 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from grasptune import __version__
 from grasptune.errors import GrasptuneError
-from grasptune.io.hashing import file_sha256
+from grasptune.io.hashing import code_version, file_sha256
 from grasptune.learn.data import (
     GraspExamples,
     load_examples,
@@ -229,7 +228,7 @@ def _gripper_of(paths: Sequence[str | Path]):
 def _versions() -> dict[str, str]:
     import torch
 
-    return {"grasptune": __version__, "torch": str(torch.__version__)}
+    return {"grasptune": code_version(), "torch": str(torch.__version__)}
 
 
 def train_model(

@@ -135,12 +135,13 @@ def _checkpoint_path(dataset: Path, group: str) -> Path:
 
 
 def _run_key(dataset_sha: str, recipe: SceneRecipe, n: int, chunk: int) -> str:
-    """Identity of a run for its checkpoint: inputs, trial count, chunking and code versions."""
+    """Identity of a run for its checkpoint: inputs, trial count, chunking, the code that runs it
+    (:func:`~grasptune.io.hashing.code_version`) and MuJoCo's version."""
     import mujoco
 
-    from grasptune import __version__
+    from grasptune.io.hashing import code_version
 
-    payload = [dataset_sha, recipe.key, n, chunk, __version__, mujoco.__version__]
+    payload = [dataset_sha, recipe.key, n, chunk, code_version(), mujoco.__version__]
     return hashlib.sha256(json.dumps(payload).encode()).hexdigest()
 
 

@@ -15,9 +15,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from grasptune import __version__
 from grasptune.errors import GrasptuneError
-from grasptune.io.hashing import file_sha256
+from grasptune.io.hashing import code_version, file_sha256
 from grasptune.io.mesh import SUPPORTED_SUFFIXES as MESH_SUFFIXES
 from grasptune.workflow.layout import SUMMARY_VERSION, RunLayout
 from grasptune.workflow.stages import (
@@ -164,7 +163,7 @@ def build_summary(ctx: RunContext, statuses: dict[str, str], wall_s: float) -> d
             "sha256": None if ctx.captures else file_sha256(source),
         },
         "gripper": ctx.config.gripper,
-        "code_version": __version__,
+        "code_version": code_version(),
         "updated": datetime.now(UTC).isoformat(timespec="seconds"),
         "settings": _config_dict(ctx.config),
         "files": files,

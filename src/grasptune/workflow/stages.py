@@ -14,10 +14,9 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
-from grasptune import __version__
 from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
-from grasptune.io.hashing import file_sha256
+from grasptune.io.hashing import code_version, file_sha256
 from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.workflow.layout import RunLayout
 from grasptune.workflow.state import RunState, stage_key, write_json_atomic
@@ -202,7 +201,7 @@ def _progress(ctx: RunContext) -> Callable[[int, int], None]:
 
 def _reconstruct_key(ctx: RunContext) -> str:
     return stage_key(
-        {"stage": "reconstruct", "capture": _capture_sha(ctx.source), "v": __version__}
+        {"stage": "reconstruct", "capture": _capture_sha(ctx.source), "v": code_version()}
     )
 
 
@@ -258,7 +257,7 @@ def _mesh_sha(ctx: RunContext) -> str:
 def _generation_key(ctx: RunContext, method: str) -> str:
     config = _generate_config(ctx, method)
     return stage_key(
-        {"stage": method, "mesh": _mesh_sha(ctx), "config": asdict(config), "v": __version__}
+        {"stage": method, "mesh": _mesh_sha(ctx), "config": asdict(config), "v": code_version()}
     )
 
 
@@ -347,7 +346,7 @@ def _simulate_key(ctx: RunContext) -> str:
             "protocol": config.protocol.to_dict(),
             "mass": config.mass,
             "density": config.density,
-            "v": __version__,
+            "v": code_version(),
         }
     )
 
@@ -412,7 +411,7 @@ def _finetune_key(ctx: RunContext) -> str:
             "train": config_dict(_train_config(ctx)),
             "seed": ctx.config.seed,
             "data": asdict(_data_options(ctx)),
-            "v": __version__,
+            "v": code_version(),
         }
     )
 
@@ -487,7 +486,7 @@ def _evaluate_key(ctx: RunContext) -> str:
             "density": ctx.config.density,
             "ceiling": ctx.config.ceiling,
             "physics": ctx.config.physics,
-            "v": __version__,
+            "v": code_version(),
         }
     )
 
