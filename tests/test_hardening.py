@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import torch
@@ -259,3 +260,65 @@ def test_resume_and_checkpoint_keys_change_with_the_package_sources(small, tmp_p
     changed = [_generation_key(ctx, "orientation"), _versions()["grasptune"]]
     assert all(a != b for a, b in zip(keys, changed))
     assert changed[1].endswith("+000000000000")
+
+
+# --- 3. damaged datasets -----------------------------------------------------------------------
+
+
+def _flip(dataset: Path, member: str) -> bytes:
+    """Flip bytes in the middle of ``member``'s first chunk; returns the damaged file's bytes."""
+    with h5py.File(dataset, "r") as f:
+        info = f[member].id.get_chunk_info(0)
+    data = bytearray(dataset.read_bytes())
+    middle = info.byte_offset + info.size // 2
+    for i in range(middle, middle + 8):
+        data[i] ^= 0x5A
+    dataset.write_bytes(bytes(data))
+    return bytes(data)
+
+
+def test_every_array_is_written_with_a_checksum(small):
+    with h5py.File(small["dataset"], "r") as f:
+        arrays = []
+        f.visititems(lambda n, d: arrays.append(d) if isinstance(d, h5py.Dataset) else None)
+        assert arrays and all(d.fletcher32 for d in arrays), [d.name for d in arrays]
+
+
+@pytest.mark.parametrize("member", ["grasps/closing_region/points", "grasps/poses"])
+def test_a_damaged_dataset_is_refused_by_every_reader(work, tmp_path, capsys, monkeypatch, member):
+    dataset = work["dataset"]
+    damaged = _flip(dataset, member)
+    forbid(monkeypatch, "grasptune.sim.decompose", "decompose")
+    forbid(monkeypatch, "grasptune.learn.stages", "_load_all")
+    out = tmp_path / "out"
+    for args in (
+        ["info", dataset],
+        ["info", dataset, "--json"],
+        ["simulate", dataset, "--limit", 2],
+        ["export", dataset, "--format", "graspnet", "--out", out / "g.npy"],
+        ["train", dataset, "--out", out / "m.pt", "--scene-views", 0, "--epochs", 1],
+    ):
+        code, text, err = run_cli(args, capsys)
+        assert_refused(code, err, str(dataset), "damaged")
+        assert text == ""
+        assert dataset.read_bytes() == damaged  # not replaced
+    assert not out.exists()
+
+
+def test_non_finite_arrays_are_refused_even_without_checksums(work, tmp_path, capsys):
+    dataset = work["dataset"]
+    with h5py.File(dataset, "a") as f:  # h5py recomputes the checksum: only the value is wrong
+        poses = f["grasps/poses"][()]
+        poses[3, 0, 3] = np.nan
+        f["grasps/poses"][...] = poses
+    before = dataset.read_bytes()
+    out = tmp_path / "m.pt"
+    for args in (
+        ["simulate", dataset, "--limit", 2],
+        ["train", dataset, "--out", out, "--scene-views", 0, "--epochs", 1],
+        ["export", dataset, "--format", "acronym", "--out", tmp_path / "a.h5"],
+    ):
+        code, _, err = run_cli(args, capsys)
+        assert_refused(code, err, "grasps/poses", "NaN")
+    assert dataset.read_bytes() == before and not out.exists()
+    assert not (tmp_path / "a.h5").exists()

@@ -191,12 +191,11 @@ def _decode(value):
 def _stored_arrays(dataset: Path) -> dict[str, Any]:
     """What the readers of :mod:`grasptune.io.dataset` do not return: /object attributes and the
     stored sweep labels (the file was already checked by ``read_grasps``)."""
-    import h5py
-
     from grasptune.constants import GRASPNET_FRICTION_SWEEP
     from grasptune.geometry.force_closure import graspnet_score, sweep_labels
+    from grasptune.io.dataset import open_dataset
 
-    with h5py.File(dataset, "r") as f:
+    with open_dataset(dataset) as f:
         fc = f["scores/force_closure"]
         mu = fc["min_friction"][()]
         out = {

@@ -137,8 +137,8 @@ def write_generation(
             g.attrs["mass"] = float(mass)
         _stamp(g, {"units": record.config.get("units")})
         m = g.create_group("mesh")
-        m.create_dataset("vertices", data=np.asarray(mesh.vertices, dtype=np.float64))
-        m.create_dataset("faces", data=np.asarray(mesh.faces, dtype=np.int32))
+        _array(m, "vertices", np.asarray(mesh.vertices, dtype=np.float64))
+        _array(m, "faces", np.asarray(mesh.faces, dtype=np.int32))
 
         g = f.create_group("gripper")
         g.attrs["name"] = gripper.name
@@ -146,11 +146,11 @@ def write_generation(
         _stamp(g, {"source": record.config.get("gripper")})
 
         g = f.create_group("grasps")
-        g.create_dataset("poses", data=grasps.poses)
-        g.create_dataset("widths", data=grasps.widths)
-        g.create_dataset("contacts", data=grasps.contacts)
-        g.create_dataset("normals", data=grasps.normals)
-        g.create_dataset("visit", data=grasps.visit)
+        _array(g, "poses", grasps.poses)
+        _array(g, "widths", grasps.widths)
+        _array(g, "contacts", grasps.contacts)
+        _array(g, "normals", grasps.normals)
+        _array(g, "visit", grasps.visit)
         g.attrs.update(
             {
                 "method": record.method,
@@ -161,9 +161,9 @@ def write_generation(
             }
         )
         r = g.create_group("closing_region")
-        chunks = (min(max(n, 1), 64), regions.points.shape[1], 3)
-        r.create_dataset("points", data=regions.points, chunks=chunks if n else None)
-        r.create_dataset("counts", data=regions.counts)
+        chunks = (min(max(n, 1), 64), max(regions.points.shape[1], 1), 3)
+        _array(r, "points", regions.points, chunks=chunks if n else None)
+        _array(r, "counts", regions.counts)
         _stamp(
             r,
             {
@@ -180,10 +180,10 @@ def write_generation(
         fc = s.create_group("force_closure")
         pointnetgpd = sweep_labels(grasps.min_friction, POINTNETGPD_FRICTION_SWEEP)
         graspnet = sweep_labels(grasps.min_friction, GRASPNET_FRICTION_SWEEP)
-        fc.create_dataset("min_friction", data=grasps.min_friction)
-        fc.create_dataset("pointnetgpd", data=pointnetgpd)
-        fc.create_dataset("graspnet", data=graspnet)
-        fc.create_dataset("graspnet_score", data=graspnet_score(graspnet))
+        _array(fc, "min_friction", grasps.min_friction)
+        _array(fc, "pointnetgpd", pointnetgpd)
+        _array(fc, "graspnet", graspnet)
+        _array(fc, "graspnet_score", graspnet_score(graspnet))
         fc.attrs["pointnetgpd_sweep"] = POINTNETGPD_FRICTION_SWEEP
         fc.attrs["graspnet_sweep"] = GRASPNET_FRICTION_SWEEP
         _stamp(
@@ -194,12 +194,19 @@ def write_generation(
             },
         )
         a = s.create_group("asymmetry")
-        a.create_dataset("weight", data=regions.asymmetry_weight)
-        a.create_dataset("finger_travel", data=regions.finger_travel)
+        _array(a, "weight", regions.asymmetry_weight)
+        _array(a, "finger_travel", regions.finger_travel)
         _stamp(a, {"formula": "w = 1 - |d1 - d2| / W", "W": gripper.max_opening})
         now = time.perf_counter()
         timings = {**record.timings, "write": now - write_start, "total": now - record.started}
         f["grasps"].attrs["timings"] = json.dumps(timings)
+
+
+def _array(group, name: str, data: np.ndarray, chunks=None) -> None:
+    """Store an array with a Fletcher-32 checksum per chunk, which HDF5 verifies on every read:
+    a damaged byte then fails the read (:func:`open_dataset` turns that into one error line)
+    instead of passing on wrong numbers."""
+    group.create_dataset(name, data=data, chunks=chunks, fletcher32=True)
 
 
 def _stamp(group, config: dict, timings: dict | None = None) -> None:
@@ -241,12 +248,26 @@ def _open(path: str | Path):
     except OSError as exc:
         reason = "permission denied" if not os.access(path, os.R_OK) else "not an HDF5 file"
         raise GrasptuneError(f"cannot read {path} as an HDF5 dataset: {reason}") from exc
+    try:
+        _check_layout(f, path)
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+        f.close()
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise GrasptuneError(
+            f"{path} is damaged: its layout cannot be read ({first}); generate it again"
+        ) from None
+    except GrasptuneError:
+        f.close()
+        raise
+    return f
+
+
+def _check_layout(f, path: Path) -> None:
+    """Refuse a file that is not a complete dataset this grasptune reads."""
     version = f.attrs.get("schema_version")
     if version is None or "grasps" not in f:
-        f.close()
         raise GrasptuneError(f"{path} is not a grasptune dataset")
     if int(version) > SCHEMA_VERSION:
-        f.close()
         raise GrasptuneError(
             f"{path} has schema version {int(version)}; this grasptune reads up to "
             f"{SCHEMA_VERSION}, so upgrade grasptune"
@@ -256,42 +277,94 @@ def _open(path: str | Path):
         a for a in ("method", "seed", "config", "funnel", "timings") if a not in f["grasps"].attrs
     ]
     if missing or attrs:
-        f.close()
         what = ", ".join(missing + [f"grasps attribute {a}" for a in attrs])
         raise GrasptuneError(f"{path} is an incomplete grasptune dataset: missing {what}")
-    return f
+
+
+@contextlib.contextmanager
+def open_dataset(path: str | Path) -> Iterator[Any]:
+    """A checked dataset file (``h5py.File``, read-only) whose damage is one clear error.
+
+    A read that fails inside the block (a chunk whose checksum does not match, a damaged
+    header or heap) raises :class:`GrasptuneError` naming the file, so damaged bytes never pass
+    as numbers and never end in a traceback.
+    """
+    f = _open(path)
+    try:
+        yield f
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        if "filter returned failure" in first:  # how HDF5 reports a Fletcher-32 mismatch
+            first = "a checksum does not match"
+        raise GrasptuneError(
+            f"{path} is damaged: its data cannot be read ({first}); generate it again"
+        ) from None
+    finally:
+        f.close()
+
+
+def verify(path: str | Path) -> None:
+    """Read every array of a dataset, so that HDF5 checks every chunk's checksum.
+
+    Files written before the checksums were added are read the same way: a damaged header
+    still fails, a damaged number is caught only by the finite checks of the readers.
+    """
+    import h5py
+
+    with open_dataset(path) as f:
+        arrays = []
+        f.visititems(
+            lambda name, item: arrays.append(item) if isinstance(item, h5py.Dataset) else None
+        )
+        for item in arrays:
+            item[()]
+
+
+def _finite(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Refuse arrays holding NaN or infinity (damage that no checksum caught)."""
+    for name, values in arrays.items():
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            raise GrasptuneError(
+                f"{path} is damaged: {name} holds NaN or infinite values; generate it again"
+            )
 
 
 def read_grasps(path: str | Path) -> tuple[Grasps, ClosingRegions]:
-    """The grasps and closing regions of a dataset."""
-    with _open(path) as f:
-        g = f["grasps"]
-        grasps = Grasps(
-            poses=g["poses"][()],
-            widths=g["widths"][()],
-            contacts=g["contacts"][()],
-            normals=g["normals"][()],
-            min_friction=f["scores/force_closure/min_friction"][()],
-            visit=g["visit"][()],
-        )
-        regions = ClosingRegions(
-            points=g["closing_region/points"][()],
-            counts=g["closing_region/counts"][()],
-            finger_travel=f["scores/asymmetry/finger_travel"][()],
-            asymmetry_weight=f["scores/asymmetry/weight"][()],
-        )
+    """The grasps and closing regions of a dataset (every array checked to be finite)."""
+    members = {
+        "poses": "grasps/poses",
+        "widths": "grasps/widths",
+        "contacts": "grasps/contacts",
+        "normals": "grasps/normals",
+        "min_friction": "scores/force_closure/min_friction",
+        "visit": "grasps/visit",
+        "points": "grasps/closing_region/points",
+        "counts": "grasps/closing_region/counts",
+        "finger_travel": "scores/asymmetry/finger_travel",
+        "asymmetry_weight": "scores/asymmetry/weight",
+    }
+    with open_dataset(path) as f:
+        arrays = {key: f[member][()] for key, member in members.items()}
+    _finite(path, {members[key]: value for key, value in arrays.items()})
+    grasps = Grasps(**{k: arrays[k] for k in ("poses", "widths", "contacts", "normals")},
+                    min_friction=arrays["min_friction"], visit=arrays["visit"])  # fmt: skip
+    regions = ClosingRegions(
+        **{k: arrays[k] for k in ("points", "counts", "finger_travel", "asymmetry_weight")}
+    )
     return grasps, regions
 
 
 def read_gripper(path: str | Path) -> GripperSpec:
     """The gripper spec a dataset was made for."""
-    with _open(path) as f:
+    with open_dataset(path) as f:
         return spec_from_dict(json.loads(f["gripper"].attrs["spec"]), str(path))
 
 
 def summary(path: str | Path) -> dict[str, Any]:
-    """A JSON-ready summary of a dataset (what ``grasptune info --json`` prints)."""
-    with _open(path) as f:
+    """A JSON-ready summary of a dataset (what ``grasptune info --json`` prints), after
+    :func:`verify` read every array (a damaged file is an error, not a summary)."""
+    verify(path)
+    with open_dataset(path) as f:
         g = f["grasps"]
         mu = f["scores/force_closure/min_friction"][()]
         labels = f["scores/force_closure/pointnetgpd"][()]
@@ -351,11 +424,14 @@ def read_mesh(path: str | Path):
     """The checked object mesh stored in a dataset (``trimesh.Trimesh``, metres)."""
     import trimesh
 
-    with _open(path) as f:
+    with open_dataset(path) as f:
         vertices = f["object/mesh/vertices"][()]
         faces = f["object/mesh/faces"][()]
         name = str(f["object"].attrs["name"])
         mass = f["object"].attrs.get("mass")
+    _finite(path, {"object/mesh/vertices": vertices})
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise GrasptuneError(f"{path} is damaged: its mesh faces name missing vertices")
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     mesh.metadata["name"] = name
     if mass is not None:
@@ -365,20 +441,30 @@ def read_mesh(path: str | Path):
 
 def object_mass(path: str | Path) -> float | None:
     """The object's mass recorded in a dataset, kg (None when the file has none)."""
-    with _open(path) as f:
+    with open_dataset(path) as f:
         mass = f["object"].attrs.get("mass")
     return None if mass is None else float(mass)
 
 
 def read_scores(path: str | Path) -> dict[str, np.ndarray]:
     """The static scores the simulation stage combines: min_friction, asymmetry weight, travel."""
-    with _open(path) as f:
-        return {
+    with open_dataset(path) as f:
+        scores = {
             "min_friction": f["scores/force_closure/min_friction"][()],
             "asymmetry_weight": f["scores/asymmetry/weight"][()],
             "finger_travel": f["scores/asymmetry/finger_travel"][()],
             "poses": f["grasps/poses"][()],
         }
+    _finite(
+        path,
+        {
+            "scores/force_closure/min_friction": scores["min_friction"],
+            "scores/asymmetry/weight": scores["asymmetry_weight"],
+            "scores/asymmetry/finger_travel": scores["finger_travel"],
+            "grasps/poses": scores["poses"],
+        },
+    )
+    return scores
 
 
 SIM_ARRAYS = (
@@ -395,7 +481,7 @@ SIM_ARRAYS = (
 
 def sim_groups(path: str | Path) -> list[str]:
     """Names of the simulation results in a dataset, oldest first."""
-    with _open(path) as f:
+    with open_dataset(path) as f:
         return _sim_names(f)
 
 
@@ -424,7 +510,7 @@ def write_sim_scores(
     import h5py
 
     path = Path(path)
-    with _open(path) as f:
+    with open_dataset(path) as f:
         n = len(f["grasps/poses"])
         exists = f"scores/sim/{name}" in f
     if exists and not overwrite:
@@ -442,7 +528,7 @@ def write_sim_scores(
                 del parent[name]
             g = parent.create_group(name)
             for key in SIM_ARRAYS:
-                g.create_dataset(key, data=arrays[key])
+                _array(g, key, np.asarray(arrays[key]))
             for key, value in attrs.items():
                 g.attrs[key] = json.dumps(value) if isinstance(value, dict | list) else value
             g.attrs["code_version"] = code_version()
@@ -451,7 +537,7 @@ def write_sim_scores(
 
 def read_sim(path: str | Path, name: str | None = None) -> dict[str, Any]:
     """Arrays and attributes of one simulation result (the newest when ``name`` is None)."""
-    with _open(path) as f:
+    with open_dataset(path) as f:
         names = _sim_names(f)
         if not names:
             raise GrasptuneError(f"{path} holds no simulation results; run grasptune simulate")

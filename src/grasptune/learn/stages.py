@@ -205,16 +205,23 @@ def _view_scorer(model):
 
 
 def _check_out(out: Path, overwrite: bool) -> None:
-    if out.exists() and not overwrite:
-        raise GrasptuneError(f"{out} exists; pass --overwrite to replace it")
+    """Refuse a model path that cannot or should not be written, before any work; its folder is
+    created only when the first checkpoint is written."""
+    from grasptune.pipeline import check_output_path
+
     if out.suffix != ".pt":
         raise GrasptuneError(f"the model file must end in .pt, got {out}")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    check_output_path(out, overwrite)
 
 
 def _gripper_of(paths: Sequence[str | Path]):
-    """The one :class:`~grasptune.gripper.GripperSpec` all datasets were made for."""
-    from grasptune.io.dataset import read_gripper
+    """The one :class:`~grasptune.gripper.GripperSpec` all datasets were made for, after every
+    dataset was read whole (:func:`~grasptune.io.dataset.verify`): a damaged file fails here,
+    before any work."""
+    from grasptune.io.dataset import read_gripper, verify
+
+    for path in paths:
+        verify(path)
 
     grippers = {spec.name: spec for spec in (read_gripper(p) for p in paths)}
     if len(grippers) > 1:

@@ -323,6 +323,7 @@ def fit(
             "history": history,
         }
         tmp = checkpoint.with_name(checkpoint.name + ".tmp")
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
         torch.save(state, tmp)
         tmp.replace(checkpoint)
         if on_epoch is not None:

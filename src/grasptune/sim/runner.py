@@ -214,6 +214,7 @@ def simulate(
         read_mesh,
         read_scores,
         sim_groups,
+        verify,
         write_sim_scores,
     )
     from grasptune.pipeline import StepTimer
@@ -227,6 +228,7 @@ def simulate(
     dataset = Path(dataset)
     say = status or (lambda _msg: None)
     with timer("load"):
+        verify(dataset)  # the results are added to a copy of the whole file: no damage copied
         mesh = read_mesh(dataset)
         gripper = read_gripper(dataset)
         scores = read_scores(dataset)
