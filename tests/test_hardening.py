@@ -8,6 +8,8 @@ no work ran before it (the work is replaced by a function that fails the test wh
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import h5py
@@ -322,3 +324,78 @@ def test_non_finite_arrays_are_refused_even_without_checksums(work, tmp_path, ca
         assert_refused(code, err, "grasps/poses", "NaN")
     assert dataset.read_bytes() == before and not out.exists()
     assert not (tmp_path / "a.h5").exists()
+
+
+# --- 4. one writer per output ------------------------------------------------------------------
+
+_HOLDER = """
+import sys, time
+from grasptune.locking import exclusive
+with exclusive(sys.argv[1], "grasptune test-holder"):
+    print("held", flush=True)
+    time.sleep(120)
+"""
+
+
+@pytest.fixture()
+def held(tmp_path, monkeypatch):
+    """``held(path)``: another process takes the write lock of ``path`` and keeps it."""
+    monkeypatch.setenv("GRASPTUNE_CACHE", str(tmp_path / "cache"))
+    holders: list[subprocess.Popen] = []
+
+    def hold(path: Path) -> subprocess.Popen:
+        process = subprocess.Popen(
+            [sys.executable, "-c", _HOLDER, str(path)], stdout=subprocess.PIPE, text=True
+        )
+        holders.append(process)
+        assert process.stdout.readline().strip() == "held"
+        return process
+
+    yield hold
+    for process in holders:
+        process.kill()
+        process.wait()
+
+
+def test_a_second_generate_to_one_path_stops_naming_the_first(small, tmp_path, capsys, held):
+    out = tmp_path / "box.h5"
+    holder = held(out)
+    code, _, err = run_cli(["generate", small["mesh"], "--out", out, "--num-grasps", 20], capsys)
+    assert_refused(code, err, str(out), "being written by", "test-holder", str(holder.pid))
+    assert not out.exists()
+
+
+def test_a_second_run_into_one_folder_stops_before_any_stage(small, tmp_path, capsys, held):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "run.json").write_text('{"state_version": 1, "stages": {}, "files": {}}\n')
+    before = listing(run_dir)
+    holder = held(run_dir)
+    code, _, err = run_cli(["run", small["mesh"], "--out", run_dir, "--num-grasps", 20], capsys)
+    assert_refused(code, err, "being written by", str(holder.pid))
+    assert listing(run_dir) == before
+
+
+def test_simulate_of_a_dataset_being_written_stops(work, capsys, held, monkeypatch):
+    dataset = work["dataset"]
+    before = dataset.read_bytes()
+    holder = held(dataset)
+    forbid(monkeypatch, "grasptune.sim.decompose", "decompose")
+    code, _, err = run_cli(["simulate", dataset, "--limit", 2], capsys)
+    assert_refused(code, err, "being written by", str(holder.pid))
+    assert dataset.read_bytes() == before
+
+
+def test_the_lock_is_free_again_after_a_writer(small, tmp_path, capsys, monkeypatch):
+    from grasptune.locking import exclusive, lock_path
+
+    monkeypatch.setenv("GRASPTUNE_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "a.h5"
+    args = ["generate", small["mesh"], "--out", out, "--num-grasps", 20, "--region-points", 64]
+    assert run_cli(args, capsys)[0] == 0
+    assert lock_path(out).parent == tmp_path / "cache" / "locks"
+    with exclusive(out, "again"):  # released by the finished generate
+        pass
+    assert list(tmp_path.iterdir()) != [] and not any(
+        p.suffix == ".lock" for p in tmp_path.iterdir()
+    )

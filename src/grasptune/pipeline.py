@@ -216,7 +216,26 @@ def generate(
     """Generate grasps for one object and write them as a new dataset file.
 
     An existing ``out`` is replaced only with ``overwrite`` (it may hold later stages' results).
+    ``out`` is locked while it is made (:func:`grasptune.locking.exclusive`): a second writer
+    of the same path fails at once.
     """
+    from grasptune.locking import exclusive
+
+    start = time.perf_counter()
+    out = check_output_path(out, overwrite)
+    with exclusive(out, "grasptune generate"):
+        check_output_path(out, overwrite)  # again under the lock: a writer may have just finished
+        return _generate(object_path, out, config, progress, start)
+
+
+def _generate(
+    object_path: str | Path,
+    out: Path,
+    config: GenerateConfig,
+    progress: Callable[[int, int], None] | None,
+    start: float,
+) -> GenerateResult:
+    """:func:`generate`'s work, with ``out`` checked and locked."""
     from grasptune.geometry.closing_region import closing_regions
     from grasptune.geometry.point_grid import build_grid
     from grasptune.geometry.surface import sample_dense
@@ -228,8 +247,6 @@ def generate(
     from grasptune.samplers.candidates import SamplerContext, SamplingOptions
     from grasptune.samplers.orientation import OrientationOptions, sample_orientation_grasps
 
-    start = time.perf_counter()
-    out = check_output_path(out, overwrite)
     timer = StepTimer()
     gripper = load_gripper(config.gripper)
     sampling = SamplingOptions(

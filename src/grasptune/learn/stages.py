@@ -49,6 +49,7 @@ from grasptune.learn.train import (
     fingerprint,
     fit,
 )
+from grasptune.locking import exclusive
 
 TABLE_VIEW_SHARE = 0.5
 """Share of the new object's fine-tuning examples that are table-view candidates (repeated up
@@ -258,38 +259,50 @@ def train_model(
 
     out = Path(out)
     _check_out(out, overwrite)
-    started = time.perf_counter()
-    gripper = _gripper_of(paths)
-    examples = _load_all(paths, data, train_config.train_points, callbacks)
-    rng = np.random.default_rng(data.seed)
-    train, val = split_validation(examples, VALIDATION_FRACTION, rng)
-    key = fingerprint(
-        {
-            "stage": "train",
-            "sources": [s["sha256"] for s in examples.sources],
-            "data": asdict(data),
-            "model": asdict(model_config),
-            "train": config_dict(train_config),
-            "versions": _versions(),
-        }
-    )
-    torch.manual_seed(train_config.seed)
-    model = build_model(model_config)
-    history = fit(
-        model,
-        train,
-        {"val": val},
-        train_config,
-        out=out,
-        key=key,
-        on_batch=callbacks.on_batch,
-        on_epoch=callbacks.on_epoch,
-    )
-    replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
-    lineage = {"kind": "base"}
-    return _write_stage(
-        out, model, lineage, gripper, examples, data, train_config, history, key, replay, started
-    )
+    with exclusive(out, "grasptune train"):
+        _check_out(out, overwrite)  # again under the lock
+        started = time.perf_counter()
+        gripper = _gripper_of(paths)
+        examples = _load_all(paths, data, train_config.train_points, callbacks)
+        rng = np.random.default_rng(data.seed)
+        train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+        key = fingerprint(
+            {
+                "stage": "train",
+                "sources": [s["sha256"] for s in examples.sources],
+                "data": asdict(data),
+                "model": asdict(model_config),
+                "train": config_dict(train_config),
+                "versions": _versions(),
+            }
+        )
+        torch.manual_seed(train_config.seed)
+        model = build_model(model_config)
+        history = fit(
+            model,
+            train,
+            {"val": val},
+            train_config,
+            out=out,
+            key=key,
+            on_batch=callbacks.on_batch,
+            on_epoch=callbacks.on_epoch,
+        )
+        replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
+        lineage = {"kind": "base"}
+        return _write_stage(
+            out,
+            model,
+            lineage,
+            gripper,
+            examples,
+            data,
+            train_config,
+            history,
+            key,
+            replay,
+            started,
+        )
 
 
 def finetune_model(
@@ -313,71 +326,83 @@ def finetune_model(
     callbacks = callbacks or Callbacks()
     out = Path(out)
     _check_out(out, overwrite)
-    started = time.perf_counter()
-    parent = load_default_or(base)
-    model = parent.model
-    num_points = train_config.train_points
-    gripper = _gripper_of(paths)
-    if parent.meta.get("gripper") not in (None, gripper.name):
-        raise GrasptuneError(
-            f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the datasets are "
-            f"for '{gripper.name}'"
+    with exclusive(out, "grasptune finetune"):
+        _check_out(out, overwrite)  # again under the lock
+        started = time.perf_counter()
+        parent = load_default_or(base)
+        model = parent.model
+        num_points = train_config.train_points
+        gripper = _gripper_of(paths)
+        if parent.meta.get("gripper") not in (None, gripper.name):
+            raise GrasptuneError(
+                f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the "
+                f"datasets are for '{gripper.name}'"
+            )
+        examples = _load_all(paths, data, num_points, callbacks, scorer=_view_scorer(model))
+        rng = np.random.default_rng(data.seed)
+        train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+        train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
+        if replay_paths:
+            replay_options = DataOptions(
+                labels="friction",
+                max_grasps=1000,
+                partial_views=data.partial_views,
+                scene_views=0,
+                seed=data.seed,
+            )
+            replay_all = _load_all(replay_paths, replay_options, num_points, Callbacks())
+        elif "replay" in parent.extra:
+            replay_all = replay_examples(parent.extra["replay"], num_points, rng)
+        else:
+            raise GrasptuneError(f"{parent.path} holds no replay set; pass --replay datasets")
+        if model.config.centroid_input and np.isnan(replay_all.centroids).any():
+            raise GrasptuneError(
+                f"{parent.path}'s replay set predates the centroid input its network takes; "
+                "pass --replay datasets"
+            )
+        replay_train, replay_val = split_validation(replay_all, 0.2, rng)
+        key = fingerprint(
+            {
+                "stage": "finetune",
+                "parent": file_sha256(parent.path),
+                "sources": [s["sha256"] for s in examples.sources],
+                "replay": [str(p) for p in replay_paths],
+                "data": asdict(data),
+                "train": config_dict(train_config),
+                "versions": _versions(),
+            }
         )
-    examples = _load_all(paths, data, num_points, callbacks, scorer=_view_scorer(model))
-    rng = np.random.default_rng(data.seed)
-    train, val = split_validation(examples, VALIDATION_FRACTION, rng)
-    train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
-    if replay_paths:
-        replay_options = DataOptions(
-            labels="friction",
-            max_grasps=1000,
-            partial_views=data.partial_views,
-            scene_views=0,
-            seed=data.seed,
+        history = fit(
+            model,
+            train,
+            {"val": val, "replay_val": replay_val},
+            train_config,
+            out=out,
+            key=key,
+            replay=replay_train,
+            on_batch=callbacks.on_batch,
+            on_epoch=callbacks.on_epoch,
         )
-        replay_all = _load_all(replay_paths, replay_options, num_points, Callbacks())
-    elif "replay" in parent.extra:
-        replay_all = replay_examples(parent.extra["replay"], num_points, rng)
-    else:
-        raise GrasptuneError(f"{parent.path} holds no replay set; pass --replay datasets")
-    if model.config.centroid_input and np.isnan(replay_all.centroids).any():
-        raise GrasptuneError(
-            f"{parent.path}'s replay set predates the centroid input its network takes; "
-            "pass --replay datasets"
-        )
-    replay_train, replay_val = split_validation(replay_all, 0.2, rng)
-    key = fingerprint(
-        {
-            "stage": "finetune",
-            "parent": file_sha256(parent.path),
-            "sources": [s["sha256"] for s in examples.sources],
-            "replay": [str(p) for p in replay_paths],
-            "data": asdict(data),
-            "train": config_dict(train_config),
-            "versions": _versions(),
+        new_replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
+        lineage = {
+            "kind": "finetuned",
+            "parent": {"path": str(parent.path), "sha256": file_sha256(parent.path)},
+            "parent_objects": parent.meta.get("objects", []),
         }
-    )
-    history = fit(
-        model,
-        train,
-        {"val": val, "replay_val": replay_val},
-        train_config,
-        out=out,
-        key=key,
-        replay=replay_train,
-        on_batch=callbacks.on_batch,
-        on_epoch=callbacks.on_epoch,
-    )
-    new_replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
-    lineage = {
-        "kind": "finetuned",
-        "parent": {"path": str(parent.path), "sha256": file_sha256(parent.path)},
-        "parent_objects": parent.meta.get("objects", []),
-    }
-    replay = _merge_replay(parent.extra.get("replay"), new_replay)
-    return _write_stage(
-        out, model, lineage, gripper, examples, data, train_config, history, key, replay, started
-    )
+        replay = _merge_replay(parent.extra.get("replay"), new_replay)
+        return _write_stage(
+            out,
+            model,
+            lineage,
+            gripper,
+            examples,
+            data,
+            train_config,
+            history,
+            key,
+            replay,
+            started,
+        )
 
 
 def _write_stage(

@@ -158,7 +158,9 @@ def reconstruct_file(
     progress: Callable[[int, int], None] | None = None,
     overwrite: bool = False,
 ) -> ReconstructResult:
-    """Read a capture folder, fuse it and write the mesh and its sidecar."""
+    """Read a capture folder, fuse it and write the mesh and its sidecar (``out`` locked while
+    it is made: :func:`grasptune.locking.exclusive`)."""
+    from grasptune.locking import exclusive
     from grasptune.pipeline import check_output_path
 
     start = time.perf_counter()
@@ -170,9 +172,11 @@ def reconstruct_file(
         )
     out = check_output_path(out, overwrite)
     capture = read_capture(capture_path)
-    rec = fuse(capture, config, progress)
-    write_start = time.perf_counter()
-    side = write_reconstruction(rec, capture, config, out)
+    with exclusive(out, "grasptune reconstruct"):
+        check_output_path(out, overwrite)  # again under the lock
+        rec = fuse(capture, config, progress)
+        write_start = time.perf_counter()
+        side = write_reconstruction(rec, capture, config, out)
     timings = {**rec.timings, "write": time.perf_counter() - write_start}
     timings["total"] = time.perf_counter() - start
     mesh = rec.mesh()

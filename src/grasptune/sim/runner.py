@@ -208,7 +208,39 @@ def simulate(
     overwrite: bool = False,
     status: Callable[[str], None] | None = None,
 ) -> SimulateResult:
-    """Simulate the grasps of ``dataset`` and add ``/scores/sim/<protocol>`` to it."""
+    """Simulate the grasps of ``dataset`` and add ``/scores/sim/<protocol>`` to it.
+
+    Everything is checked before any work: the file (read whole: :func:`verify`), that its
+    folder can take the updated copy, the options and a Ray address (:func:`check_ray`). The
+    dataset is locked while it is simulated (:func:`grasptune.locking.exclusive`).
+    """
+    from grasptune.locking import exclusive
+
+    dataset = Path(dataset)
+    _check_writable(dataset)
+    with exclusive(dataset, "grasptune simulate"):
+        return _simulate(dataset, config, progress, overwrite=overwrite, status=status)
+
+
+def _check_writable(dataset: Path) -> None:
+    """Refuse a dataset whose folder cannot take the updated copy (written beside it)."""
+    folder = dataset.absolute().parent
+    if dataset.is_file() and not os.access(folder, os.W_OK | os.X_OK):
+        raise GrasptuneError(
+            f"cannot add simulation results to {dataset}: its folder {folder} is not writable "
+            "(the results are written to a copy beside it); copy the dataset somewhere writable"
+        )
+
+
+def _simulate(
+    dataset: Path,
+    config: SimulateConfig,
+    progress: Callable[[int, int], None] | None,
+    *,
+    overwrite: bool,
+    status: Callable[[str], None] | None,
+) -> SimulateResult:
+    """:func:`simulate`'s work, with the dataset locked."""
     from grasptune.io.dataset import (
         read_gripper,
         read_mesh,
@@ -225,7 +257,6 @@ def simulate(
 
     started = time.perf_counter()
     timer = StepTimer()
-    dataset = Path(dataset)
     say = status or (lambda _msg: None)
     with timer("load"):
         verify(dataset)  # the results are added to a copy of the whole file: no damage copied

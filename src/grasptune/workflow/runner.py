@@ -18,6 +18,7 @@ from typing import Any
 from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import code_version, file_sha256
 from grasptune.io.mesh import SUPPORTED_SUFFIXES as MESH_SUFFIXES
+from grasptune.locking import exclusive
 from grasptune.workflow.layout import SUMMARY_VERSION, RunLayout
 from grasptune.workflow.stages import (
     STAGE_LIST,
@@ -100,8 +101,22 @@ def run_object(
     config = config or RunConfig()
     hooks = hooks or SilentHooks()
     layout = _prepare(source, Path(run_dir))
+    with exclusive(layout.root, "grasptune run"):
+        return _run_stages(source, layout, config, hooks, force, kind == "captures", started)
+
+
+def _run_stages(
+    source: Path,
+    layout: RunLayout,
+    config: RunConfig,
+    hooks: RunHooks,
+    force: bool,
+    captures: bool,
+    started: float,
+) -> dict[str, Any]:
+    """:func:`run_object`'s stages, with the run folder locked."""
     state = RunState.load(layout.state)
-    ctx = RunContext(layout, config, state, hooks, source.resolve(), kind == "captures")
+    ctx = RunContext(layout, config, state, hooks, source.resolve(), captures)
     statuses: dict[str, str] = {}
     stages = [stage for stage in STAGE_LIST if stage.enabled(ctx)]
     hooks.plan([stage.name for stage in stages])
