@@ -7,9 +7,11 @@ no work ran before it (the work is replaced by a function that fails the test wh
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import h5py
@@ -399,3 +401,243 @@ def test_the_lock_is_free_again_after_a_writer(small, tmp_path, capsys, monkeypa
     assert list(tmp_path.iterdir()) != [] and not any(
         p.suffix == ".lock" for p in tmp_path.iterdir()
     )
+
+
+# --- 2. every input, output and option checked before any work ---------------------------------
+
+
+def _unwritable(folder: Path, monkeypatch) -> None:
+    """Make ``folder`` unwritable: by its permissions, and for a superuser (whom permissions do
+    not stop) by the probe that stands for them."""
+    import grasptune.pipeline as pipeline
+
+    folder.chmod(0o555)
+    if os.geteuid() == 0:
+        real = pipeline.folder_writable
+        denied = os.path.realpath(folder)
+        monkeypatch.setattr(
+            pipeline,
+            "folder_writable",
+            lambda f: os.path.realpath(f) != denied and real(f),
+        )
+
+
+def test_the_write_probe_tries_rather_than_infers(tmp_path):
+    from grasptune.pipeline import folder_writable
+
+    assert folder_writable(tmp_path) and list(tmp_path.iterdir()) == []  # probe file removed
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    if os.geteuid() != 0:
+        assert not folder_writable(locked)
+
+
+def test_simulate_beside_a_read_only_dataset_fails_before_any_trial(
+    small, tmp_path, capsys, monkeypatch
+):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    dataset = folder / "box.h5"
+    dataset.write_bytes(small["dataset"].read_bytes())
+    before = listing(folder)
+    _unwritable(folder, monkeypatch)
+    forbid(monkeypatch, "grasptune.io.dataset", "verify")
+    forbid(monkeypatch, "grasptune.sim.decompose", "decompose")
+    try:
+        code, _, err = run_cli(["simulate", dataset, "--limit", 2], capsys)
+    finally:
+        folder.chmod(0o755)
+    assert_refused(code, err, "not writable", str(folder))
+    assert listing(folder) == before
+
+
+@pytest.mark.parametrize("verb", ["evaluate", "train", "finetune"])
+def test_an_unwritable_output_fails_before_any_work(verb, small, tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    _unwritable(folder, monkeypatch)
+    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.learn.stages", "_load_all")
+    if verb == "evaluate":
+        args = ["evaluate", small["mesh"], "--trials", 1, "--out", folder / "e.json"]
+    else:
+        args = [verb, small["dataset"], "--out", folder / "sub" / "m.pt", "--scene-views", 0]
+    try:
+        code, _, err = run_cli(args, capsys)
+    finally:
+        folder.chmod(0o755)
+    assert_refused(code, err, "cannot write", str(folder))
+    assert list(folder.iterdir()) == []
+    # An output under a file is refused the same way.
+    (tmp_path / "file").write_text("x")
+    at = args.index("--out") + 1
+    args[at] = tmp_path / "file" / Path(args[at]).name
+    assert_refused(*run_cli(args, capsys)[::2], "is a file")
+
+
+@pytest.mark.parametrize(
+    ("option", "words"),
+    [
+        (["--eval-object", "missing.obj"], ["--eval-object", "not found"]),
+        (["--eval-object", "__file__"], ["--eval-object", "neither a mesh"]),
+        (["--workers", "0"], ["--workers"]),
+        (["--scene-views", "-1"], ["scene_views"]),
+        (["--seed", "-1"], ["--seed"]),
+        (["--base", "__bad_model__"], ["not a grasptune model file"]),
+        (["--trials", str(10**9)], ["--trials"]),
+        (["--mass", "0.2", "--density", "300"], ["not both"]),
+        (["--ray", "127.0.0.1:__port__"], ["Ray", "127.0.0.1"]),
+    ],
+)
+def test_run_checks_every_option_before_the_first_stage(
+    option, words, small, tmp_path, capsys, monkeypatch
+):
+    import socket
+
+    bad_model = tmp_path / "bad.pt"
+    bad_model.write_bytes(b"not a model")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    option = [
+        str(bad_model) if o == "__bad_model__" else o.replace("__port__", str(port)) for o in option
+    ]
+    option = [str(tmp_path / "bad.pt") if o == "__file__" else o for o in option]
+    forbid(monkeypatch, "grasptune.pipeline", "generate")
+    run_dir = tmp_path / "run"
+    code, _, err = run_cli(["run", small["mesh"], "--out", run_dir, *option], capsys)
+    assert_refused(code, err, *words)
+    assert not run_dir.exists()
+
+
+# --- 7. smaller ones -------------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_dead_ray_address_fails_fast_with_one_line(work, capsys, monkeypatch):
+    from grasptune.sim.runner import RAY_CONNECT_TIMEOUT
+
+    dataset = work["dataset"]
+    before = dataset.read_bytes()
+    forbid(monkeypatch, "grasptune.sim.decompose", "decompose")
+    started = time.perf_counter()
+    code, _, err = run_cli(["simulate", dataset, "--ray", f"127.0.0.1:{_free_port()}"], capsys)
+    assert time.perf_counter() - started < RAY_CONNECT_TIMEOUT + 10
+    assert_refused(code, err, "cannot connect to a Ray cluster", "--ray local")
+    assert dataset.read_bytes() == before
+
+
+def test_ray_auto_with_a_stale_session_file_names_the_dead_address(
+    work, tmp_path, capsys, monkeypatch
+):
+    port = _free_port()
+    (tmp_path / "raytmp" / "ray").mkdir(parents=True)
+    (tmp_path / "raytmp" / "ray" / "ray_current_cluster").write_text(f"127.0.0.1:{port}\n")
+    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "raytmp"))
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    forbid(monkeypatch, "grasptune.sim.decompose", "decompose")
+    code, _, err = run_cli(["simulate", work["dataset"], "--ray", "auto"], capsys)
+    assert_refused(code, err, f":{port}", "Ray recorded", "--ray local")
+
+
+def test_ray_local_starts_a_new_ray_whatever_a_stale_session_file_says(work, capsys, monkeypatch):
+    import types
+
+    import grasptune.sim.runner as runner
+
+    calls: list[dict] = []
+
+    def init(**kwargs):
+        calls.append(kwargs)
+        raise RuntimeError("stopped by the test")
+
+    fake = types.SimpleNamespace(is_initialized=lambda: False, init=init)
+    monkeypatch.setattr(runner, "require", lambda module, purpose: fake)
+    code, _, err = run_cli(["simulate", work["dataset"], "--ray", "local", "--limit", 2], capsys)
+    assert code == 2 and "stopped by the test" in err.strip().splitlines()[-1]
+    assert calls and calls[0]["address"] == "local"  # not the address a session file records
+
+
+@pytest.mark.parametrize("verb", ["evaluate", "train", "finetune"])
+def test_a_negative_seed_is_one_line(verb, small, capsys, monkeypatch, tmp_path):
+    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.learn.stages", "_load_all")
+    source = small["mesh"] if verb == "evaluate" else small["dataset"]
+    args = [verb, source, "--seed", -1]
+    if verb != "evaluate":
+        args += ["--out", tmp_path / "m.pt"]
+    assert_refused(*run_cli(args, capsys)[::2], "seed")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_binary_gripper_file_is_one_line(small, tmp_path, capsys):
+    spec = tmp_path / "hand.yaml"
+    spec.write_bytes(bytes(range(128, 256)) * 8)
+    out = tmp_path / "x.h5"
+    code, _, err = run_cli(["generate", small["mesh"], "--gripper", spec, "--out", out], capsys)
+    assert_refused(code, err, str(spec), "not a text file")
+    assert not out.exists()
+
+
+def test_evaluate_refuses_an_absurd_trial_count_at_once(small, capsys, monkeypatch):
+    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.learn.stages", "load_default_or")
+    code, _, err = run_cli(["evaluate", small["mesh"], "--trials", 10**9], capsys)
+    assert_refused(code, err, "--trials", "10,000")
+
+
+def test_reconstruct_of_a_mesh_says_it_is_not_a_capture(small, tmp_path, capsys):
+    out = tmp_path / "r.obj"
+    code, _, err = run_cli(["reconstruct", small["mesh"], "--out", out], capsys)
+    assert_refused(code, err, "not a capture folder", "capture.json")
+    assert not out.exists()
+
+
+def test_report_of_a_run_whose_dataset_was_deleted_is_one_line(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    summary = {
+        "summary_version": 1,
+        "object": "box",
+        "stages": {"generate": {"wall_s": 1.0, "status": "ran"}},
+        "files": {"dataset": "box.h5", "baseline": None, "report": "report.html"},
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    code, _, err = run_cli(["report", run_dir], capsys)
+    assert_refused(code, err, "box.h5", "missing", "generate")
+    assert sorted(p.name for p in run_dir.iterdir()) == ["summary.json"]
+
+
+def test_dependency_floors_are_installed_versions():
+    import re
+    import tomllib
+    from importlib.metadata import PackageNotFoundError, version
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    requirements = project["dependencies"] + [
+        r for extra in project["optional-dependencies"].values() for r in extra
+    ]
+
+    def numbers(text: str) -> tuple[int, ...]:
+        return tuple(int(n) for n in re.findall(r"\d+", text)[:3])
+
+    for requirement in requirements:
+        match = re.match(r"([A-Za-z0-9_.-]+)>=([\d.]+)", requirement)
+        if match is None:
+            continue
+        name, floor = match.groups()
+        try:
+            installed = version(name)
+        except PackageNotFoundError:
+            continue
+        assert numbers(installed) >= numbers(floor), (name, floor, installed)
+    floors = dict(re.match(r"([A-Za-z0-9_.-]+)>=([\d.]+)", r).groups() for r in requirements
+                  if re.match(r"([A-Za-z0-9_.-]+)>=", r))  # fmt: skip
+    assert numbers(floors["mujoco"]) >= (4, 1)  # the trial scenes rely on MuJoCo 4's defaults

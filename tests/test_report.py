@@ -227,7 +227,7 @@ def test_odd_summary_fields_are_tolerated_and_files_report_is_the_default_out(tm
         "summary_version": 1,
         "object": "drill",
         "files": {"dataset": "drill.h5", "baseline": None, "report": "out/custom.html"},
-        "stages": {"generate": "ran", "simulate": {"wall_s": "n/a", "status": "ran"}},
+        "stages": {"finetune": "ran", "simulate": {"wall_s": "n/a", "status": "ran"}},
         "settings": {"num_grasps": 6500, "sim_limit": None},
         "evaluation": {"before": {"trials": 3}, "after": None},
     }

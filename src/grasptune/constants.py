@@ -42,3 +42,7 @@ DEFAULT_SPACING = 0.003
 PHYSICS_SETTINGS = ("perturbed", "nominal")
 """The evaluation's physics (:mod:`grasptune.learn.variation`): drawn per trial from ranges
 around the nominal values, or the nominal values themselves."""
+
+MAX_TRIALS = 10_000
+"""Most evaluation trials per object ``evaluate`` and ``run`` accept: at about a second per trial
+on two cores, 10,000 trials take hours; a larger count is a typing slip, refused at once."""

@@ -183,7 +183,17 @@ def load_gripper(name_or_path: str | Path) -> GripperSpec:
     if path.suffix in (".yaml", ".yml") or path.exists():
         if not path.is_file():
             raise GrasptuneError(f"gripper spec file not found: {path}")
-        text = path.read_text()
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise GrasptuneError(
+                f"gripper spec {path} is not a text file; give a YAML spec (metres, newtons) "
+                "or a built-in gripper name"
+            ) from None
+        except OSError as exc:
+            raise GrasptuneError(
+                f"cannot read gripper spec {path}: {exc.strerror or exc}"
+            ) from None
     else:
         names = builtin_gripper_names()
         if source not in names:

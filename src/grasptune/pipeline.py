@@ -201,9 +201,25 @@ def check_output_path(out: str | Path, overwrite: bool) -> Path:
         ancestor = ancestor.parent
     if not ancestor.is_dir():
         raise GrasptuneError(f"cannot create the folder for {out}: {ancestor} is a file")
-    if not os.access(ancestor, os.W_OK):
+    if not folder_writable(ancestor):
         raise GrasptuneError(f"cannot write to the folder {ancestor}: permission denied")
     return out
+
+
+def folder_writable(folder: str | Path) -> bool:
+    """Whether a file can be created in ``folder``, tried rather than inferred: permissions,
+    read-only mounts and a superuser's rights all answer as the later write would."""
+    import tempfile
+
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        fd, name = tempfile.mkstemp(prefix=".grasptune-probe-", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(name)
+    return True
 
 
 def generate(

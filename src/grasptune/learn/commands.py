@@ -246,6 +246,7 @@ def register(app: typer.Typer) -> None:
         details: Annotated[bool, typer.Option(help="Keep every trial in the JSON.")] = False,
     ) -> None:
         """Grasp success in simulation: table, random stable pose, one depth view, best grasp."""
+        from grasptune.constants import MAX_TRIALS
         from grasptune.learn.evaluate import (
             EvaluateConfig,
             ForceClosureScorer,
@@ -253,9 +254,14 @@ def register(app: typer.Typer) -> None:
             evaluate_objects,
         )
         from grasptune.learn.stages import load_default_or
+        from grasptune.pipeline import check_output_path
 
         if scorer not in SCORERS:
             raise GrasptuneError(f"--scorer must be one of {', '.join(SCORERS)}, got {scorer!r}")
+        if trials > MAX_TRIALS:
+            raise GrasptuneError(f"--trials must be at most {MAX_TRIALS:,}, got {trials:,}")
+        if out is not None:
+            check_output_path(out, overwrite=True)  # before any trial, not after the last
         config = EvaluateConfig(
             trials=trials,
             seed=seed,
@@ -296,8 +302,13 @@ def register(app: typer.Typer) -> None:
             table["objects"][name] = summary
         text = json.dumps(table, indent=2)
         if out is not None:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(text + "\n")
+            from grasptune.io.dataset import atomic_path
+
+            try:
+                with atomic_path(out) as tmp:
+                    tmp.write_text(text + "\n")
+            except OSError as exc:
+                raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
         if as_json:
             print(text)
             return

@@ -333,6 +333,8 @@ def finetune_model(
         model = parent.model
         num_points = train_config.train_points
         gripper = _gripper_of(paths)
+        if replay_paths:
+            _gripper_of(replay_paths)  # the replay datasets too are read whole before any work
         if parent.meta.get("gripper") not in (None, gripper.name):
             raise GrasptuneError(
                 f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the "

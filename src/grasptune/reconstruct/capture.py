@@ -348,6 +348,11 @@ def read_capture(path: str | Path) -> Capture:
             raise GrasptuneError(
                 f"{path} holds neither {CAPTURE_FILE} nor {NERF_FILE}; a capture folder needs one"
             )
+    elif path.name not in (CAPTURE_FILE, NERF_FILE) and path.suffix.lower() != ".json":
+        raise GrasptuneError(
+            f"{path} is not a capture folder: give a folder holding {CAPTURE_FILE} or "
+            f"{NERF_FILE} (or one of those files)"
+        )
     path = path.resolve()
     data_format = None
     if path.name != NERF_FILE:

@@ -190,6 +190,17 @@ def _run_file(root: Path, summary: dict, key: str, default: Path | None) -> Path
     return default
 
 
+def _check_written(summary: dict, stage: str, key: str, path: Path | None) -> None:
+    """Refuse a run whose summary records ``stage`` but whose file ``key`` is gone: a report
+    without it would silently drop what the file holds (scores, the 3D view)."""
+    stages = summary.get("stages")
+    if isinstance(stages, dict) and stage in stages and path is not None and not path.is_file():
+        raise GrasptuneError(
+            f"{path} is missing, though the run's {stage} stage wrote it (summary.json, "
+            f"files.{key}); run grasptune run again to remake it"
+        )
+
+
 def load_run(run_dir: str | Path) -> RunData:
     """Read a run folder: its summary, the dataset with its simulation, and the baseline."""
     root = Path(run_dir)
@@ -200,6 +211,7 @@ def load_run(run_dir: str | Path) -> RunData:
 
     dataset = None
     dataset_path = _run_file(root, summary, "dataset", layout.dataset)
+    _check_written(summary, "generate", "dataset", dataset_path)
     if dataset_path is None or not dataset_path.is_file():
         missing.append(
             "No grasp dataset yet (the generate stage has not run): no scores and no 3D view."
@@ -220,6 +232,7 @@ def load_run(run_dir: str | Path) -> RunData:
 
     baseline = None
     baseline_path = _run_file(root, summary, "baseline", layout.baseline)
+    _check_written(summary, "baseline", "baseline", baseline_path)
     if baseline_path is None or not baseline_path.is_file():
         missing.append(
             "No antipodal baseline (its stage has not run or was switched off): no timing "

@@ -27,6 +27,7 @@ from grasptune.workflow.stages import (
     RunHooks,
     SilentHooks,
     base_model_path,
+    check_run,
     timed,
 )
 from grasptune.workflow.state import RunState, write_json_atomic
@@ -100,6 +101,7 @@ def run_object(
     kind = input_kind(source)
     config = config or RunConfig()
     hooks = hooks or SilentHooks()
+    check_run(config)  # every option, the base model and a Ray address, before any stage
     layout = _prepare(source, Path(run_dir))
     with exclusive(layout.root, "grasptune run"):
         return _run_stages(source, layout, config, hooks, force, kind == "captures", started)

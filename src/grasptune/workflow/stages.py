@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
-from grasptune.constants import PHYSICS_SETTINGS
+from grasptune.constants import MAX_TRIALS, PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import code_version, file_sha256
 from grasptune.learn.scenes import SCENE_VIEWS
@@ -118,8 +118,10 @@ class RunConfig:
     def __post_init__(self) -> None:
         if self.num_grasps < 1:
             raise GrasptuneError(f"--num-grasps must be at least 1, got {self.num_grasps}")
-        if self.trials < 1:
-            raise GrasptuneError(f"--trials must be at least 1, got {self.trials}")
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise GrasptuneError(
+                f"--trials must be between 1 and {MAX_TRIALS:,}, got {self.trials:,}"
+            )
         if self.ceiling < 0:
             raise GrasptuneError(f"--ceiling must be 0 or more, got {self.ceiling}")
         if self.physics not in PHYSICS_SETTINGS:
@@ -130,6 +132,67 @@ class RunConfig:
             raise GrasptuneError(f"--epochs must be at least 1, got {self.epochs}")
         if self.report_max_grasps < 1:
             raise GrasptuneError(f"--report-max-grasps must be positive: {self.report_max_grasps}")
+
+
+def check_run(config: RunConfig) -> None:
+    """Every option, input and model a run uses, checked before its first stage.
+
+    Each stage checks its own settings when it starts, which for ``finetune`` or ``evaluate``
+    is minutes into a run; here they are all made up front, in the order of the stages: the
+    gripper and generate's options, the simulation's (and a Ray address,
+    :func:`grasptune.sim.runner.check_ray`), the fine-tuning's and its base model (loaded: a
+    file that is no model is refused now), and the evaluation's object and settings.
+    """
+    from types import SimpleNamespace
+
+    from grasptune.constants import MAX_LABELLED_FRICTION
+    from grasptune.gripper import load_gripper
+    from grasptune.learn.evaluate import EvaluateConfig
+    from grasptune.learn.stages import load_default_or
+    from grasptune.pipeline import GenerateConfig
+    from grasptune.sim.runner import check_ray
+
+    load_gripper(config.gripper)
+    friction = MAX_LABELLED_FRICTION if config.max_friction is None else config.max_friction
+    GenerateConfig(
+        gripper=config.gripper,
+        num_grasps=config.num_grasps,
+        seed=config.seed,
+        max_friction=friction,
+        mass=config.mass,
+    )
+    if config.mass is not None and config.density is not None:
+        raise GrasptuneError("give the object's --mass or its --density, not both")
+    settings = SimpleNamespace(config=config)  # what the stages' config builders read
+    _simulate_config(settings)
+    check_ray(config.ray)
+    _train_config(settings)
+    _data_options(settings)
+    load_default_or(config.base_model)
+    if config.eval_object is not None:
+        _check_eval_object(Path(config.eval_object))
+    EvaluateConfig(
+        trials=config.trials,
+        seed=config.seed,
+        gripper=config.gripper,
+        mass=config.mass,
+        density=config.density,
+        ceiling=config.ceiling,
+        physics=config.physics,
+    )
+
+
+def _check_eval_object(path: Path) -> None:
+    """Refuse an ``--eval-object`` that is missing or neither a mesh nor a dataset."""
+    from grasptune.io.mesh import SUPPORTED_SUFFIXES
+
+    if not path.is_file():
+        raise GrasptuneError(f"--eval-object {path} not found")
+    if path.suffix.lower() not in (*SUPPORTED_SUFFIXES, ".h5", ".hdf5"):
+        raise GrasptuneError(
+            f"--eval-object {path} is neither a mesh ({', '.join(SUPPORTED_SUFFIXES)}) nor a "
+            "grasptune dataset (.h5)"
+        )
 
 
 @dataclass
