@@ -641,3 +641,19 @@ def test_dependency_floors_are_installed_versions():
     floors = dict(re.match(r"([A-Za-z0-9_.-]+)>=([\d.]+)", r).groups() for r in requirements
                   if re.match(r"([A-Za-z0-9_.-]+)>=", r))  # fmt: skip
     assert numbers(floors["mujoco"]) >= (4, 1)  # the trial scenes rely on MuJoCo 4's defaults
+
+
+def test_report_to_an_unwritable_file_fails_before_rendering(tmp_path, capsys, monkeypatch):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "summary.json").write_text('{"summary_version": 1, "object": "box"}')
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    _unwritable(folder, monkeypatch)
+    forbid(monkeypatch, "grasptune.report.html", "render_report")
+    try:
+        code, _, err = run_cli(["report", run_dir, "--out", folder / "r.html"], capsys)
+    finally:
+        folder.chmod(0o755)
+    assert_refused(code, err, "cannot write", str(folder))
+    assert list(folder.iterdir()) == []

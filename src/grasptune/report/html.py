@@ -64,6 +64,7 @@ def write_report(
 ) -> Path:
     """Read the run folder, render its report and write it atomically; returns the path."""
     from grasptune.io.dataset import atomic_path
+    from grasptune.pipeline import check_output_path
 
     if isinstance(max_grasps, bool) or not isinstance(max_grasps, int) or max_grasps < 1:
         raise GrasptuneError(f"--max-grasps must be a whole number of at least 1, not {max_grasps}")
@@ -71,6 +72,7 @@ def write_report(
     out = run.report_path if out is None else Path(out)
     if out.is_dir():
         raise GrasptuneError(f"{out} is a folder; give the report's file name (e.g. report.html)")
+    check_output_path(out, overwrite=True)  # before rendering, not after
     page = render_report(run, max_grasps)
     try:
         with atomic_path(out) as tmp:
