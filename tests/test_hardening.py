@@ -657,3 +657,13 @@ def test_report_to_an_unwritable_file_fails_before_rendering(tmp_path, capsys, m
         folder.chmod(0o755)
     assert_refused(code, err, "cannot write", str(folder))
     assert list(folder.iterdir()) == []
+
+
+def test_an_export_to_a_file_being_written_stops(small, tmp_path, capsys, held):
+    out = tmp_path / "g.npy"
+    holder = held(out)
+    code, _, err = run_cli(
+        ["export", small["dataset"], "--format", "graspnet", "--out", out], capsys
+    )
+    assert_refused(code, err, "being written by", str(holder.pid))
+    assert not out.exists()

@@ -75,6 +75,34 @@ def export_dataset(
     base_offset: float | None = None,
     overwrite: bool = False,
 ) -> ExportResult:
+    """Convert one dataset file to ``fmt`` and write it to ``out`` atomically, with ``out``
+    locked meanwhile (:func:`grasptune.locking.exclusive`; arguments: :func:`_export`)."""
+    from grasptune.locking import exclusive
+
+    with exclusive(Path(out), "grasptune export"):
+        return _export(
+            dataset,
+            out,
+            fmt,
+            scores=scores,
+            sim=sim,
+            object_id=object_id,
+            base_offset=base_offset,
+            overwrite=overwrite,
+        )
+
+
+def _export(
+    dataset: str | Path,
+    out: str | Path,
+    fmt: str,
+    *,
+    scores: str,
+    sim: str | None,
+    object_id: int,
+    base_offset: float | None,
+    overwrite: bool,
+) -> ExportResult:
     """Convert one dataset file to ``fmt`` and write it to ``out`` atomically.
 
     Args:
