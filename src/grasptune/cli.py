@@ -8,12 +8,14 @@ partial output file (the dataset is written atomically).
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from grasptune import defaults
 from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
 
@@ -31,24 +33,36 @@ def generate(
     out: Annotated[Path, typer.Option("--out", "-o", help="Dataset file to write (.h5).")],
     gripper: Annotated[
         str, typer.Option(help="Built-in gripper (franka, robotiq_2f85) or a YAML spec path.")
-    ] = "franka",
+    ] = defaults.GRIPPER,
     method: Annotated[str, typer.Option(help="orientation (the method) or antipodal.")] = (
-        "orientation"
+        defaults.METHOD
     ),
-    num_grasps: Annotated[int, typer.Option(help="Distinct grasps to keep.")] = 6500,
-    seed: Annotated[int, typer.Option(help="Random seed; same seed, same grasps.")] = 0,
-    spacing: Annotated[float, typer.Option(help="Surface sample spacing, millimetres.")] = 3.0,
-    region_points: Annotated[int, typer.Option(help="Points per closing region.")] = 750,
-    units: Annotated[str, typer.Option(help="Mesh units: auto, m or mm.")] = "auto",
-    directions: Annotated[int, typer.Option(help="Approach directions (orientation).")] = 4096,
-    rolls: Annotated[int, typer.Option(help="Rolls about each approach, even.")] = 64,
-    dedup_distance: Annotated[float, typer.Option(help="Duplicate tolerance, mm.")] = 5.0,
-    dedup_angle: Annotated[float, typer.Option(help="Duplicate tolerance, degrees.")] = 10.0,
+    num_grasps: Annotated[int, typer.Option(help="Distinct grasps to keep.")] = defaults.NUM_GRASPS,
+    seed: Annotated[int, typer.Option(help="Random seed; same seed, same grasps.")] = defaults.SEED,
+    spacing: Annotated[float, typer.Option(help="Surface sample spacing, millimetres.")] = (
+        defaults.SPACING * 1000.0
+    ),
+    region_points: Annotated[int, typer.Option(help="Points per closing region.")] = (
+        defaults.REGION_POINTS
+    ),
+    units: Annotated[str, typer.Option(help="Mesh units: auto, m or mm.")] = defaults.MESH_UNITS,
+    directions: Annotated[int, typer.Option(help="Approach directions (orientation).")] = (
+        defaults.NUM_DIRECTIONS
+    ),
+    rolls: Annotated[int, typer.Option(help="Rolls about each approach, even.")] = (
+        defaults.NUM_ROLLS
+    ),
+    dedup_distance: Annotated[float, typer.Option(help="Duplicate tolerance, mm.")] = (
+        defaults.DEDUP_DISTANCE * 1000.0
+    ),
+    dedup_angle: Annotated[float, typer.Option(help="Duplicate tolerance, degrees.")] = (
+        defaults.DEDUP_ANGLE_DEG
+    ),
     max_friction: Annotated[
         float | None,
         typer.Option(
-            help="Keep grasps force-closed at this mu or less (default 2.0, or the value a "
-            "reconstruction's sidecar recommends)."
+            help=f"Keep grasps force-closed at this mu or less (default {defaults.MAX_FRICTION}, "
+            "or the value a reconstruction's sidecar recommends)."
         ),
     ] = None,
     observed_only: Annotated[
@@ -58,7 +72,7 @@ def generate(
             help="On a reconstruction, keep only grasps whose contacts rest on surface a camera "
             "saw (its .observed.npz); no effect on other meshes.",
         ),
-    ] = True,
+    ] = defaults.OBSERVED_ONLY,
     mass: Annotated[
         float | None,
         typer.Option(help="Object mass, kg, stored with the dataset for simulate/finetune."),
@@ -191,7 +205,9 @@ def simulate(
         float | None,
         typer.Option(help="Finger force cap, N (default: the gripper's, 25 N for built-ins)."),
     ] = None,
-    workers: Annotated[int, typer.Option(help="Threads (or Ray CPUs with --ray local).")] = 2,
+    workers: Annotated[int, typer.Option(help="Threads (or Ray CPUs with --ray local).")] = (
+        defaults.SIM_WORKERS
+    ),
     ray: Annotated[
         str | None,
         typer.Option(help="Ray cluster address ('auto' for a running one, 'local' to start one)."),
@@ -200,27 +216,30 @@ def simulate(
         float | None, typer.Option(help="Object mass, kg (default: the dataset's, if recorded).")
     ] = None,
     density: Annotated[
-        float | None, typer.Option(help="Object density, kg/m^3 (default 500 without --mass).")
+        float | None,
+        typer.Option(help=f"Object density, kg/m^3 (default {defaults.DENSITY:g} without --mass)."),
     ] = None,
-    friction: Annotated[float, typer.Option(help="Pad-object Coulomb friction.")] = 1.0,
+    friction: Annotated[float, typer.Option(help="Pad-object Coulomb friction.")] = (
+        defaults.FRICTION
+    ),
     max_close_shift: Annotated[
         float, typer.Option(help="Fail when closing moves the object more, mm.")
-    ] = 20.0,
+    ] = defaults.MAX_CLOSE_SHIFT * 1000.0,
     max_close_rotation: Annotated[
         float, typer.Option(help="Fail when closing turns the object more, degrees.")
-    ] = 20.0,
-    max_slip: Annotated[float, typer.Option(help="Dropped past this slip in the hand, mm.")] = 20.0,
+    ] = math.degrees(defaults.MAX_CLOSE_ROTATION),
+    max_slip: Annotated[float, typer.Option(help="Dropped past this slip in the hand, mm.")] = (
+        defaults.MAX_SLIP * 1000.0
+    ),
     max_slip_rotation: Annotated[
         float, typer.Option(help="Dropped past this rotation in the hand, degrees.")
-    ] = 25.0,
+    ] = math.degrees(defaults.MAX_SLIP_ROTATION),
     limit: Annotated[
         int | None, typer.Option(help="Simulate only the first N grasps (a quick look).")
     ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace results of the same protocol.")] = False,
 ) -> None:
     """Rescore grasps in MuJoCo: force-limited close, lift and turn; adds /scores/sim/<protocol>."""
-    import math
-
     from grasptune.sim.protocol import SimProtocol
     from grasptune.sim.runner import SimulateConfig
     from grasptune.sim.runner import simulate as run_simulate

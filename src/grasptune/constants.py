@@ -1,6 +1,7 @@
 """Constants shared by every stage, each with its source or derivation.
 
-All quantities are SI: metres, radians, kilograms, newtons, seconds.
+All quantities are SI: metres, radians, kilograms, newtons, seconds. The defaults a user can
+set (grasp count, spacing, region points, ...) are in :mod:`grasptune.defaults`.
 """
 
 import numpy as np
@@ -28,16 +29,9 @@ DEXNET_APPROACH_ANGLES = np.deg2rad(np.arange(-90.0, 91.0, 30.0))
 #: Dex-Net's minimum distance between the two contacts (``min_contact_dist: 0.0025``).
 DEXNET_MIN_CONTACT_DISTANCE = 0.0025
 
-#: Points per closing region in the dataset (PointNetGPD's main model uses 750).
-DEFAULT_REGION_POINTS = 750
-
 #: A mesh whose bounding-box diagonal exceeds this is taken to be in millimetres: a hand-held
 #: object is well under a metre across, and 3 m would be a 3 mm object read as metres * 1000.
 MILLIMETRE_DIAGONAL_THRESHOLD = 3.0
-
-#: Default surface sample spacing: fine enough that every finger box (>= 10 mm thick) holds
-#: several samples of any surface passing through it.
-DEFAULT_SPACING = 0.003
 
 PHYSICS_SETTINGS = ("perturbed", "nominal")
 """The evaluation's physics (:mod:`grasptune.learn.variation`): drawn per trial from ranges

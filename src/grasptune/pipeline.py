@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from grasptune.constants import DEFAULT_REGION_POINTS, DEFAULT_SPACING, MAX_LABELLED_FRICTION
+from grasptune import defaults
+from grasptune.constants import MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 
 METHODS = ("orientation", "antipodal")
@@ -39,25 +40,25 @@ class StepTimer:
 class GenerateConfig:
     """Everything that decides the grasps of ``generate`` (stored with the dataset)."""
 
-    gripper: str = "franka"
-    method: str = "orientation"
-    num_grasps: int = 6500
-    seed: int = 0
-    spacing: float = DEFAULT_SPACING
-    region_points: int = DEFAULT_REGION_POINTS
-    units: str = "auto"
-    num_directions: int = 4096
-    num_rolls: int = 64
-    dedup_distance: float = 0.005
-    dedup_angle_deg: float = 10.0
-    max_friction: float = MAX_LABELLED_FRICTION
+    gripper: str = defaults.GRIPPER
+    method: str = defaults.METHOD
+    num_grasps: int = defaults.NUM_GRASPS
+    seed: int = defaults.SEED
+    spacing: float = defaults.SPACING
+    region_points: int = defaults.REGION_POINTS
+    units: str = defaults.MESH_UNITS
+    num_directions: int = defaults.NUM_DIRECTIONS
+    num_rolls: int = defaults.NUM_ROLLS
+    dedup_distance: float = defaults.DEDUP_DISTANCE
+    dedup_angle_deg: float = defaults.DEDUP_ANGLE_DEG
+    max_friction: float = defaults.MAX_FRICTION
     """Keep grasps force-closed at this μ or less (PointNetGPD's sweep tops at 2.0; a
     reconstruction's sidecar recommends 1.6, see :func:`sidecar_max_friction`)."""
     mass: float | None = None
     """The object's mass, kg, stored with the dataset (``/object`` attribute ``mass``), where
     ``simulate``, ``finetune`` and ``evaluate`` read it; None: unknown (they fall back to a
     density)."""
-    observed_only: bool = True
+    observed_only: bool = defaults.OBSERVED_ONLY
     """On a reconstruction (a mesh with a ``.reconstruction.json`` sidecar that names an
     observation file), keep only grasps whose both contacts rest on surface a camera saw
     (:mod:`grasptune.reconstruct.observed`); no effect on any other mesh. False:
@@ -155,7 +156,7 @@ def default_max_friction(object_path: str | Path) -> tuple[float, bool]:
     """
     advised = sidecar_max_friction(object_path)
     if advised is None:
-        return MAX_LABELLED_FRICTION, False
+        return defaults.MAX_FRICTION, False
     return advised, True
 
 

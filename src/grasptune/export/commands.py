@@ -12,6 +12,7 @@ from typing import Annotated
 
 import typer
 
+from grasptune import defaults
 from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 
 
@@ -34,11 +35,13 @@ def register(app: typer.Typer) -> None:
                 help="auto (simulation when the dataset has one, else force closure), "
                 "force-closure or sim."
             ),
-        ] = "auto",
+        ] = defaults.EXPORT_SCORES,
         sim: Annotated[
             str | None, typer.Option(help="Simulation result to use (default: the newest).")
         ] = None,
-        object_id: Annotated[int, typer.Option(help="GraspNet object id column.")] = 0,
+        object_id: Annotated[int, typer.Option(help="GraspNet object id column.")] = (
+            defaults.GRASPNET_OBJECT_ID
+        ),
         base_offset: Annotated[
             float | None,
             typer.Option(

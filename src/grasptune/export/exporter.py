@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from grasptune import __version__
+from grasptune import __version__, defaults
 from grasptune.constants import MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 from grasptune.export import files, formats
@@ -69,9 +69,9 @@ def export_dataset(
     out: str | Path,
     fmt: str,
     *,
-    scores: str = "auto",
+    scores: str = defaults.EXPORT_SCORES,
     sim: str | None = None,
-    object_id: int = 0,
+    object_id: int = defaults.GRASPNET_OBJECT_ID,
     base_offset: float | None = None,
     overwrite: bool = False,
 ) -> ExportResult:

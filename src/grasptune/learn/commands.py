@@ -14,6 +14,7 @@ from typing import Annotated
 
 import typer
 
+from grasptune import defaults
 from grasptune.console import (
     SUCCESS_COLUMNS,
     exit_on_interrupt,
@@ -22,7 +23,6 @@ from grasptune.console import (
     success_cells,
 )
 from grasptune.errors import GrasptuneError
-from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
 
 TRAIN_DEFAULTS = TrainConfig()
@@ -48,7 +48,10 @@ ScenePhysicsOption = Annotated[
     str, typer.Option(help="Executed views' physics: training (drawn per view) or nominal.")
 ]
 SceneCandidatesOption = Annotated[
-    int | None, typer.Option(help="Candidates labelled per table view (default 56; 0: all).")
+    int | None,
+    typer.Option(
+        help=f"Candidates labelled per table view (default {defaults.SCENE_CANDIDATES}; 0: all)."
+    ),
 ]
 SeedOption = Annotated[int, typer.Option(help="Random seed.")]
 OverwriteOption = Annotated[bool, typer.Option(help="Replace an existing model file.")]
@@ -103,7 +106,7 @@ def register(app: typer.Typer) -> None:
     def train(
         datasets: Annotated[list[Path], typer.Argument(help="Dataset files, one per object.")],
         out: OutOption,
-        labels: LabelsOption = "friction",
+        labels: LabelsOption = defaults.TRAIN_LABELS,
         epochs: EpochsOption = TRAIN_DEFAULTS.epochs,
         learning_rate: RateOption = TRAIN_DEFAULTS.learning_rate,
         batch_size: Annotated[int, typer.Option(help="Examples per step.")] = (
@@ -113,9 +116,9 @@ def register(app: typer.Typer) -> None:
         full_regions: Annotated[
             bool, typer.Option(help="Train on the stored whole-mesh regions, not single views.")
         ] = False,
-        scene_views: SceneViewsOption = SCENE_VIEWS,
-        scene_labels: SceneLabelsOption = "force-closure",
-        scene_physics: ScenePhysicsOption = "training",
+        scene_views: SceneViewsOption = defaults.SCENE_VIEWS,
+        scene_labels: SceneLabelsOption = defaults.TRAIN_SCENE_LABELS,
+        scene_physics: ScenePhysicsOption = defaults.SCENE_PHYSICS_SETTING,
         scene_candidates: SceneCandidatesOption = None,
         centroid: Annotated[
             bool,
@@ -123,8 +126,8 @@ def register(app: typer.Typer) -> None:
                 help="Also feed the network the object's visible centroid in the grasp frame "
                 "(--no-centroid: PointNetGPD's input, the closing region only)."
             ),
-        ] = True,
-        seed: SeedOption = 0,
+        ] = defaults.CENTROID_INPUT,
+        seed: SeedOption = defaults.SEED,
         overwrite: OverwriteOption = False,
     ) -> None:
         """Train a base model on several objects' datasets (PointNetGPD's open-dataset model)."""
@@ -168,7 +171,7 @@ def register(app: typer.Typer) -> None:
         base: Annotated[
             Path | None, typer.Option(help="Model to start from (default: the shipped base).")
         ] = None,
-        labels: LabelsOption = "auto",
+        labels: LabelsOption = defaults.FINETUNE_LABELS,
         epochs: EpochsOption = FINETUNE_DEFAULTS.epochs,
         learning_rate: RateOption = FINETUNE_DEFAULTS.learning_rate,
         replay: Annotated[
@@ -176,11 +179,11 @@ def register(app: typer.Typer) -> None:
             typer.Option(help="Replay these datasets instead of the model's own replay set."),
         ] = None,
         max_grasps: MaxGraspsOption = None,
-        scene_views: SceneViewsOption = SCENE_VIEWS,
-        scene_labels: SceneLabelsOption = "executed",
-        scene_physics: ScenePhysicsOption = "training",
+        scene_views: SceneViewsOption = defaults.SCENE_VIEWS,
+        scene_labels: SceneLabelsOption = defaults.FINETUNE_SCENE_LABELS,
+        scene_physics: ScenePhysicsOption = defaults.SCENE_PHYSICS_SETTING,
         scene_candidates: SceneCandidatesOption = None,
-        seed: SeedOption = 0,
+        seed: SeedOption = defaults.SEED,
         overwrite: OverwriteOption = False,
     ) -> None:
         """Fine-tune a model on a new object, replaying the base data against forgetting."""
@@ -216,30 +219,35 @@ def register(app: typer.Typer) -> None:
         model: Annotated[
             Path | None, typer.Option(help="Model file (default: the shipped base model).")
         ] = None,
-        trials: Annotated[int, typer.Option(help="Trials per object.")] = 30,
-        seed: Annotated[int, typer.Option(help="Random seed (poses, views, noise).")] = 0,
+        trials: Annotated[int, typer.Option(help="Trials per object.")] = defaults.TRIALS,
+        seed: Annotated[int, typer.Option(help="Random seed (poses, views, noise).")] = (
+            defaults.SEED
+        ),
         scorer: Annotated[
             str,
             typer.Option(
                 help="model, or a reference: force-closure (on the true mesh) or "
                 "force-closure-worst."
             ),
-        ] = "model",
+        ] = defaults.SCORER,
         ceiling: Annotated[
             int,
             typer.Option(
                 help="Also execute this many further candidates per trial (reference order) for "
                 "the ceiling and the ranking gap."
             ),
-        ] = 0,
+        ] = defaults.EVALUATE_CEILING,
         physics: Annotated[
             str, typer.Option(help="perturbed (drawn per trial around nominal) or nominal.")
-        ] = "perturbed",
+        ] = defaults.PHYSICS,
         mass: Annotated[
             float | None, typer.Option(help="Object mass, kg (default: a dataset's, or density).")
         ] = None,
         density: Annotated[
-            float | None, typer.Option(help="Object density, kg/m^3 (default 500 without mass).")
+            float | None,
+            typer.Option(
+                help=f"Object density, kg/m^3 (default {defaults.DENSITY:g} without mass)."
+            ),
         ] = None,
         out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,

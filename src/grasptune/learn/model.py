@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 
 CHECKPOINT_FORMAT = 1
@@ -70,7 +71,7 @@ class ModelConfig:
     num_classes: int = 3
     dropout: float = 0.3
     input_scale: float = 0.04
-    centroid_input: bool = True
+    centroid_input: bool = defaults.CENTROID_INPUT
     centroid_width: int = 32
 
     def __post_init__(self) -> None:

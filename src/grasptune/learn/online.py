@@ -23,7 +23,7 @@ Pipeline and parameters (each with its source):
    box around the target (``crop_half`` = 0.2 m) is dropped, and so are isolated points (fewer
    than 10 others within 5 mm: the few table pixels whose noise lifted them over the cut).
 3. :func:`preprocess_cloud` — voxel downsampling at 3 mm (GPG's ``voxelize`` 0.003 m, also the
-   offline datasets' surface spacing :data:`~grasptune.constants.DEFAULT_SPACING`, so closing
+   offline datasets' surface spacing :data:`~grasptune.defaults.SPACING`, so closing
    regions online and offline have the same density) and normals by
    Open3D ``estimate_normals`` (PCA of the neighbours within 1 cm, at most 30) oriented towards
    the camera. GPG uses a 3 cm radius for its normals on whole table scenes; on a 6 cm box that
@@ -74,7 +74,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from grasptune.constants import DEFAULT_REGION_POINTS
+from grasptune.defaults import REGION_POINTS
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.closing_region import closing_regions
 from grasptune.geometry.collision import collides
@@ -491,7 +491,7 @@ def sample_candidates(
     frame_radius: float = FRAME_RADIUS,
     table_clearance: float = 0.002,
     min_points: int | None = None,
-    num_points: int = DEFAULT_REGION_POINTS,
+    num_points: int = REGION_POINTS,
     table_z: float | None = None,
     deduplicate_poses: bool = True,
     approach_distance: float = APPROACH_DISTANCE,

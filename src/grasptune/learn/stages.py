@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import code_version, file_sha256
 from grasptune.learn.data import (
@@ -38,7 +39,6 @@ from grasptune.learn.model import (
     load_model,
     save_model,
 )
-from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.learn.train import (
     FINETUNE_DEFAULTS,
     EpochFn,
@@ -110,15 +110,15 @@ class DataOptions:
         seed: seeds subsets, views and resampling.
     """
 
-    labels: str = "auto"
+    labels: str = defaults.FINETUNE_LABELS
     max_grasps: int | None = None
     partial_views: bool = True
     negatives: bool = True
-    scene_views: int = SCENE_VIEWS
-    scene_labels: str = "executed"
-    scene_physics: str = "training"
+    scene_views: int = defaults.SCENE_VIEWS
+    scene_labels: str = defaults.FINETUNE_SCENE_LABELS
+    scene_physics: str = defaults.SCENE_PHYSICS_SETTING
     scene_candidates: int | None = None
-    seed: int = 0
+    seed: int = defaults.SEED
 
     def __post_init__(self) -> None:
         from grasptune.learn.scenes import SCENE_LABELS, SCENE_PHYSICS, SCENE_TOP

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 
 if TYPE_CHECKING:
@@ -54,12 +55,12 @@ class TrainConfig:
         threads: torch threads (None: torch's default, the core count).
     """
 
-    epochs: int = 5
-    batch_size: int = 64
-    learning_rate: float = 1e-3
+    epochs: int = defaults.TRAIN_EPOCHS
+    batch_size: int = defaults.BATCH_SIZE
+    learning_rate: float = defaults.TRAIN_LEARNING_RATE
     decay_every: int = 3
     weight_decay: float = 0.0
-    seed: int = 0
+    seed: int = defaults.SEED
     train_points: int = 256
     threads: int | None = None
 
@@ -88,7 +89,9 @@ def check_seed(seed: int) -> None:
         raise GrasptuneError(f"--seed must be between 0 and {MAX_SEED:,}, got {seed}")
 
 
-FINETUNE_DEFAULTS = TrainConfig(epochs=3, learning_rate=5e-4, decay_every=2)
+FINETUNE_DEFAULTS = TrainConfig(
+    epochs=defaults.FINETUNE_EPOCHS, learning_rate=defaults.FINETUNE_LEARNING_RATE, decay_every=2
+)
 """Fine-tuning starts from trained weights: fewer epochs, half the step size."""
 
 ProgressFn = Callable[[int, int], None]

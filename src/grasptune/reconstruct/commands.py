@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 
+from grasptune import defaults
 from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
 from grasptune.errors import GrasptuneError
 
@@ -45,21 +46,29 @@ def register(app: typer.Typer) -> None:
     @app.command("capture-plan")
     def capture_plan(
         out: Annotated[Path, typer.Option("--out", "-o", help="Plan file to write (.json).")],
-        views: Annotated[int, typer.Option(help="Number of views.")] = 32,
+        views: Annotated[int, typer.Option(help="Number of views.")] = defaults.CAPTURE_VIEWS,
         object_distance: Annotated[
             float | None, typer.Option(help="Measured camera-to-object-centre depth, m.")
         ] = None,
         object_size: Annotated[
             float | None, typer.Option(help="Object diameter, m: distance from --fill.")
         ] = None,
-        fill: Annotated[float, typer.Option(help="Share of the view the object fills.")] = 0.7,
-        target: Annotated[str, typer.Option(help="Object centre x,y,z, m (world, z up).")] = (
-            "0,0,0"
+        fill: Annotated[float, typer.Option(help="Share of the view the object fills.")] = (
+            defaults.CAPTURE_FILL
         ),
-        min_elevation: Annotated[float, typer.Option(help="Lowest view, degrees.")] = 15.0,
-        max_elevation: Annotated[float, typer.Option(help="Highest view, degrees.")] = 80.0,
-        width: Annotated[int, typer.Option(help="Image width, px (D435 colour FOV).")] = 640,
-        height: Annotated[int, typer.Option(help="Image height, px.")] = 480,
+        target: Annotated[str, typer.Option(help="Object centre x,y,z, m (world, z up).")] = (
+            ",".join(f"{x:g}" for x in defaults.CAPTURE_TARGET)
+        ),
+        min_elevation: Annotated[float, typer.Option(help="Lowest view, degrees.")] = (
+            defaults.CAPTURE_ELEVATION_DEG[0]
+        ),
+        max_elevation: Annotated[float, typer.Option(help="Highest view, degrees.")] = (
+            defaults.CAPTURE_ELEVATION_DEG[1]
+        ),
+        width: Annotated[int, typer.Option(help="Image width, px (D435 colour FOV).")] = (
+            defaults.IMAGE_WIDTH
+        ),
+        height: Annotated[int, typer.Option(help="Image height, px.")] = defaults.IMAGE_HEIGHT,
     ) -> None:
         """Plan camera poses over the upper hemisphere around the object."""
         from grasptune.reconstruct.camera import D435_COLOUR_640
@@ -88,11 +97,15 @@ def register(app: typer.Typer) -> None:
         plan: Annotated[Path, typer.Option(help="Capture plan from capture-plan.")],
         out: Annotated[Path, typer.Option("--out", "-o", help="Capture folder to create.")],
         sensor: Annotated[str, typer.Option(help="Depth noise model: d435, d415, ideal.")] = (
-            "d435"
+            defaults.SENSOR
         ),
-        noise_scale: Annotated[float, typer.Option(help="Factor on the depth noise σ.")] = 1.0,
-        seed: Annotated[int, typer.Option(help="Random seed of the sensor noise.")] = 0,
-        units: Annotated[str, typer.Option(help="Mesh units: auto, m or mm.")] = "auto",
+        noise_scale: Annotated[float, typer.Option(help="Factor on the depth noise σ.")] = (
+            defaults.NOISE_SCALE
+        ),
+        seed: Annotated[int, typer.Option(help="Random seed of the sensor noise.")] = defaults.SEED,
+        units: Annotated[str, typer.Option(help="Mesh units: auto, m or mm.")] = (
+            defaults.MESH_UNITS
+        ),
     ) -> None:
         """Render a synthetic RGB-D capture of a mesh standing on a table."""
         from grasptune.reconstruct.plan import load_plan
@@ -114,14 +127,22 @@ def register(app: typer.Typer) -> None:
     def reconstruct(
         capture: Annotated[Path, typer.Argument(help="Capture folder or its JSON file.")],
         out: Annotated[Path, typer.Option("--out", "-o", help="Mesh to write: OBJ/PLY/STL/OFF.")],
-        voxel_size: Annotated[float, typer.Option(help="TSDF voxel, millimetres.")] = 1.5,
-        trunc_voxels: Annotated[float, typer.Option(help="TSDF truncation, voxels.")] = 4.0,
-        max_edge: Annotated[float, typer.Option(help="Longest output edge, millimetres.")] = 2.0,
-        smoothing: Annotated[int, typer.Option(help="Mesh smoothing passes.")] = 10,
+        voxel_size: Annotated[float, typer.Option(help="TSDF voxel, millimetres.")] = (
+            defaults.VOXEL_SIZE * 1000.0
+        ),
+        trunc_voxels: Annotated[float, typer.Option(help="TSDF truncation, voxels.")] = (
+            defaults.TRUNC_VOXELS
+        ),
+        max_edge: Annotated[float, typer.Option(help="Longest output edge, millimetres.")] = (
+            defaults.MAX_EDGE * 1000.0
+        ),
+        smoothing: Annotated[int, typer.Option(help="Mesh smoothing passes.")] = (
+            defaults.SMOOTHING_ITERATIONS
+        ),
         smoothing_filter: Annotated[
             str, typer.Option(help="laplacian (default) or taubin (no shrinkage, more facets).")
-        ] = "laplacian",
-        seed: Annotated[int, typer.Option(help="Seed of the table-plane RANSAC.")] = 0,
+        ] = defaults.SMOOTHING_FILTER,
+        seed: Annotated[int, typer.Option(help="Seed of the table-plane RANSAC.")] = defaults.SEED,
         overwrite: Annotated[bool, typer.Option(help="Replace an existing mesh.")] = False,
     ) -> None:
         """Fuse posed depth images into a watertight mesh ready for generate."""

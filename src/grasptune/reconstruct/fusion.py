@@ -49,6 +49,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays, project
@@ -100,18 +101,18 @@ class FusionConfig:
         max_voxels: the fused volume may hold at most this many voxels.
     """
 
-    voxel_size: float = 0.0015
+    voxel_size: float = defaults.VOXEL_SIZE
     crop_noise_b: float = 0.006
-    trunc_voxels: float = 4.0
+    trunc_voxels: float = defaults.TRUNC_VOXELS
     object_threshold: float = 0.006
     table_clearance: float = 0.004
     margin: float = 0.02
     depth_max: float = 3.0
-    max_edge: float = 0.002
-    smoothing_iterations: int = 10
-    smoothing_filter: str = "laplacian"
+    max_edge: float = defaults.MAX_EDGE
+    smoothing_iterations: int = defaults.SMOOTHING_ITERATIONS
+    smoothing_filter: str = defaults.SMOOTHING_FILTER
     ransac_threshold: float = 0.004
-    seed: int = 0
+    seed: int = defaults.SEED
     max_voxels: int = 30_000_000
 
     def __post_init__(self) -> None:

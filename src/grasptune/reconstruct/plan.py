@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.reconstruct.camera import D435_COLOUR_640, Intrinsics, check_rigid
 
@@ -29,11 +30,11 @@ PLAN_FORMAT = "grasptune-capture-plan"
 PLAN_VERSION = 1
 
 #: Default share of the narrower field of view that the object's bounding sphere fills.
-DEFAULT_FILL = 0.7
+DEFAULT_FILL = defaults.CAPTURE_FILL
 
-#: Elevation band of the views, degrees above the table plane. Views lower than 15° see the
-#: object edge-on against the table; above 80° the look-at frame's "up" degenerates.
-DEFAULT_ELEVATION = (15.0, 80.0)
+#: Elevation band of the views, degrees above the table plane
+#: (:data:`grasptune.defaults.CAPTURE_ELEVATION_DEG`).
+DEFAULT_ELEVATION = defaults.CAPTURE_ELEVATION_DEG
 
 #: Azimuth step of the Fibonacci lattice: the golden angle, π (3 − √5) radians.
 GOLDEN_ANGLE = float(np.pi * (3.0 - np.sqrt(5.0)))
@@ -142,11 +143,11 @@ def distance_to_fill(object_size: float, intrinsics: Intrinsics, fill: float) ->
 
 
 def plan_views(
-    num_views: int = 32,
+    num_views: int = defaults.CAPTURE_VIEWS,
     *,
     object_distance: float | None = None,
     object_size: float | None = None,
-    target=(0.0, 0.0, 0.0),
+    target=defaults.CAPTURE_TARGET,
     intrinsics: Intrinsics = D435_COLOUR_640,
     fill: float = DEFAULT_FILL,
     elevation_deg: tuple[float, float] = DEFAULT_ELEVATION,

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.reconstruct.camera import Intrinsics, pixel_rays
@@ -259,8 +260,8 @@ def render_capture_file(
     plan_path: str | Path,
     out: str | Path,
     sensor: SensorModel,
-    seed: int = 0,
-    units: str = "auto",
+    seed: int = defaults.SEED,
+    units: str = defaults.MESH_UNITS,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Path, tuple[str, ...]]:
     """Load a mesh (checked as for ``generate``) and a plan, render the capture folder.

@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 
 #: The D400's default disparity search range, pixels: sets the minimum range f·B / 126.
@@ -124,7 +125,7 @@ SENSORS = {
 }
 
 
-def get_sensor(name: str, noise_scale: float = 1.0) -> SensorModel:
+def get_sensor(name: str, noise_scale: float = defaults.NOISE_SCALE) -> SensorModel:
     """A preset by name, with σ scaled by ``noise_scale``."""
     if name not in SENSORS:
         raise GrasptuneError(f"unknown sensor '{name}'; use one of: {', '.join(SENSORS)}")

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-DEFAULT_MAX_GRASPS = 600
+from grasptune import defaults
+
+DEFAULT_MAX_GRASPS = defaults.REPORT_MAX_GRASPS
 """Grasps drawn in the 3D view unless told otherwise (keeps the page near 5 MB)."""
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 
 #: The fingers start this far short of the nearer finger's first contact, metres. The stored
@@ -39,17 +40,19 @@ PRECLOSE_GAP = 0.004
 #: chunk, seconds.
 CLOSE_TIMEOUT_MARGIN = 0.2
 
-#: Default object density, kg/m^3, when neither a mass nor a density is given. The real YCB
-#: masses of the 20 shared objects over their scanned volumes range from about 70 kg/m^3
-#: (pitcher, hollow) to 12,600 (wrench, steel), with a median near 700; 500 is the middle of the
-#: household range (packaging and food 200-1,100), and documented in the README.
-DEFAULT_DENSITY = 500.0
+#: Default object density, kg/m^3, when neither a mass nor a density is given
+#: (:data:`grasptune.defaults.DENSITY`). The real YCB masses of the 20 shared objects over their
+#: scanned volumes range from about 70 kg/m^3 (pitcher, hollow) to 12,600 (wrench, steel), with a
+#: median near 700; 500 is the middle of the household range (packaging and food 200-1,100), and
+#: documented in the README.
+DEFAULT_DENSITY = defaults.DENSITY
 
-#: Default Coulomb friction between pads and object: 1.0, as in GraspDataGen's simulation and the
-#: MuJoCo probe in ``REFERENCES.md`` (rubber pads on household objects: about 0.6-1.2; Menagerie's
-#: Robotiq pads use 0.7, DexGraspBench 0.6). Grasps whose minimal friction from force closure
-#: exceeds this are squeezed out of the fingers, so the choice moves the held rate: it is an option.
-DEFAULT_FRICTION = 1.0
+#: Default Coulomb friction between pads and object (:data:`grasptune.defaults.FRICTION`): 1.0, as
+#: in GraspDataGen's simulation and the MuJoCo probe in ``REFERENCES.md`` (rubber pads on
+#: household objects: about 0.6-1.2; Menagerie's Robotiq pads use 0.7, DexGraspBench 0.6). Grasps
+#: whose minimal friction from force closure exceeds this are squeezed out of the fingers, so the
+#: choice moves the held rate: it is an option.
+DEFAULT_FRICTION = defaults.FRICTION
 
 
 @dataclass(frozen=True)
@@ -85,13 +88,13 @@ class SimProtocol:
     turn_angle: float = math.radians(45.0)
     turn_time: float = 0.3
     hold_time: float = 0.1
-    max_close_shift: float = 0.02
+    max_close_shift: float = defaults.MAX_CLOSE_SHIFT
     """Remove the grasp when closing moves the object further than this (the method's "pushed")."""
-    max_close_rotation: float = math.radians(20.0)
+    max_close_rotation: float = defaults.MAX_CLOSE_ROTATION
     """Remove the grasp when closing turns the object further than this."""
-    max_slip: float = 0.02
+    max_slip: float = defaults.MAX_SLIP
     """Past this displacement relative to the hand during the move the object is not held."""
-    max_slip_rotation: float = math.radians(25.0)
+    max_slip_rotation: float = defaults.MAX_SLIP_ROTATION
     """Past this rotation relative to the hand during the move the object is not held."""
     name: str = "lift_turn"
 

@@ -21,12 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.gripper import GripperSpec
 from grasptune.io.hashing import file_sha256
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions
-from grasptune.sim.protocol import DEFAULT_DENSITY, SimProtocol
+from grasptune.sim.protocol import SimProtocol
 from grasptune.sim.scene import ObjectInertia
 from grasptune.types import FAILURE_REASONS, TrialOutcomes
 
@@ -41,8 +42,8 @@ class SimulateConfig:
     mass: float | None = None
     """Object mass, kg; None uses ``density``."""
     density: float | None = None
-    """Object density, kg/m^3; None (and no mass) uses ``DEFAULT_DENSITY``."""
-    workers: int = 2
+    """Object density, kg/m^3; None (and no mass) uses :data:`grasptune.defaults.DENSITY`."""
+    workers: int = defaults.SIM_WORKERS
     ray: str | None = None
     """Ray address ("auto" for a running cluster, "local" to start one here), or None."""
     chunk_trials: int = 512
@@ -122,7 +123,7 @@ def result_name(protocol: SimProtocol, mass: float | None, density: float | None
     changed = {k: v for k, v in protocol.to_dict().items() if getattr(default, k) != v}
     if mass is not None:
         changed["mass"] = mass
-    elif density != DEFAULT_DENSITY:
+    elif density != defaults.DENSITY:
         changed["density"] = density
     if not changed:
         return protocol.group_name
@@ -322,7 +323,7 @@ def _simulate(
     density = (
         None
         if mass is not None
-        else (DEFAULT_DENSITY if config.density is None else config.density)
+        else (defaults.DENSITY if config.density is None else config.density)
     )
     group = result_name(protocol, mass, density)
     if group in sim_groups(dataset) and not overwrite:

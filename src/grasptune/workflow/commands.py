@@ -13,9 +13,8 @@ from typing import Annotated
 
 import typer
 
+from grasptune import defaults
 from grasptune.console import SUCCESS_COLUMNS, exit_on_interrupt, stderr_console, success_cells
-from grasptune.learn.scenes import SCENE_VIEWS
-from grasptune.workflow.stages import RUN_CEILING
 
 
 class ConsoleHooks:
@@ -128,39 +127,43 @@ def register(app: typer.Typer) -> None:
         base: Annotated[
             Path | None, typer.Option(help="Base model (default: the shipped base).")
         ] = None,
-        gripper: Annotated[str, typer.Option(help="Built-in gripper or YAML spec.")] = "franka",
-        num_grasps: Annotated[int, typer.Option(help="Distinct grasps to generate.")] = 6500,
-        seed: Annotated[int, typer.Option(help="Seed of every stage.")] = 0,
+        gripper: Annotated[str, typer.Option(help="Built-in gripper or YAML spec.")] = (
+            defaults.GRIPPER
+        ),
+        num_grasps: Annotated[int, typer.Option(help="Distinct grasps to generate.")] = (
+            defaults.NUM_GRASPS
+        ),
+        seed: Annotated[int, typer.Option(help="Seed of every stage.")] = defaults.SEED,
         max_friction: Annotated[
             float | None, typer.Option(help="generate's friction limit (default as generate).")
         ] = None,
         baseline: Annotated[
             bool, typer.Option(help="Also time the antipodal baseline (a few seconds).")
-        ] = True,
+        ] = defaults.BASELINE,
         force_limit: Annotated[
             float | None, typer.Option(help="Finger force cap, N (default: the gripper's).")
         ] = None,
         mass: Annotated[float | None, typer.Option(help="Object mass, kg.")] = None,
         density: Annotated[float | None, typer.Option(help="Object density, kg/m^3.")] = None,
-        workers: Annotated[int, typer.Option(help="Simulation threads.")] = 2,
+        workers: Annotated[int, typer.Option(help="Simulation threads.")] = defaults.SIM_WORKERS,
         ray: Annotated[str | None, typer.Option(help="Ray address for the simulation.")] = None,
         epochs: Annotated[int | None, typer.Option(help="Fine-tuning epochs.")] = None,
         scene_views: Annotated[
             int, typer.Option(help="Simulated table views added to the fine-tuning data.")
-        ] = SCENE_VIEWS,
-        trials: Annotated[int, typer.Option(help="Evaluation trials per model.")] = 30,
+        ] = defaults.SCENE_VIEWS,
+        trials: Annotated[int, typer.Option(help="Evaluation trials per model.")] = defaults.TRIALS,
         ceiling: Annotated[
             int, typer.Option(help="Further candidates executed per trial (ceiling, ranking gap).")
-        ] = RUN_CEILING,
+        ] = defaults.RUN_CEILING,
         physics: Annotated[
             str, typer.Option(help="Evaluation physics: perturbed (drawn per trial) or nominal.")
-        ] = "perturbed",
+        ] = defaults.PHYSICS,
         eval_object: Annotated[
             Path | None, typer.Option(help="Mesh to evaluate on (default: the object).")
         ] = None,
         report_max_grasps: Annotated[
             int, typer.Option(help="Grasps drawn in the report's 3D view.")
-        ] = 600,
+        ] = defaults.REPORT_MAX_GRASPS,
         force: Annotated[bool, typer.Option(help="Redo every stage.")] = False,
     ) -> None:
         """Every stage for one object: generate, simulate, fine-tune, evaluate, report."""

@@ -14,10 +14,10 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
+from grasptune import defaults
 from grasptune.constants import MAX_TRIALS, PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import code_version, file_sha256
-from grasptune.learn.scenes import SCENE_VIEWS
 from grasptune.workflow.layout import RunLayout
 from grasptune.workflow.state import RunState, stage_key, write_json_atomic
 
@@ -64,10 +64,6 @@ class SilentHooks:
         pass
 
 
-RUN_CEILING = 4
-"""Candidates ``run`` executes per evaluation trial after each model's pick (its ceiling)."""
-
-
 @dataclass(frozen=True)
 class RunConfig:
     """Settings of ``grasptune run`` (each is the default of the stage's own verb).
@@ -96,24 +92,24 @@ class RunConfig:
         report_max_grasps: grasps drawn in the report's 3D view.
     """
 
-    gripper: str = "franka"
-    num_grasps: int = 6500
-    seed: int = 0
+    gripper: str = defaults.GRIPPER
+    num_grasps: int = defaults.NUM_GRASPS
+    seed: int = defaults.SEED
     max_friction: float | None = None
-    baseline: bool = True
+    baseline: bool = defaults.BASELINE
     force_limit: float | None = None
     mass: float | None = None
     density: float | None = None
-    workers: int = 2
+    workers: int = defaults.SIM_WORKERS
     ray: str | None = None
     base_model: Path | None = None
     epochs: int | None = None
-    scene_views: int = SCENE_VIEWS
-    trials: int = 30
-    ceiling: int = RUN_CEILING
-    physics: str = "perturbed"
+    scene_views: int = defaults.SCENE_VIEWS
+    trials: int = defaults.TRIALS
+    ceiling: int = defaults.RUN_CEILING
+    physics: str = defaults.PHYSICS
     eval_object: Path | None = None
-    report_max_grasps: int = 600
+    report_max_grasps: int = defaults.REPORT_MAX_GRASPS
 
     def __post_init__(self) -> None:
         if self.num_grasps < 1:
@@ -145,7 +141,6 @@ def check_run(config: RunConfig) -> None:
     """
     from types import SimpleNamespace
 
-    from grasptune.constants import MAX_LABELLED_FRICTION
     from grasptune.gripper import load_gripper
     from grasptune.learn.evaluate import EvaluateConfig
     from grasptune.learn.stages import load_default_or
@@ -153,7 +148,7 @@ def check_run(config: RunConfig) -> None:
     from grasptune.sim.runner import check_ray
 
     load_gripper(config.gripper)
-    friction = MAX_LABELLED_FRICTION if config.max_friction is None else config.max_friction
+    friction = defaults.MAX_FRICTION if config.max_friction is None else config.max_friction
     GenerateConfig(
         gripper=config.gripper,
         num_grasps=config.num_grasps,
