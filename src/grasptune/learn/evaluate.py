@@ -26,6 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
 from grasptune.learn.online import Candidates
@@ -181,14 +182,14 @@ class EvaluateConfig:
         physics: ``nominal`` or ``perturbed`` (:mod:`grasptune.learn.variation`).
     """
 
-    trials: int = 30
-    seed: int = 0
+    trials: int = defaults.TRIALS
+    seed: int = defaults.SEED
     num_samples: int = 100
     density: float | None = None
     mass: float | None = None
-    gripper: str = "franka"
-    ceiling: int = 0
-    physics: str = "perturbed"
+    gripper: str = defaults.GRIPPER
+    ceiling: int = defaults.EVALUATE_CEILING
+    physics: str = defaults.PHYSICS
 
     def __post_init__(self) -> None:
         if self.trials < 1:
