@@ -71,7 +71,7 @@ class MatchedRandomPick:
         from scipy.spatial import cKDTree
 
         from grasptune.geometry.surface import sample_even
-        from grasptune.learn.scenes import TRUTH_SPACING
+        from grasptune.learn.truth import TRUTH_SPACING
 
         self.poses, self.failure = poses, failure
         self.tree = cKDTree(poses[:, :3, 3])
@@ -85,7 +85,8 @@ class MatchedRandomPick:
     def __call__(self, candidates, context) -> np.ndarray:
         from grasptune.geometry.rotations import grasp_rotation_distance
         from grasptune.learn.evaluate import true_min_friction
-        from grasptune.learn.scenes import gravity_torque, truth_collisions
+        from grasptune.learn.scenes import gravity_torque
+        from grasptune.learn.truth import truth_collisions
 
         rng = np.random.default_rng([self.seed, len(self.picks)])
         pose = context.object_pose

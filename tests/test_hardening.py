@@ -409,21 +409,21 @@ def test_the_lock_is_free_again_after_a_writer(small, tmp_path, capsys, monkeypa
 def _unwritable(folder: Path, monkeypatch) -> None:
     """Make ``folder`` unwritable: by its permissions, and for a superuser (whom permissions do
     not stop) by the probe that stands for them."""
-    import grasptune.pipeline as pipeline
+    import grasptune.io.paths as paths
 
     folder.chmod(0o555)
     if os.geteuid() == 0:
-        real = pipeline.folder_writable
+        real = paths.folder_writable
         denied = os.path.realpath(folder)
         monkeypatch.setattr(
-            pipeline,
+            paths,
             "folder_writable",
             lambda f: os.path.realpath(f) != denied and real(f),
         )
 
 
 def test_the_write_probe_tries_rather_than_infers(tmp_path):
-    from grasptune.pipeline import folder_writable
+    from grasptune.io.paths import folder_writable
 
     assert folder_writable(tmp_path) and list(tmp_path.iterdir()) == []  # probe file removed
     locked = tmp_path / "locked"

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 
 from grasptune import constants as _constants
-from grasptune.learn import scenes as _scenes
 
 SEED = 0
 """Random seed of every verb (``--seed``); the same seed gives the same result."""
@@ -84,12 +83,13 @@ FINETUNE_LEARNING_RATE = 5e-4
 """Adam's initial step size of ``finetune`` (``--learning-rate``): half of training's."""
 BATCH_SIZE = 64
 """Examples per optimiser step (``train --batch-size``; ``finetune`` uses it too)."""
-SCENE_VIEWS = _scenes.SCENE_VIEWS
-"""Simulated table views per object added to the training data (``--scene-views``, 48;
-defined in :mod:`grasptune.learn.scenes`)."""
-SCENE_CANDIDATES = _scenes.SCENE_CANDIDATES
-"""Candidates labelled per table view (``--scene-candidates``, 56; defined in
-:mod:`grasptune.learn.scenes`)."""
+SCENE_VIEWS = 48
+"""Simulated table views per object added to the training data (``--scene-views``;
+:mod:`grasptune.learn.scenes`): :data:`SCENE_CANDIDATES` labelled in each, about 2,700 per
+object."""
+SCENE_CANDIDATES = 56
+"""Candidates labelled per table view (``--scene-candidates``): the model's top 16 and a uniform
+random draw of the others (a view holds ~500)."""
 TRAIN_SCENE_LABELS = "force-closure"
 """How ``train`` labels table-view candidates (``--scene-labels``): on the true mesh."""
 FINETUNE_SCENE_LABELS = "executed"

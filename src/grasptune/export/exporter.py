@@ -117,7 +117,7 @@ def _export(
         overwrite: replace an existing ``out``.
     """
     from grasptune.io.dataset import read_grasps, read_gripper, read_sim, sim_groups
-    from grasptune.pipeline import check_output_path
+    from grasptune.io.paths import check_output_path
 
     dataset, out = Path(dataset), Path(out)
     _check_options(fmt, scores, sim, object_id, base_offset, out)

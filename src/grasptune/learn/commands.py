@@ -255,6 +255,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Grasp success in simulation: table, random stable pose, one depth view, best grasp."""
         from grasptune.constants import MAX_TRIALS
+        from grasptune.io.paths import check_output_path
         from grasptune.learn.evaluate import (
             EvaluateConfig,
             ForceClosureScorer,
@@ -262,7 +263,6 @@ def register(app: typer.Typer) -> None:
             evaluate_objects,
         )
         from grasptune.learn.stages import load_default_or
-        from grasptune.pipeline import check_output_path
 
         if scorer not in SCORERS:
             raise GrasptuneError(f"--scorer must be one of {', '.join(SCORERS)}, got {scorer!r}")

@@ -30,6 +30,13 @@ from grasptune import defaults
 from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
 from grasptune.learn.online import Candidates
+from grasptune.learn.truth import (
+    DECOMPOSITION_BLOCK,
+    TRUTH_SPACING,
+    decomposition_blocks,
+    min_friction_on_truth,
+    truth_collisions,
+)
 
 NO_CANDIDATE = "no_candidate"
 """Trial outcome when the sampler finds no collision-free hand in the view."""
@@ -50,7 +57,7 @@ class TrialContext:
         object_pose: (4, 4) object-to-world of the settled object.
         max_opening: the gripper's W, metres.
         surface: (S, 3) surface samples of the mesh, object frame, metres
-            (:data:`grasptune.learn.scenes.TRUTH_SPACING` apart), for collision tests.
+            (:data:`grasptune.learn.truth.TRUTH_SPACING` apart), for collision tests.
         boxes: (B, 2, 3) the gripper's collision boxes, grasp frame, metres.
     """
 
@@ -62,12 +69,8 @@ class TrialContext:
 
     def truth_collisions(self, poses: np.ndarray) -> np.ndarray:
         """(M,) bool: the hands at (M, 4, 4) world poses hold a point of the true object."""
-        from grasptune.learn.scenes import truth_collisions
-
         if self.surface is None or self.boxes is None:
             raise GrasptuneError("this trial context has no surface samples for collision tests")
-        if len(poses) == 0:
-            return np.zeros(0, dtype=bool)
         return truth_collisions(self.surface, self.object_pose, poses, self.boxes)
 
 
@@ -116,40 +119,11 @@ class NetworkScorer:
 
 
 def true_min_friction(candidates: Candidates, context: TrialContext) -> np.ndarray:
-    """Force closure of each candidate on the true posed mesh: (M,) smallest μ (inf: none).
-
-    The contacts are where each pad's centre line, closing from the open fingers along the
-    closing axis, first meets the object (mesh ray casts from both sides).
-    """
-    from grasptune.geometry.force_closure import min_friction
-
-    m = len(candidates)
-    if m == 0:
-        return np.zeros(0)
-    rotation, origin = candidates.poses[:, :3, :3], candidates.poses[:, :3, 3]
-    inverse = np.linalg.inv(context.object_pose)
-    local_rot = inverse[:3, :3] @ rotation  # (M, 3, 3) grasp frames in the object frame
-    local_origin = origin @ inverse[:3, :3].T + inverse[:3, 3]
-    closing = local_rot[:, :, 1]  # (M, 3)
-    half = context.max_opening / 2
-    starts = np.concatenate([local_origin - half * closing, local_origin + half * closing])
-    directions = np.concatenate([closing, -closing])
-    locations, ray_index, triangles = context.mesh.ray.intersects_location(
-        starts, directions, multiple_hits=False
+    """Force closure of each candidate on the true posed mesh: (M,) smallest μ (inf: none);
+    :func:`grasptune.learn.truth.min_friction_on_truth` of the trial."""
+    return min_friction_on_truth(
+        candidates.poses, context.mesh, context.object_pose, context.max_opening
     )
-    distance = np.full(2 * m, np.inf)
-    contact = np.zeros((2 * m, 3))
-    normal = np.zeros((2 * m, 3))
-    travel = np.einsum("ij,ij->i", locations - starts[ray_index], directions[ray_index])
-    inside = (travel >= 0) & (travel <= context.max_opening)
-    distance[ray_index[inside]] = travel[inside]
-    contact[ray_index[inside]] = locations[inside]
-    normal[ray_index[inside]] = context.mesh.face_normals[triangles[inside]]
-    mu = min_friction(
-        np.stack([contact[:m], contact[m:]], axis=1), np.stack([normal[:m], normal[m:]], axis=1)
-    )
-    hit = np.isfinite(distance[:m]) & np.isfinite(distance[m:])
-    return np.where(hit, mu, np.inf)
 
 
 class ForceClosureScorer:
@@ -270,7 +244,7 @@ def paired_comparison(before: Sequence[dict], after: Sequence[dict]) -> dict:
 def ceiling_order(candidates: Candidates, context: TrialContext) -> np.ndarray:
     """The fixed order in which a trial's further candidates are executed for its ceiling.
 
-    Candidates clear of the true, posed mesh (:func:`grasptune.learn.scenes.truth_collisions`)
+    Candidates clear of the true, posed mesh (:func:`grasptune.learn.truth.truth_collisions`)
     come first, each group by the smallest friction μ at which the true mesh force-closes them
     (:func:`true_min_friction`), ties by index: the reference ranking of a scorer that knows the
     object, independent of the models compared, so both meet the same further candidates.
@@ -334,7 +308,6 @@ def evaluate_object(
         table_scene,
         view_camera,
     )
-    from grasptune.learn.scenes import TRUTH_SPACING
     from grasptune.learn.variation import evaluation_draw
     from grasptune.reconstruct.render import Renderer
     from grasptune.reconstruct.sensor import get_sensor
@@ -426,25 +399,19 @@ def evaluate_object(
     return summaries
 
 
-DECOMPOSITION_BLOCK = "decomposition"
-"""Block cause of a hand that hit the object's convex parts where the true mesh is free."""
-
-
 def _refine_blocks(outcomes: dict, candidates: Candidates, context: TrialContext) -> None:
-    """Relabel ``object_*`` blocks whose hand is clear of the true mesh as decomposition
-    artefacts (the convex parts bulge out of a concave mesh)."""
-    from grasptune.sim.tabletop import pregrasp_pose
-
-    blocked = [i for i, o in outcomes.items() if o.blocked_by.startswith("object_")]
-    if not blocked:
-        return
-    poses = candidates.poses[blocked]
-    at = np.array([outcomes[i].blocked_by == "object_grasp" for i in blocked])
-    checked = np.where(at[:, None, None], poses, np.stack([pregrasp_pose(p) for p in poses]))
-    free = ~context.truth_collisions(checked)
-    for i, clear in zip(blocked, free):
-        if clear:
-            outcomes[i] = replace(outcomes[i], blocked_by=DECOMPOSITION_BLOCK)
+    """Relabel the blocks of ``outcomes`` (candidate index → outcome) that only the convex
+    decomposition causes (:func:`grasptune.learn.truth.decomposition_blocks`)."""
+    index = list(outcomes)
+    artefact = decomposition_blocks(
+        [outcomes[i].blocked_by for i in index],
+        candidates.poses[index],
+        context.surface,
+        context.object_pose,
+        context.boxes,
+    )
+    for i in np.asarray(index)[artefact]:
+        outcomes[i] = replace(outcomes[i], blocked_by=DECOMPOSITION_BLOCK)
 
 
 def summarise(records: list[dict], seconds: float) -> dict:

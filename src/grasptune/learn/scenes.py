@@ -21,7 +21,7 @@ Labels (:data:`SCENE_LABELS`):
 * ``force-closure``: the truth rules: a palm or finger box that holds a point of the true mesh
   (2 mm surface samples) makes a candidate bad, and so does a weight torque about the closing
   axis of :data:`MAX_GRAVITY_TORQUE` or more (:func:`gravity_torque`); otherwise its class is
-  that of force closure on the true mesh (:func:`grasptune.learn.evaluate.true_min_friction`).
+  that of force closure on the true mesh (:func:`grasptune.learn.truth.min_friction_on_truth`).
 
 The object's mass is ``mesh.metadata["mass"]`` (a dataset's recorded mass) or, without one,
 :data:`grasptune.sim.protocol.DEFAULT_DENSITY`. ``--scene-views 0`` turns the views off. Why
@@ -32,13 +32,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from grasptune.defaults import SCENE_CANDIDATES
 from grasptune.learn.labels import BAD, GOOD, friction_classes
+from grasptune.learn.truth import (
+    DECOMPOSITION_BLOCK,
+    TRUTH_SPACING,
+    decomposition_blocks,
+    min_friction_on_truth,
+    truth_collisions,
+)
 
-SCENE_VIEWS = 48
-"""Simulated views per object, :data:`SCENE_CANDIDATES` candidates labelled in each (about
-2,700 per object)."""
-TRUTH_SPACING = 0.002
-"""Surface sample spacing of the true mesh for the collision labels, metres."""
 MAX_GRAVITY_TORQUE = 0.2
 """Gravity torque about the closing axis, N m, from which a force-closure label is bad (the pads
 at the 25 N force cap; measured by ``benchmarks/sim_transfer.py``)."""
@@ -62,37 +65,12 @@ def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -
     return np.abs(np.einsum("mi,mi->m", np.cross(arm, weight), poses[:, :3, 1]))
 
 
-def truth_collisions(
-    surface: np.ndarray, object_pose: np.ndarray, poses: np.ndarray, boxes: np.ndarray
-) -> np.ndarray:
-    """Which hands hold a point of the true, posed object in a palm or finger box.
-
-    Args:
-        surface: (S, 3) surface samples of the object, metres, object frame
-            (:data:`TRUTH_SPACING` apart).
-        object_pose: (4, 4) object-to-world.
-        poses: (M, 4, 4) grasp poses in the world.
-        boxes: (B, 2, 3) the gripper's collision boxes, grasp frame.
-
-    Returns:
-        (M,) bool.
-    """
-    from grasptune.geometry.collision import collides
-    from grasptune.geometry.point_grid import build_grid
-
-    truth = build_grid(surface @ object_pose[:3, :3].T + object_pose[:3, 3], 0.005)
-    return collides(truth, poses[:, :3, :3], poses[:, :3, 3], boxes)
-
-
 SCENE_LABELS = ("executed", "force-closure")
 """How table-view candidates are labelled: by their outcome when executed in MuJoCo with the
 table, or by the true mesh (collision, force closure, weight torque)."""
 SCENE_PHYSICS = ("training", "nominal")
 """Physics of the executed views: drawn per view from
 :data:`grasptune.learn.variation.TRAINING`, or the nominal values."""
-SCENE_CANDIDATES = 56
-"""Candidates labelled per view: the scorer's top :data:`SCENE_TOP` and a uniform random draw of
-the others (a view holds ~500)."""
 EXECUTION_THREADS = 2
 """Rollout threads of the executed views (56 picks of a view: 33 picks/s on one thread, 57 on
 two, 2-core machine, ``benchmarks/tabletop.py``)."""
@@ -163,7 +141,6 @@ def scene_examples(
     """
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.surface import sample_even
-    from grasptune.learn.evaluate import DECOMPOSITION_BLOCK, TrialContext, true_min_friction
     from grasptune.learn.model import resample_points
     from grasptune.learn.online import (
         capture_cloud,
@@ -176,7 +153,7 @@ def scene_examples(
     from grasptune.reconstruct.render import Renderer
     from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia
-    from grasptune.sim.tabletop import TabletopSim, pregrasp_pose, sample_resting_pose
+    from grasptune.sim.tabletop import TabletopSim, sample_resting_pose
 
     if labels not in SCENE_LABELS:
         raise GrasptuneError(f"scene labels must be one of {', '.join(SCENE_LABELS)}: {labels!r}")
@@ -218,29 +195,17 @@ def scene_examples(
             with sim.physics(draw.physics):
                 outcomes = sim.execute_many(pose, poses, threads=threads)
             classes = np.array([GOOD if o.success else BAD for o in outcomes], dtype=np.int64)
-            keep = np.ones(len(chosen), dtype=bool)
-            object_blocked = [
-                i for i, o in enumerate(outcomes) if o.blocked_by.startswith("object_")
-            ]
-            if object_blocked:
-                checked = np.stack(
-                    [
-                        poses[i]
-                        if outcomes[i].blocked_by == "object_grasp"
-                        else pregrasp_pose(poses[i])
-                        for i in object_blocked
-                    ]
-                )
-                clear = ~truth_collisions(surface, pose, checked, boxes)
-                keep[np.asarray(object_blocked)[clear]] = False
-                counts[DECOMPOSITION_BLOCK] = counts.get(DECOMPOSITION_BLOCK, 0) + int(clear.sum())
+            artefact = decomposition_blocks(
+                [o.blocked_by for o in outcomes], poses, surface, pose, boxes
+            )
+            keep = ~artefact
+            counts[DECOMPOSITION_BLOCK] = counts.get(DECOMPOSITION_BLOCK, 0) + int(artefact.sum())
             for o, k in zip(outcomes, keep):
                 if k:
                     counts[o.reason] = counts.get(o.reason, 0) + 1
         else:
             hit = truth_collisions(surface, pose, poses, boxes)
-            context = TrialContext(mesh, pose, gripper.max_opening)
-            mu = true_min_friction(candidates, context)[chosen]
+            mu = min_friction_on_truth(poses, mesh, pose, gripper.max_opening)
             classes = friction_classes(mu)
             centre = pose[:3, :3] @ inertia.com + pose[:3, 3]
             turns = gravity_torque(poses, centre, inertia.mass) >= MAX_GRAVITY_TORQUE

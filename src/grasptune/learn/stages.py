@@ -208,7 +208,7 @@ def _view_scorer(model):
 def _check_out(out: Path, overwrite: bool) -> None:
     """Refuse a model path that cannot or should not be written, before any work; its folder is
     created only when the first checkpoint is written."""
-    from grasptune.pipeline import check_output_path
+    from grasptune.io.paths import check_output_path
 
     if out.suffix != ".pt":
         raise GrasptuneError(f"the model file must end in .pt, got {out}")

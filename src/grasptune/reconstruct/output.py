@@ -160,8 +160,8 @@ def reconstruct_file(
 ) -> ReconstructResult:
     """Read a capture folder, fuse it and write the mesh and its sidecar (``out`` locked while
     it is made: :func:`grasptune.locking.exclusive`)."""
+    from grasptune.io.paths import check_output_path
     from grasptune.locking import exclusive
-    from grasptune.pipeline import check_output_path
 
     start = time.perf_counter()
     out = Path(out)

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from grasptune import __version__
+from grasptune.defaults import REPORT_MAX_GRASPS as DEFAULT_MAX_GRASPS
 from grasptune.errors import GrasptuneError
-from grasptune.report import DEFAULT_MAX_GRASPS
 from grasptune.report.data import (
     RunData,
     funnel_stages,
@@ -64,7 +64,7 @@ def write_report(
 ) -> Path:
     """Read the run folder, render its report and write it atomically; returns the path."""
     from grasptune.io.dataset import atomic_path
-    from grasptune.pipeline import check_output_path
+    from grasptune.io.paths import check_output_path
 
     if isinstance(max_grasps, bool) or not isinstance(max_grasps, int) or max_grasps < 1:
         raise GrasptuneError(f"--max-grasps must be a whole number of at least 1, not {max_grasps}")
@@ -180,7 +180,7 @@ def _header(run: RunData) -> str:
 def _figures(run: RunData) -> tuple[dict[str, Any], str | None]:
     """The static figures by key, or none and a note when matplotlib is not installed."""
     try:
-        from grasptune.report import figures as f
+        import grasptune.report.figures as f
     except ImportError as exc:  # matplotlib is a dev extra so far
         return {}, f"No static figures: they need matplotlib ({exc}; pip install matplotlib)."
     made = (

@@ -26,8 +26,9 @@ Both samplers remove duplicates afterwards with :func:`grasptune.geometry.dedup.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -46,7 +47,31 @@ if TYPE_CHECKING:
     import trimesh
 
     from grasptune.reconstruct.observed import ObservedSurface
-    from grasptune.samplers.collect import CandidateBatch
+
+
+class CandidateBatch(NamedTuple):
+    """Candidates of one batch, plus how many were tried to produce them.
+
+    Attributes:
+        first_contacts: (M, 3) c1, metres, object frame.
+        first_normals: (M, 3) outward normals at c1.
+        closing: (M, 3) unit closing axes y, from c1 into the object.
+        approaches: ``approaches(index)`` gives the grasp rotations to try, in order, for the
+            candidates at ``index`` (K,): (K, A, 3, 3), all with column 1 = ``closing[index]``.
+            Built only for candidates that reach the collision test.
+        visit: (M,) int, visiting order.
+        tried: candidates this batch stands for, including those a cheap filter already dropped.
+        normal_filtered: of ``tried``, how many the normal filter dropped.
+    """
+
+    first_contacts: np.ndarray
+    first_normals: np.ndarray
+    closing: np.ndarray
+    approaches: Callable[[np.ndarray], np.ndarray]
+    visit: np.ndarray
+    tried: int
+    normal_filtered: int
+
 
 #: Funnel stages in the order they remove candidates (keys of ``Funnel.removed``).
 STAGES = (
@@ -179,7 +204,7 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
 
     Args:
         context: the object and gripper.
-        batch: the candidates (see :class:`grasptune.samplers.collect.CandidateBatch`).
+        batch: the candidates (see :class:`CandidateBatch`).
         funnel: its ``removed`` counts are updated in place (``tried`` is the caller's).
     """
     options, caster = context.options, context.caster

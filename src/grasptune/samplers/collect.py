@@ -15,7 +15,12 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from grasptune.geometry.dedup import deduplicate
-from grasptune.samplers.candidates import Funnel, SamplerContext, evaluate_candidates
+from grasptune.samplers.candidates import (
+    CandidateBatch,
+    Funnel,
+    SamplerContext,
+    evaluate_candidates,
+)
 from grasptune.types import Grasps
 
 #: First batch: this many candidates per requested grasp; later batches follow the yield.
@@ -28,30 +33,6 @@ HEADROOM = 1.15
 MAX_CANDIDATES = 10_000_000
 #: A source whose last this-many candidates added (almost) no distinct grasp is given up.
 GIVE_UP_AFTER = 2_000_000
-
-
-class CandidateBatch(NamedTuple):
-    """Candidates of one batch, plus how many were tried to produce them.
-
-    Attributes:
-        first_contacts: (M, 3) c1, metres, object frame.
-        first_normals: (M, 3) outward normals at c1.
-        closing: (M, 3) unit closing axes y, from c1 into the object.
-        approaches: ``approaches(index)`` gives the grasp rotations to try, in order, for the
-            candidates at ``index`` (K,): (K, A, 3, 3), all with column 1 = ``closing[index]``.
-            Built only for candidates that reach the collision test.
-        visit: (M,) int, visiting order.
-        tried: candidates this batch stands for, including those a cheap filter already dropped.
-        normal_filtered: of ``tried``, how many the normal filter dropped.
-    """
-
-    first_contacts: np.ndarray
-    first_normals: np.ndarray
-    closing: np.ndarray
-    approaches: Callable[[np.ndarray], np.ndarray]
-    visit: np.ndarray
-    tried: int
-    normal_filtered: int
 
 
 class CandidateSource(Protocol):

@@ -273,7 +273,7 @@ def check_ray(address: str | None) -> None:
 
 def _check_writable(dataset: Path) -> None:
     """Refuse a dataset whose folder cannot take the updated copy (written beside it)."""
-    from grasptune.pipeline import folder_writable
+    from grasptune.io.paths import folder_writable
 
     folder = dataset.absolute().parent
     if dataset.is_file() and not folder_writable(folder):

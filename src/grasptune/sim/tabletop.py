@@ -446,9 +446,10 @@ def settle(
 def pregrasp_pose(
     grasp_pose: np.ndarray, approach_distance: float = APPROACH_DISTANCE
 ) -> np.ndarray:
-    """(4, 4) pose where the open hand starts: ``grasp_pose`` moved back along its −x."""
+    """Pose(s) where the open hand starts: ``grasp_pose`` (4, 4) or (M, 4, 4) moved back along
+    its −x by ``approach_distance`` metres."""
     pose = np.array(grasp_pose, dtype=float)
-    pose[:3, 3] -= approach_distance * pose[:3, 0]
+    pose[..., :3, 3] -= approach_distance * pose[..., :3, 0]
     return pose
 
 
@@ -633,7 +634,7 @@ def execute_grasps(
     template[layout.time] = 0.0
     b = len(run)
     grasp = poses[run, :3, 3]
-    pre = grasp - approach_distance * poses[run, :3, 0]
+    pre = pregrasp_pose(poses[run], approach_distance)[:, :3, 3]
     quats = quaternion.from_matrix(poses[run, :3, :3])
     state = np.tile(template, (b, 1))
     state[:, layout.hand_pos] = pre
