@@ -222,18 +222,10 @@ class RolloutEngine:
                     steps,
                 )
                 m = len(busy)
-                args = dict(
-                    control_spec=layout.control_spec,
-                    initial_warmstart=np.zeros((m, model.nv)),
-                    state=state_out[:m],
-                    sensordata=sensor_out[:m],
-                    skip_checks=False,
-                )
                 tick = time.perf_counter()
-                if runner is None:
-                    rollout.rollout(model, datas[0], slots.state[busy], ctrl, **args)
-                else:
-                    runner.rollout(model, datas, slots.state[busy], ctrl, **args)
+                rollout_chunk(
+                    model, datas, runner, layout, slots.state[busy], ctrl, state_out, sensor_out
+                )
                 physics += time.perf_counter() - tick
                 states, touch = state_out[:m], sensor_out[:m, :, :2]
                 decision = tr.decide(
@@ -276,6 +268,31 @@ class RolloutEngine:
 
     def _add(self, key: str, since: float) -> None:
         self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - since
+
+
+def rollout_chunk(
+    model, datas, runner, layout: tr.Layout, initial, controls, state_out, sensor_out
+):
+    """Step B trials one chunk from ``initial`` (B, nstate) under ``controls`` (B, C, ncontrol),
+    the solver's warm start reset; fills ``state_out[:B]`` and ``sensor_out[:B]`` (B, C, ...).
+
+    ``runner`` is a ``mujoco.rollout.Rollout`` over ``datas`` (one MjData per thread), or None to
+    step in the calling thread with ``datas[0]``.
+    """
+    from mujoco import rollout
+
+    b = len(initial)
+    args = dict(
+        control_spec=layout.control_spec,
+        initial_warmstart=np.zeros((b, model.nv)),
+        state=state_out[:b],
+        sensordata=sensor_out[:b],
+        skip_checks=False,
+    )
+    if runner is None:
+        rollout.rollout(model, datas[0], initial, controls, **args)
+    else:
+        runner.rollout(model, datas, initial, controls, **args)
 
 
 def _warnings(datas) -> int:

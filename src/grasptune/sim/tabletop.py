@@ -586,7 +586,7 @@ def execute_grasps(
     from mujoco import rollout
 
     from grasptune.geometry import quaternions as quaternion
-    from grasptune.sim.engine import chunk_steps
+    from grasptune.sim.engine import chunk_steps, rollout_chunk
     from grasptune.sim.trial import Layout
 
     object_pose = _check_pose(object_pose, "object_pose")
@@ -692,17 +692,7 @@ def execute_grasps(
             ctrl[..., layout.mocap_pos] = mocap
             ctrl[..., layout.mocap_quat] = quats[busy, None]
             n = len(busy)
-            args = dict(
-                control_spec=layout.control_spec,
-                initial_warmstart=np.zeros((n, model.nv)),
-                state=state_out[:n],
-                sensordata=sensor_out[:n],
-                skip_checks=False,
-            )
-            if runner is None:
-                rollout.rollout(model, datas[0], state[busy], ctrl, **args)
-            else:
-                runner.rollout(model, datas, state[busy], ctrl, **args)
+            rollout_chunk(model, datas, runner, layout, state[busy], ctrl, state_out, sensor_out)
             states, touch = state_out[:n], sensor_out[:n, :, :2]
             state[busy] = states[:, -1]
             finite = np.isfinite(states).all(axis=(1, 2)) & np.isfinite(touch).all(axis=(1, 2))
