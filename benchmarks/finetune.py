@@ -16,7 +16,7 @@ URDF's for pybullet objects):
   same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
   friction, mass, force cap, camera and depth noise drawn per trial from ranges wider than the
   training's), executing ``--ceiling`` further candidates per trial for the ceiling and the
-  ranking gap (:mod:`grasptune.learn.evaluate`); McNemar's exact test per object and pooled;
+  ranking gap (:mod:`grasptune.evaluation.trials`); McNemar's exact test per object and pooled;
 * evaluates the base model and each object's ``views_exec`` model on objects of the base set
   (the replay must hold them).
 
@@ -99,15 +99,10 @@ def main() -> int:
     args = parser.parse_args()
     sys.path.insert(0, str(Path(__file__).parent))
 
-    from grasptune.learn.evaluate import (
-        EvaluateConfig,
-        NetworkScorer,
-        evaluate_object,
-        load_evaluation_object,
-        mcnemar_exact,
-        paired_comparison,
-    )
+    from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
+    from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.learn.stages import DataOptions, finetune_model, load_default_or
+    from grasptune.plan.scoring import NetworkScorer
 
     work = args.out / "finetune_work"
     work.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,7 @@
    per-point layers as ``Conv1d`` (PointNetGPD) or ``Linear`` (ours), at P = 750 and 256 points.
 2. Distinct points in single-view training regions (:func:`grasptune.learn.views.view_regions`)
    on one dataset: why training steps use 256 of the 750 points.
-3. The online sampler's hidden-finger test (:func:`grasptune.learn.online.sample_candidates`):
+3. The online sampler's hidden-finger test (:func:`grasptune.plan.candidates.sample_candidates`):
    over 8 views per object, the share of GPG's hands that collide with the true mesh, and of the
    collision-free force-closed (μ ≤ 0.5 on the truth) hands, that the test keeps.
 
@@ -70,20 +70,16 @@ def throughput(point_widths, head_widths, conv: bool, points: int, steps: int = 
 
 
 def hidden_fingers(objects: Path, names, views: int) -> None:
+    from grasptune.evaluation.trials import load_evaluation_object
     from grasptune.geometry.collision import collides
     from grasptune.geometry.point_grid import build_grid
     from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
-    from grasptune.learn.evaluate import TrialContext, load_evaluation_object, true_min_friction
-    from grasptune.learn.online import (
-        capture_cloud,
-        hidden_finger_points,
-        preprocess_cloud,
-        sample_candidates,
-        table_scene,
-        view_camera,
-    )
-    from grasptune.reconstruct.render import Renderer
+    from grasptune.plan.candidates import hidden_finger_points, sample_candidates
+    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.plan.scoring import KnownObject, true_min_friction
+    from grasptune.sensing.render import Renderer
+    from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
 
     gripper = load_gripper("franka")
@@ -105,7 +101,7 @@ def hidden_fingers(objects: Path, names, views: int) -> None:
             rot, org = hands.poses[:, :3, :3], hands.poses[:, :3, 3]
             truth = build_grid(surface @ pose[:3, :3].T + pose[:3, 3], 0.005)
             hit = collides(truth, rot, org, gripper.boxes().collision)
-            mu = true_min_friction(hands, TrialContext(mesh, pose, gripper.max_opening))
+            mu = true_min_friction(hands, KnownObject(mesh, pose, gripper.max_opening))
             good = ~hit & (mu <= 0.5)
             kept = hidden_finger_points(cloud, rot, org, gripper).max(axis=1) == 0
             totals += [len(hands), hit.sum(), (hit & kept).sum(), good.sum(), (good & kept).sum()]

@@ -260,8 +260,8 @@ def run_object(path: Path, work: Path, num_grasps: int, settings=SETTINGS) -> di
     from grasptune.reconstruct.observed import OBSERVED_RADIUS
     from grasptune.reconstruct.output import write_reconstruction
     from grasptune.reconstruct.plan import plan_views
-    from grasptune.reconstruct.render import render_capture
-    from grasptune.reconstruct.sensor import get_sensor
+    from grasptune.reconstruct.synthetic import render_capture
+    from grasptune.sensing.sensor import get_sensor
 
     obj = load_object(path)
     mesh = obj.mesh

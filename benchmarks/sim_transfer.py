@@ -4,7 +4,7 @@
 turn). The fine-tuning labels (:mod:`grasptune.learn.labels`) turn those outcomes into classes,
 and the network is then used on a table. This benchmark checks which outcomes carry over.
 
-For each object, ``--trials`` tabletop trials (:mod:`grasptune.learn.evaluate`: random stable
+For each object, ``--trials`` tabletop trials (:mod:`grasptune.evaluation.trials`: random stable
 pose, one depth view, GPG candidates) each execute one candidate drawn at random among those
 that are collision-free and force-closed at μ ≤ 0.5 on the true mesh, so that what force
 closure already knows is held fixed. The candidate, in the object frame, is matched to the
@@ -84,9 +84,9 @@ class MatchedRandomPick:
 
     def __call__(self, candidates, context) -> np.ndarray:
         from grasptune.geometry.rotations import grasp_rotation_distance
-        from grasptune.learn.evaluate import true_min_friction
         from grasptune.learn.scenes import gravity_torque
         from grasptune.learn.truth import truth_collisions
+        from grasptune.plan.scoring import true_min_friction
 
         rng = np.random.default_rng([self.seed, len(self.picks)])
         pose = context.object_pose
@@ -135,8 +135,8 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=7)
     args = parser.parse_args()
 
+    from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.io.dataset import read_gripper, read_scores, read_sim
-    from grasptune.learn.evaluate import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.learn.labels import DISTURBED_FAILURES, LOST_FAILURES
     from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia

@@ -56,14 +56,10 @@ print(json.dumps({"seconds": time.perf_counter() - started, "held": results}))
 def scenes(mesh, mass: float, views: int, per_view: int, seed: int):
     """(V, 4, 4) settled poses and (V, per_view, 4, 4) candidates (NaN-padded)."""
     from grasptune.gripper import load_gripper
-    from grasptune.learn.online import (
-        capture_cloud,
-        preprocess_cloud,
-        sample_candidates,
-        table_scene,
-        view_camera,
-    )
-    from grasptune.reconstruct.render import Renderer
+    from grasptune.plan.candidates import sample_candidates
+    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.sensing.render import Renderer
+    from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
 
     gripper = load_gripper("franka")

@@ -36,18 +36,18 @@ def param(function, name):
 def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
     """Per verb, per CLI option (Python name): the API's default and the factor from the CLI's
     unit to the API's (None: compared as is)."""
+    from grasptune.evaluation.trials import EvaluateConfig
     from grasptune.export.exporter import export_dataset
-    from grasptune.learn.evaluate import EvaluateConfig
     from grasptune.learn.model import ModelConfig
     from grasptune.learn.stages import DataOptions
     from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
     from grasptune.pipeline import GenerateConfig
-    from grasptune.reconstruct.camera import D435_COLOUR_640
     from grasptune.reconstruct.fusion import FusionConfig
     from grasptune.reconstruct.plan import plan_views
-    from grasptune.reconstruct.render import render_capture_file
-    from grasptune.reconstruct.sensor import get_sensor
+    from grasptune.reconstruct.synthetic import render_capture_file
     from grasptune.report import write_report
+    from grasptune.sensing.camera import D435_COLOUR_640
+    from grasptune.sensing.sensor import get_sensor
     from grasptune.sim.protocol import SimProtocol
     from grasptune.sim.runner import SimulateConfig
     from grasptune.workflow.stages import RunConfig

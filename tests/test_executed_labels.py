@@ -10,16 +10,12 @@ import numpy as np
 import pytest
 import trimesh
 
+from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
+from grasptune.evaluation.trials import EvaluateConfig, evaluate_object
 from grasptune.gripper import load_gripper
-from grasptune.learn.evaluate import (
-    EvaluateConfig,
-    ForceClosureScorer,
-    evaluate_object,
-    mcnemar_exact,
-    paired_comparison,
-)
 from grasptune.learn.labels import BAD, GOOD
 from grasptune.learn.variation import NOMINAL_DRAW, PERTURBED, TRAINING, evaluation_draw
+from grasptune.plan.scoring import ForceClosureScorer
 from grasptune.sim.tabletop import TabletopSim
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -150,8 +146,8 @@ def test_executed_scene_labels_on_a_box(brick, rng):
 def test_dataset_mass_reaches_the_simulation(tmp_path):
     import mujoco
 
+    from grasptune.evaluation.trials import load_evaluation_object
     from grasptune.io.dataset import object_mass, read_mesh, read_sim
-    from grasptune.learn.evaluate import load_evaluation_object
     from grasptune.pipeline import GenerateConfig, generate
     from grasptune.sim.runner import SimulateConfig, simulate
 

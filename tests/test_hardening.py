@@ -105,7 +105,7 @@ def _crafted_model(path: Path, marker: Path) -> Path:
 def test_a_crafted_model_file_runs_nothing_in_evaluate(small, tmp_path, capsys, monkeypatch):
     marker = tmp_path / "ran.txt"
     model = _crafted_model(tmp_path / "evil.pt", marker)
-    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.evaluation.trials", "evaluate_objects")
     code, _, err = run_cli(["evaluate", small["mesh"], "--model", model, "--trials", 1], capsys)
     assert_refused(code, err, "evil.pt", "not a grasptune model file")
     assert not marker.exists()
@@ -456,7 +456,7 @@ def test_an_unwritable_output_fails_before_any_work(verb, small, tmp_path, capsy
     folder = tmp_path / "ro"
     folder.mkdir()
     _unwritable(folder, monkeypatch)
-    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.evaluation.trials", "evaluate_objects")
     forbid(monkeypatch, "grasptune.learn.stages", "_load_all")
     if verb == "evaluate":
         args = ["evaluate", small["mesh"], "--trials", 1, "--out", folder / "e.json"]
@@ -567,7 +567,7 @@ def test_ray_local_starts_a_new_ray_whatever_a_stale_session_file_says(work, cap
 
 @pytest.mark.parametrize("verb", ["evaluate", "train", "finetune"])
 def test_a_negative_seed_is_one_line(verb, small, capsys, monkeypatch, tmp_path):
-    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.evaluation.trials", "evaluate_objects")
     forbid(monkeypatch, "grasptune.learn.stages", "_load_all")
     source = small["mesh"] if verb == "evaluate" else small["dataset"]
     args = [verb, source, "--seed", -1]
@@ -587,7 +587,7 @@ def test_a_binary_gripper_file_is_one_line(small, tmp_path, capsys):
 
 
 def test_evaluate_refuses_an_absurd_trial_count_at_once(small, capsys, monkeypatch):
-    forbid(monkeypatch, "grasptune.learn.evaluate", "evaluate_objects")
+    forbid(monkeypatch, "grasptune.evaluation.trials", "evaluate_objects")
     forbid(monkeypatch, "grasptune.learn.stages", "load_default_or")
     code, _, err = run_cli(["evaluate", small["mesh"], "--trials", 10**9], capsys)
     assert_refused(code, err, "--trials", "10,000")

@@ -12,15 +12,10 @@ import trimesh
 
 from grasptune.cli import main
 from grasptune.errors import GrasptuneError
+from grasptune.evaluation.statistics import wilson_interval
+from grasptune.evaluation.trials import EvaluateConfig, evaluate_object
 from grasptune.geometry.rotations import fibonacci_sphere
 from grasptune.learn.data import GraspExamples, make_replay, replay_examples
-from grasptune.learn.evaluate import (
-    EvaluateConfig,
-    ForceClosureScorer,
-    NetworkScorer,
-    evaluate_object,
-    wilson_interval,
-)
 from grasptune.learn.labels import BAD, GOOD, MID, class_scores, friction_classes, sim_classes
 from grasptune.learn.model import (
     ModelConfig,
@@ -32,6 +27,7 @@ from grasptune.learn.model import (
 )
 from grasptune.learn.train import TrainConfig, evaluate_examples, fit, partial_path
 from grasptune.learn.views import view_regions, visibility
+from grasptune.plan.scoring import ForceClosureScorer, NetworkScorer
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -361,8 +357,8 @@ def test_cli_errors_are_clear(datasets, tmp_path, capsys):
 
 
 def test_network_scorer_equals_the_network_on_the_full_750_points():
-    from grasptune.learn.online import Candidates
     from grasptune.learn.train import predict_probabilities
+    from grasptune.plan.candidates import Candidates
 
     rng = np.random.default_rng(4)
     torch.manual_seed(0)

@@ -19,7 +19,6 @@ from grasptune.errors import GrasptuneError
 from grasptune.io.dataset import read_grasps
 from grasptune.io.hashing import file_sha256
 from grasptune.pipeline import GenerateConfig, generate, sidecar_observation
-from grasptune.reconstruct.camera import D435_COLOUR_640
 from grasptune.reconstruct.capture import read_capture
 from grasptune.reconstruct.fusion import FusionConfig, fuse
 from grasptune.reconstruct.observed import (
@@ -32,8 +31,9 @@ from grasptune.reconstruct.observed import (
 )
 from grasptune.reconstruct.output import sidecar_path, write_reconstruction
 from grasptune.reconstruct.plan import plan_views
-from grasptune.reconstruct.render import render_capture
-from grasptune.reconstruct.sensor import get_sensor
+from grasptune.reconstruct.synthetic import render_capture
+from grasptune.sensing.camera import D435_COLOUR_640
+from grasptune.sensing.sensor import get_sensor
 
 STEM_RADIUS, STEM_HEIGHT = 0.012, 0.03
 CAP_RADIUS, CAP_HEIGHT = 0.035, 0.015

@@ -6,21 +6,14 @@ import numpy as np
 import pytest
 import trimesh
 
+from grasptune.constants import APPROACH_DISTANCE
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.collision import collides_oracle
-from grasptune.learn.online import (
-    SceneCloud,
-    capture_cloud,
-    default_min_points,
-    local_frames,
-    preprocess_cloud,
-    sample_candidates,
-    table_scene,
-    view_camera,
-)
-from grasptune.reconstruct.plan import look_at
-from grasptune.reconstruct.sensor import DEPTH_UNIT, get_sensor
-from grasptune.sim.tabletop import APPROACH_DISTANCE
+from grasptune.plan.candidates import default_min_points, local_frames, sample_candidates
+from grasptune.plan.cloud import SceneCloud, capture_cloud, preprocess_cloud
+from grasptune.sensing.camera import look_at
+from grasptune.sensing.sensor import DEPTH_UNIT, get_sensor
+from grasptune.sensing.views import table_scene, view_camera
 
 BOX_EXTENTS = (0.06, 0.08, 0.10)
 TARGET = np.array([0.0, 0.0, 0.05])
@@ -58,7 +51,7 @@ def box_candidates(box_views, franka):
 
 @pytest.mark.slow
 def test_hidden_finger_test_drops_hands_that_enter_the_unseen_box(box_views, franka):
-    from grasptune.learn.online import hidden_finger_points
+    from grasptune.plan.candidates import hidden_finger_points
 
     dense = trimesh.sample.sample_surface_even(box_mesh(), 30000, seed=0)[0]
     boxes = franka.boxes().collision

@@ -16,14 +16,14 @@ import trimesh
 from conftest import shared_meshes
 from grasptune.errors import GrasptuneError
 from grasptune.io.mesh import load_object
-from grasptune.reconstruct.camera import D435_COLOUR_640, check_rigid, opengl_to_opencv
 from grasptune.reconstruct.capture import load_depth, read_capture, write_transforms_json
 from grasptune.reconstruct.compare import compare_meshes
 from grasptune.reconstruct.contour import marching_tetrahedra
 from grasptune.reconstruct.fusion import FusionConfig, fuse
 from grasptune.reconstruct.plan import distance_to_fill, load_plan, plan_views, save_plan
-from grasptune.reconstruct.render import render_capture
-from grasptune.reconstruct.sensor import DEPTH_UNIT, corrupt_depth, depth_edges, get_sensor
+from grasptune.reconstruct.synthetic import render_capture
+from grasptune.sensing.camera import D435_COLOUR_640, check_rigid, opengl_to_opencv
+from grasptune.sensing.sensor import DEPTH_UNIT, corrupt_depth, depth_edges, get_sensor
 
 SMALL = D435_COLOUR_640.resized(200, 150)
 

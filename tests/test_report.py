@@ -22,8 +22,8 @@ import typer
 from typer.testing import CliRunner
 
 from grasptune.errors import GrasptuneError
+from grasptune.evaluation.statistics import wilson_interval
 from grasptune.gripper import load_gripper
-from grasptune.learn.evaluate import wilson_interval
 from grasptune.report import write_report
 from grasptune.report.data import NOT_SIMULATED, DatasetData, SimData, load_run
 from grasptune.report.view3d import SKELETON_POINTS, gripper_skeletons, pick_grasps
@@ -34,7 +34,7 @@ NUM_GRASPS, SIMULATED = 200, 80
 
 
 def _evaluation(successes: int, trials: int, failures: dict[str, int]) -> dict:
-    """An evaluation summary as ``learn.evaluate`` writes it (FIXTURE VALUES)."""
+    """An evaluation summary as ``evaluation.trials`` writes it (FIXTURE VALUES)."""
     assert successes + sum(failures.values()) == trials
     return {
         "trials": trials,

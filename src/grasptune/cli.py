@@ -298,6 +298,7 @@ def _print_simulate_summary(result, console) -> None:
     console.print("time: " + "  ".join(f"{k} {v:.2f}s" for k, v in result.timings.items()))
 
 
+from grasptune.evaluation.commands import register as register_evaluation  # noqa: E402
 from grasptune.export.commands import register as register_export  # noqa: E402
 from grasptune.learn.commands import register as register_learning  # noqa: E402
 from grasptune.reconstruct.commands import register  # noqa: E402
@@ -306,6 +307,7 @@ from grasptune.workflow.commands import register as register_run  # noqa: E402
 
 register(app)
 register_learning(app)
+register_evaluation(app)
 register_run(app)
 register_export(app)
 register_report(app)

@@ -50,7 +50,7 @@ SUCCESS_COLUMNS = ("successes", "rate", "95 % CI", "ceiling", "ranking gap", "fa
 
 
 def success_cells(summary: dict) -> list[str]:
-    """Table cells of one evaluation summary (:func:`grasptune.learn.evaluate.summarise`)."""
+    """Table cells of one evaluation summary (:func:`grasptune.evaluation.trials.summarise`)."""
     causes = summary.get("blocked_by") or {}
     failures = ", ".join(
         f"{k} {v}"

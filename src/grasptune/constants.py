@@ -40,3 +40,12 @@ around the nominal values, or the nominal values themselves."""
 MAX_TRIALS = 10_000
 """Most evaluation trials per object ``evaluate`` and ``run`` accept: at about a second per trial
 on two cores, 10,000 trials take hours; a larger count is a typing slip, refused at once."""
+
+#: Pre-grasp stand-off along the grasp frame's −x, metres: as GPD / PointNetGPD's executions do,
+#: the open hand starts 10 cm back and moves in along the approach axis.
+APPROACH_DISTANCE = 0.10
+
+MAX_APPROACH_VIEW_ANGLE = float(np.deg2rad(80.0))
+"""Largest angle between a hand's approach and the camera's viewing direction at the grasp,
+radians: the online sampler and the training views both keep only hands that come in from the
+camera's side."""

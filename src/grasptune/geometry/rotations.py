@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from grasptune.constants import APPROACH_DISTANCE
+
 #: The golden angle, radians: successive Fibonacci-sphere points turn by this about the pole.
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
@@ -133,3 +135,13 @@ def points_in_frames(points: np.ndarray, rotations: np.ndarray, origins: np.ndar
         (N, 3) the points' coordinates in their frames, metres.
     """
     return np.einsum("nji,nj->ni", rotations, np.asarray(points) - origins)
+
+
+def pregrasp_pose(
+    grasp_pose: np.ndarray, approach_distance: float = APPROACH_DISTANCE
+) -> np.ndarray:
+    """Pose(s) where the open hand starts: ``grasp_pose`` (4, 4) or (M, 4, 4) moved back along
+    its −x by ``approach_distance`` metres."""
+    pose = np.array(grasp_pose, dtype=float)
+    pose[..., :3, 3] -= approach_distance * pose[..., :3, 0]
+    return pose

@@ -1,4 +1,4 @@
-"""CLI verbs of the learning stage: ``train``, ``finetune``, ``evaluate``.
+"""CLI verbs of the learning stage: ``train``, ``finetune``.
 
 :func:`register` adds them to the ``grasptune`` Typer app (``grasptune.cli`` calls it). Errors are
 :class:`~grasptune.errors.GrasptuneError` (one line, exit status 2, printed by ``cli.main``); an
@@ -7,7 +7,6 @@ interrupt exits with 130 and keeps the last finished epoch's checkpoint, which a
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
@@ -16,18 +15,13 @@ import typer
 
 from grasptune import defaults
 from grasptune.console import (
-    SUCCESS_COLUMNS,
     exit_on_interrupt,
     progress_bar,
     stderr_console,
-    success_cells,
 )
-from grasptune.errors import GrasptuneError
 from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
 
 TRAIN_DEFAULTS = TrainConfig()
-
-SCORERS = ("model", "force-closure", "force-closure-worst")
 
 # Options both training verbs take (their defaults differ, so they are given at each verb).
 OutOption = Annotated[Path, typer.Option("--out", "-o", help="Model file to write (.pt).")]
@@ -212,121 +206,3 @@ def register(app: typer.Typer) -> None:
             ),
             "fine-tuning",
         )
-
-    @app.command()
-    def evaluate(
-        objects: Annotated[list[Path], typer.Argument(help="Object meshes (or datasets).")],
-        model: Annotated[
-            Path | None, typer.Option(help="Model file (default: the shipped base model).")
-        ] = None,
-        trials: Annotated[int, typer.Option(help="Trials per object.")] = defaults.TRIALS,
-        seed: Annotated[int, typer.Option(help="Random seed (poses, views, noise).")] = (
-            defaults.SEED
-        ),
-        scorer: Annotated[
-            str,
-            typer.Option(
-                help="model, or a reference: force-closure (on the true mesh) or "
-                "force-closure-worst."
-            ),
-        ] = defaults.SCORER,
-        ceiling: Annotated[
-            int,
-            typer.Option(
-                help="Also execute this many further candidates per trial (reference order) for "
-                "the ceiling and the ranking gap."
-            ),
-        ] = defaults.EVALUATE_CEILING,
-        physics: Annotated[
-            str, typer.Option(help="perturbed (drawn per trial around nominal) or nominal.")
-        ] = defaults.PHYSICS,
-        mass: Annotated[
-            float | None, typer.Option(help="Object mass, kg (default: a dataset's, or density).")
-        ] = None,
-        density: Annotated[
-            float | None,
-            typer.Option(
-                help=f"Object density, kg/m^3 (default {defaults.DENSITY:g} without mass)."
-            ),
-        ] = None,
-        out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
-        as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
-        details: Annotated[bool, typer.Option(help="Keep every trial in the JSON.")] = False,
-    ) -> None:
-        """Grasp success in simulation: table, random stable pose, one depth view, best grasp."""
-        from grasptune.constants import MAX_TRIALS
-        from grasptune.io.paths import check_output_path
-        from grasptune.learn.evaluate import (
-            EvaluateConfig,
-            ForceClosureScorer,
-            NetworkScorer,
-            evaluate_objects,
-        )
-        from grasptune.learn.stages import load_default_or
-
-        if scorer not in SCORERS:
-            raise GrasptuneError(f"--scorer must be one of {', '.join(SCORERS)}, got {scorer!r}")
-        if trials > MAX_TRIALS:
-            raise GrasptuneError(f"--trials must be at most {MAX_TRIALS:,}, got {trials:,}")
-        if out is not None:
-            check_output_path(out, overwrite=True)  # before any trial, not after the last
-        config = EvaluateConfig(
-            trials=trials,
-            seed=seed,
-            ceiling=ceiling,
-            physics=physics,
-            mass=mass,
-            density=density,
-        )
-        if scorer == "model":
-            loaded = load_default_or(model)
-            chosen = NetworkScorer(loaded.model)
-            model_name = str(loaded.path)
-        else:
-            chosen = ForceClosureScorer(worst=scorer == "force-closure-worst")
-            model_name = scorer
-        console = stderr_console()
-        with progress_bar(console) as bar:
-            task = bar.add_task("grasping", total=len(objects) * trials)
-
-            def on_trial(name: str, trial: int, record: dict) -> None:
-                bar.update(task, advance=1, description=f"grasping {name}")
-
-            with exit_on_interrupt(bar):
-                results = evaluate_objects(objects, {"s": chosen}, config, on_trial=on_trial)
-        table = {
-            "model": model_name,
-            "trials": trials,
-            "seed": seed,
-            "ceiling_k": ceiling,
-            "physics": physics,
-            "objects": {},
-        }
-        for name, by_scorer in results.items():
-            summary = dict(by_scorer["s"])
-            records = summary.pop("records")
-            if details:
-                summary["records"] = records
-            table["objects"][name] = summary
-        text = json.dumps(table, indent=2)
-        if out is not None:
-            from grasptune.io.dataset import atomic_path
-
-            try:
-                with atomic_path(out) as tmp:
-                    tmp.write_text(text + "\n")
-            except OSError as exc:
-                raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
-        if as_json:
-            print(text)
-            return
-        from rich.table import Table
-
-        view = Table(title=f"grasp success in simulation · {model_name} · {physics} physics")
-        for column in ("object", *SUCCESS_COLUMNS):
-            view.add_column(column)
-        for name, s in table["objects"].items():
-            view.add_row(name, *success_cells(s))
-        from rich.console import Console
-
-        Console().print(view)

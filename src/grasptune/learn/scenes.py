@@ -6,7 +6,7 @@ sampler proposes at grasp time: hands seen from one side, whose far finger may e
 hidden side, whose grasp may hold the force but not the weight's torque, on an object resting on
 a table. So the object's own mesh (which the user has: it is what the grasps were generated
 from) is put on the virtual table in random stable poses, seen by the evaluation's camera, and
-the online sampler runs on each view exactly as in :mod:`grasptune.learn.evaluate`. Of each
+the online sampler runs on each view exactly as in :mod:`grasptune.evaluation.trials`. Of each
 view's candidates, :data:`SCENE_CANDIDATES` are labelled: the :data:`SCENE_TOP` that the model
 being fine-tuned ranks best (the picks it would make) and a random draw of the others. The
 examples come with the regions the network will see.
@@ -110,7 +110,7 @@ def scene_examples(
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
 
     Each view puts the mesh on the table in a random stable pose, captures one depth view and
-    samples GPG candidates on it exactly as :mod:`grasptune.learn.evaluate` does. Of each
+    samples GPG candidates on it exactly as :mod:`grasptune.evaluation.trials` does. Of each
     view's candidates, ``per_view`` are labelled (:func:`_chosen`: the scorer's best and random
     others).
 
@@ -142,15 +142,11 @@ def scene_examples(
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.surface import sample_even
     from grasptune.learn.model import resample_points
-    from grasptune.learn.online import (
-        capture_cloud,
-        preprocess_cloud,
-        sample_candidates,
-        table_scene,
-        view_camera,
-    )
     from grasptune.learn.variation import NOMINAL_DRAW, TRAINING
-    from grasptune.reconstruct.render import Renderer
+    from grasptune.plan.candidates import sample_candidates
+    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.sensing.render import Renderer
+    from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia
     from grasptune.sim.tabletop import TabletopSim, sample_resting_pose

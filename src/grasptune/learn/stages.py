@@ -199,7 +199,7 @@ def _load_all(
 
 def _view_scorer(model):
     """``candidates -> scores`` of ``model`` for choosing the table-view candidates to label."""
-    from grasptune.learn.evaluate import NetworkScorer
+    from grasptune.plan.scoring import NetworkScorer
 
     scorer = NetworkScorer(model)
     return lambda candidates: scorer(candidates, None)

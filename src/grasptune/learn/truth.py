@@ -102,7 +102,7 @@ def decomposition_blocks(
         (M,) bool: blocked at ``object_grasp`` / ``object_pregrasp`` while the open hand at that
         pose holds no point of the true mesh.
     """
-    from grasptune.sim.tabletop import pregrasp_pose
+    from grasptune.geometry.rotations import pregrasp_pose
 
     causes = np.asarray(blocked_by, dtype=object)
     at_grasp = causes == "object_grasp"

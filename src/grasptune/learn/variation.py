@@ -10,7 +10,7 @@ evaluation's headline setting (``evaluate --physics perturbed``) from the wider
 
 Nominal values: pad friction :data:`grasptune.sim.protocol.DEFAULT_FRICTION` (1.0), the
 object's own mass, the protocol's force cap (25 N), the camera ranges of
-:func:`grasptune.learn.online.view_camera` aimed at the object's centre, the D435 noise model.
+:func:`grasptune.sensing.views.view_camera` aimed at the object's centre, the D435 noise model.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
-from grasptune.learn.online import VIEW_DISTANCE, VIEW_ELEVATION_DEG
+from grasptune.sensing.views import VIEW_DISTANCE, VIEW_ELEVATION_DEG
 from grasptune.sim.protocol import DEFAULT_FRICTION
 from grasptune.sim.tabletop import PhysicsDraw
 

@@ -2,7 +2,7 @@
 
 A dataset's closing regions come from a dense cloud over the whole mesh (``/grasps/closing_region``,
 1 mm spacing), but at grasp time the network sees the closing region cut from one depth view,
-voxelised at 3 mm (:mod:`grasptune.learn.online`). Trained on the first and run on the second, a
+voxelised at 3 mm (:mod:`grasptune.plan.cloud`). Trained on the first and run on the second, a
 network meets points it never saw. So training regions are rebuilt the way the camera would make
 them:
 
@@ -11,12 +11,12 @@ them:
    it along d leaves the mesh without hitting it (an orthographic camera far away along d; the real
    one is 0.45–0.7 m away, so this slightly over-estimates what it sees at the silhouette);
 3. each grasp takes a random view among those on the palm's side of the object, with the
-   approach within :data:`MAX_APPROACH_VIEW_ANGLE` of the viewing direction (−d): the online
-   sampler keeps only hands that come in from the camera's side in the same way
-   (:func:`grasptune.learn.online.sample_candidates`), since a hand coming from behind the
+   approach within :data:`~grasptune.constants.MAX_APPROACH_VIEW_ANGLE` of the viewing direction
+   (−d): the online sampler keeps only hands that come in from the camera's side in the same way
+   (:func:`grasptune.plan.candidates.sample_candidates`), since a hand coming from behind the
    object would meet surfaces nobody has seen;
 4. Gaussian noise of ``noise`` metres (1 mm: the D435-like sensor's axial σ at about 0.6 m,
-   ``reconstruct/sensor.py``) moves the visible points; then the region is cut and resampled as
+   ``sensing/sensor.py``) moves the visible points; then the region is cut and resampled as
    the dataset's regions are.
 """
 
@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from grasptune.constants import MAX_APPROACH_VIEW_ANGLE
 from grasptune.geometry.closing_region import closing_regions
 from grasptune.geometry.point_grid import build_grid
 from grasptune.geometry.rotations import fibonacci_sphere, points_in_frames
@@ -39,8 +40,6 @@ NUM_VIEWS = 32
 """View directions over the sphere (a training object has no up)."""
 RAY_OFFSET = 1e-4
 """Start of the visibility ray off the surface, metres (clears the sample's own face)."""
-MAX_APPROACH_VIEW_ANGLE = np.deg2rad(80.0)
-"""Largest angle between a hand's approach and the camera's viewing direction at the grasp."""
 FACING = 0.05
 """A sample faces a view when n · d exceeds this (grazing points are not measured)."""
 

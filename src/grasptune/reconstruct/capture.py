@@ -42,25 +42,14 @@ import numpy as np
 
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
-from grasptune.reconstruct.camera import Intrinsics, check_rigid, opengl_to_opencv
+from grasptune.geometry.plane import Plane
+from grasptune.sensing.camera import Intrinsics, check_rigid, opengl_to_opencv
 
 CAPTURE_FORMAT = "grasptune-capture"
 CAPTURE_VERSION = 1
 CAPTURE_FILE = "capture.json"
 NERF_FILE = "transforms.json"
 NERF_DEPTH_SCALE_KEYS = ("depth_unit_scale_factor", "integer_depth_scale")
-
-
-@dataclass(frozen=True)
-class Plane:
-    """A plane through ``point`` with unit ``normal`` (3,) each, metres, world frame."""
-
-    point: np.ndarray
-    normal: np.ndarray
-
-    def height(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance of (N, 3) points above the plane along its normal, metres."""
-        return (np.asarray(points) - self.point) @ self.normal
 
 
 @dataclass(frozen=True)

@@ -71,8 +71,8 @@ def register(app: typer.Typer) -> None:
         height: Annotated[int, typer.Option(help="Image height, px.")] = defaults.IMAGE_HEIGHT,
     ) -> None:
         """Plan camera poses over the upper hemisphere around the object."""
-        from grasptune.reconstruct.camera import D435_COLOUR_640
         from grasptune.reconstruct.plan import plan_views, save_plan
+        from grasptune.sensing.camera import D435_COLOUR_640
 
         if not (16 <= width <= 4096 and 16 <= height <= 4096):
             raise GrasptuneError(
@@ -109,8 +109,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Render a synthetic RGB-D capture of a mesh standing on a table."""
         from grasptune.reconstruct.plan import load_plan
-        from grasptune.reconstruct.render import render_capture_file
-        from grasptune.reconstruct.sensor import get_sensor
+        from grasptune.reconstruct.synthetic import render_capture_file
+        from grasptune.sensing.sensor import get_sensor
 
         model = get_sensor(sensor, noise_scale)
         if seed < 0:

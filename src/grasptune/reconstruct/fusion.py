@@ -52,9 +52,10 @@ import numpy as np
 from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
-from grasptune.reconstruct.camera import back_project, invert_rigid, pixel_rays, project
-from grasptune.reconstruct.capture import Capture, Plane, load_depth
+from grasptune.geometry.plane import Plane
+from grasptune.reconstruct.capture import Capture, load_depth
 from grasptune.reconstruct.observed import ObservedSurface, observation_normals
+from grasptune.sensing.camera import back_project, invert_rigid, pixel_rays, project
 
 #: Pixel stride when sampling depth points for the table plane and the crop.
 POINT_STRIDE = 3

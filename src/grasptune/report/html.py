@@ -220,7 +220,7 @@ def held_rate(run: RunData) -> tuple[int, int] | None:
 
 
 def _headline(run: RunData) -> str:
-    from grasptune.learn.evaluate import wilson_interval
+    from grasptune.evaluation.statistics import wilson_interval
 
     s = run.summary
     n = s.get("num_grasps") or (len(run.dataset) if run.dataset else None)

@@ -45,8 +45,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import trimesh
 
+from grasptune.constants import APPROACH_DISTANCE
 from grasptune.errors import GrasptuneError
-from grasptune.geometry.rotations import frames_from_approach_closing
+from grasptune.geometry.rotations import frames_from_approach_closing, pregrasp_pose
 from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions, decompose
 from grasptune.sim.protocol import DEFAULT_DENSITY, SimProtocol
@@ -96,10 +97,6 @@ PARK_ROTATION = frames_from_approach_closing(
 )[0]
 
 # --- the pick -------------------------------------------------------------------------------------
-
-#: Pre-grasp stand-off along the grasp frame's −x, metres: as GPD / PointNetGPD's executions do,
-#: the open hand starts 10 cm back and moves in along the approach axis.
-APPROACH_DISTANCE = 0.10
 
 #: Mean approach speed, m/s (minimum-jerk, peak 1.875 x this): a cautious arm's approach.
 APPROACH_SPEED = 0.15
@@ -441,16 +438,6 @@ def settle(
             break
     mujoco.mj_kinematics(sim.model, sim.data)
     return sim.object_pose()
-
-
-def pregrasp_pose(
-    grasp_pose: np.ndarray, approach_distance: float = APPROACH_DISTANCE
-) -> np.ndarray:
-    """Pose(s) where the open hand starts: ``grasp_pose`` (4, 4) or (M, 4, 4) moved back along
-    its −x by ``approach_distance`` metres."""
-    pose = np.array(grasp_pose, dtype=float)
-    pose[..., :3, 3] -= approach_distance * pose[..., :3, 0]
-    return pose
 
 
 def execute_grasp(

@@ -84,7 +84,7 @@ class RunConfig:
         scene_views: simulated table views of the object added to the fine-tuning data.
         trials: evaluation trials per model.
         ceiling: candidates executed per evaluation trial after each model's pick, for the
-            ceiling and the ranking gap (:func:`grasptune.learn.evaluate.ceiling_order`).
+            ceiling and the ranking gap (:func:`grasptune.evaluation.trials.ceiling_order`).
         physics: the evaluation's physics, ``perturbed`` or ``nominal``
             (:mod:`grasptune.learn.variation`).
         eval_object: mesh to evaluate on (None: the input mesh; for captures, the true mesh a
@@ -141,8 +141,8 @@ def check_run(config: RunConfig) -> None:
     """
     from types import SimpleNamespace
 
+    from grasptune.evaluation.trials import EvaluateConfig
     from grasptune.gripper import load_gripper
-    from grasptune.learn.evaluate import EvaluateConfig
     from grasptune.learn.stages import load_default_or
     from grasptune.pipeline import GenerateConfig
     from grasptune.sim.runner import check_ray
@@ -575,14 +575,10 @@ def _partial_evaluation(path: Path, key: str) -> dict[str, list[dict]]:
 
 
 def _evaluate(ctx: RunContext) -> StageOutput:
-    from grasptune.learn.evaluate import (
-        EvaluateConfig,
-        NetworkScorer,
-        evaluate_object,
-        load_evaluation_object,
-        paired_comparison,
-    )
+    from grasptune.evaluation.statistics import paired_comparison
+    from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.learn.model import load_model
+    from grasptune.plan.scoring import NetworkScorer
 
     obj, why = evaluation_object(ctx)
     key = _evaluate_key(ctx)

@@ -174,3 +174,33 @@ def invert_rigid(poses: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = -np.einsum("...ij,...j->...i", rotation, poses[..., :3, 3])
     out[..., 3, 3] = 1.0
     return out
+
+
+def look_at(eyes: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """Camera poses at ``eyes`` looking at ``target``, image "up" towards ``up``.
+
+    Args:
+        eyes: (N, 3) camera centres, metres, world frame.
+        target: (3,) the point on every optical axis, metres, world frame.
+        up: (3,) world direction that appears upwards in the images; default +z.
+
+    Returns:
+        (N, 4, 4) float64 ``camera_to_world`` in the OpenCV camera frame (z forward, y down).
+    """
+    eyes = np.asarray(eyes, dtype=float).reshape(-1, 3)
+    up = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=float)
+    forward = np.asarray(target, dtype=float) - eyes  # (N, 3) camera z
+    norm = np.linalg.norm(forward, axis=1, keepdims=True)
+    if np.any(norm < 1e-9):
+        raise GrasptuneError("a camera cannot be placed at the point it looks at")
+    forward /= norm
+    right = np.cross(forward, up)  # camera x
+    right_norm = np.linalg.norm(right, axis=1, keepdims=True)
+    if np.any(right_norm < 1e-6):
+        raise GrasptuneError("a camera looking straight along 'up' has no defined image up")
+    right /= right_norm
+    down = np.cross(forward, right)  # camera y
+    poses = np.tile(np.eye(4), (len(eyes), 1, 1))
+    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = right, down, forward
+    poses[:, :3, 3] = eyes
+    return poses

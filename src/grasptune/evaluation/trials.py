@@ -5,8 +5,8 @@ One trial (seeded by ``(seed, trial)``, so every model meets the same poses and 
 1. the object is dropped in a random stable pose on a table and settles
    (:class:`grasptune.sim.tabletop.TabletopSim`);
 2. a D435-like camera 0.45–0.7 m away, 35–65° above the table, takes one depth view
-   (:func:`grasptune.learn.online.capture_cloud`), downsampled at 3 mm with normals;
-3. GPG samples hand candidates on that cloud (:func:`grasptune.learn.online.sample_candidates`:
+   (:func:`grasptune.plan.cloud.capture_cloud`), downsampled at 3 mm with normals;
+3. GPG samples hand candidates on that cloud (:func:`grasptune.plan.candidates.sample_candidates`:
    no collision with the cloud or the table);
 4. a scorer ranks the candidates (the network on their closing regions, or a reference);
 5. the best one is executed in MuJoCo with the table present: approach 10 cm along the approach
@@ -22,121 +22,20 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from grasptune import defaults
 from grasptune.constants import PHYSICS_SETTINGS
 from grasptune.errors import GrasptuneError
-from grasptune.learn.online import Candidates
-from grasptune.learn.truth import (
-    DECOMPOSITION_BLOCK,
-    TRUTH_SPACING,
-    decomposition_blocks,
-    min_friction_on_truth,
-    truth_collisions,
-)
+from grasptune.evaluation.statistics import wilson_interval
+from grasptune.learn.truth import DECOMPOSITION_BLOCK, TRUTH_SPACING, decomposition_blocks
+from grasptune.plan.candidates import Candidates
+from grasptune.plan.scoring import KnownObject, Scorer, true_min_friction
 
 NO_CANDIDATE = "no_candidate"
 """Trial outcome when the sampler finds no collision-free hand in the view."""
-WILSON_Z = 1.959963984540054
-"""Normal quantile of a two-sided 95 % interval."""
-
-
-@dataclass(frozen=True)
-class TrialContext:
-    """What a scorer may know about a trial besides the candidates.
-
-    The network scorer uses only the candidates (their regions and the view's centroid);
-    reference scorers (force closure on the true mesh) use the truth to bound what a perfect
-    ranker could do.
-
-    Attributes:
-        mesh: the object's ``trimesh.Trimesh``, metres, object frame.
-        object_pose: (4, 4) object-to-world of the settled object.
-        max_opening: the gripper's W, metres.
-        surface: (S, 3) surface samples of the mesh, object frame, metres
-            (:data:`grasptune.learn.truth.TRUTH_SPACING` apart), for collision tests.
-        boxes: (B, 2, 3) the gripper's collision boxes, grasp frame, metres.
-    """
-
-    mesh: Any
-    object_pose: np.ndarray
-    max_opening: float
-    surface: np.ndarray | None = None
-    boxes: np.ndarray | None = None
-
-    def truth_collisions(self, poses: np.ndarray) -> np.ndarray:
-        """(M,) bool: the hands at (M, 4, 4) world poses hold a point of the true object."""
-        if self.surface is None or self.boxes is None:
-            raise GrasptuneError("this trial context has no surface samples for collision tests")
-        return truth_collisions(self.surface, self.object_pose, poses, self.boxes)
-
-
-class Scorer(Protocol):
-    """Ranks candidates: higher is better; returns (M,) float."""
-
-    def __call__(self, candidates: Candidates, context: TrialContext) -> np.ndarray: ...
-
-
-class NetworkScorer:
-    """The grasp network's expected class value ``p_good + 0.5·p_mid`` per candidate.
-
-    Exactly the network's output on the P = 750 resampled regions, computed faster: a region
-    with n < P distinct points holds them in its first n columns and repeats after
-    (:func:`grasptune.geometry.closing_region.closing_regions`), and repeats change neither the
-    max-pool nor the per-point layers, so regions are scored in groups of similar n on their
-    first ``max(n)`` columns only (a single-view region holds 18–139 distinct points, 5th to
-    95th percentile in ``benchmarks/learning.py``, so most of the 750 are repeats).
-    """
-
-    def __init__(self, model, name: str = "model", group: int = 128):
-        self.model = model
-        self.name = name
-        self.group = group
-
-    def __call__(self, candidates: Candidates, context: TrialContext) -> np.ndarray:
-        from grasptune.learn.labels import class_scores
-        from grasptune.learn.model import resample_points
-        from grasptune.learn.train import predict_probabilities
-
-        points = candidates.points
-        wanted = self.model.config.num_points
-        if points.shape[1] != wanted:
-            points = resample_points(points, wanted, np.random.default_rng(0))
-        counts = np.clip(np.asarray(candidates.counts), 1, wanted)
-        order = np.argsort(counts, kind="stable")
-        scores = np.empty(len(points))
-        for start in range(0, len(order), self.group):
-            index = order[start : start + self.group]
-            columns = int(counts[index].max())
-            probabilities = predict_probabilities(
-                self.model, points[index, :columns], candidates.centroids[index]
-            )
-            scores[index] = class_scores(probabilities)
-        return scores
-
-
-def true_min_friction(candidates: Candidates, context: TrialContext) -> np.ndarray:
-    """Force closure of each candidate on the true posed mesh: (M,) smallest μ (inf: none);
-    :func:`grasptune.learn.truth.min_friction_on_truth` of the trial."""
-    return min_friction_on_truth(
-        candidates.poses, context.mesh, context.object_pose, context.max_opening
-    )
-
-
-class ForceClosureScorer:
-    """Reference ranking by force closure on the true mesh (``worst=True``: the reverse)."""
-
-    def __init__(self, worst: bool = False):
-        self.worst = worst
-        self.name = "force_closure_worst" if worst else "force_closure"
-
-    def __call__(self, candidates: Candidates, context: TrialContext) -> np.ndarray:
-        mu = true_min_friction(candidates, context)
-        finite = np.where(np.isfinite(mu), mu, 1e6)
-        return finite if self.worst else -finite
 
 
 @dataclass(frozen=True)
@@ -184,64 +83,7 @@ class EvaluateConfig:
             )
 
 
-def wilson_interval(successes: int, trials: int, z: float = WILSON_Z) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion."""
-    if trials == 0:
-        return (0.0, 1.0)
-    p = successes / trials
-    denominator = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denominator
-    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    return (max(0.0, float(centre - half)), min(1.0, float(centre + half)))
-
-
-def mcnemar_exact(gains: int, losses: int) -> float:
-    """Two-sided exact McNemar p-value of paired trials.
-
-    Args:
-        gains: trials the second model won and the first lost.
-        losses: trials the first model won and the second lost.
-
-    Returns:
-        ``P`` of a split at least this uneven among ``gains + losses`` discordant trials when
-        either model is equally likely to win each (binomial, p = 1/2); 1 with none.
-    """
-    from scipy.stats import binomtest
-
-    n = gains + losses
-    if n == 0:
-        return 1.0
-    return float(binomtest(gains, n, 0.5).pvalue)
-
-
-def paired_comparison(before: Sequence[dict], after: Sequence[dict]) -> dict:
-    """Paired comparison of two scorers' records of the same trials (by ``trial``).
-
-    Returns:
-        {trials, before, after, gains, losses, p_value (:func:`mcnemar_exact`), regression
-        (a loss that is significant at p < 0.05 or larger than 5 points)}.
-    """
-    a = {r["trial"]: bool(r["success"]) for r in before}
-    b = {r["trial"]: bool(r["success"]) for r in after}
-    if set(a) != set(b):
-        raise GrasptuneError("paired records must cover the same trials")
-    gains = sum(b[t] and not a[t] for t in a)
-    losses = sum(a[t] and not b[t] for t in a)
-    n = len(a)
-    p = mcnemar_exact(gains, losses)
-    drop = (losses - gains) / n if n else 0.0
-    return {
-        "trials": n,
-        "before": sum(a.values()),
-        "after": sum(b.values()),
-        "gains": gains,
-        "losses": losses,
-        "p_value": p,
-        "regression": bool(losses > gains and (p < 0.05 or drop > 0.05)),
-    }
-
-
-def ceiling_order(candidates: Candidates, context: TrialContext) -> np.ndarray:
+def ceiling_order(candidates: Candidates, known: KnownObject) -> np.ndarray:
     """The fixed order in which a trial's further candidates are executed for its ceiling.
 
     Candidates clear of the true, posed mesh (:func:`grasptune.learn.truth.truth_collisions`)
@@ -252,8 +94,8 @@ def ceiling_order(candidates: Candidates, context: TrialContext) -> np.ndarray:
     Returns:
         (M,) int candidate indices.
     """
-    collided = context.truth_collisions(candidates.poses)
-    mu = true_min_friction(candidates, context)
+    collided = known.truth_collisions(candidates.poses)
+    mu = true_min_friction(candidates, known)
     mu = np.where(np.isfinite(mu), mu, np.inf)
     return np.lexsort((np.arange(len(mu)), mu, collided))
 
@@ -301,16 +143,12 @@ def evaluate_object(
     """
     from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
-    from grasptune.learn.online import (
-        capture_cloud,
-        preprocess_cloud,
-        sample_candidates,
-        table_scene,
-        view_camera,
-    )
     from grasptune.learn.variation import evaluation_draw
-    from grasptune.reconstruct.render import Renderer
-    from grasptune.reconstruct.sensor import get_sensor
+    from grasptune.plan.candidates import sample_candidates
+    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.sensing.render import Renderer
+    from grasptune.sensing.sensor import get_sensor
+    from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
 
     gripper = load_gripper(config.gripper)
@@ -345,7 +183,7 @@ def evaluate_object(
             candidates = sample_candidates(cloud, gripper, rng, num_samples=config.num_samples)
         except GrasptuneError:
             candidates = None
-        context = TrialContext(mesh, pose, gripper.max_opening, surface, boxes)
+        known = KnownObject(mesh, pose, gripper.max_opening, surface, boxes)
         picks: dict[str, tuple[int, float]] = {}
         scoring: dict[str, float] = {}
         further = np.zeros(0, dtype=np.int64)
@@ -353,17 +191,17 @@ def evaluate_object(
         if candidates is not None and len(candidates):
             for scorer_name, scorer in scorers.items():
                 tick = time.perf_counter()
-                scores = np.asarray(scorer(candidates, context), dtype=float)
+                scores = np.asarray(scorer(candidates, known), dtype=float)
                 best = int(np.argmax(scores))
                 picks[scorer_name] = (best, float(scores[best]))
                 scoring[scorer_name] = time.perf_counter() - tick
             if config.ceiling:
-                further = ceiling_order(candidates, context)[: config.ceiling + len(scorers)]
+                further = ceiling_order(candidates, known)[: config.ceiling + len(scorers)]
             chosen = np.unique(np.concatenate([[b for b, _ in picks.values()], further]))
             with sim.physics(draw.physics):
                 executed = sim.execute_many(pose, candidates.poses[chosen])
             outcomes = dict(zip(chosen.tolist(), executed))
-            _refine_blocks(outcomes, candidates, context)
+            _refine_blocks(outcomes, candidates, known)
         shared = time.perf_counter() - started - sum(scoring.values())
         for scorer_name in scorers:
             record: dict[str, Any] = {"trial": trial, "candidates": 0, "physics": draw.to_dict()}
@@ -399,16 +237,16 @@ def evaluate_object(
     return summaries
 
 
-def _refine_blocks(outcomes: dict, candidates: Candidates, context: TrialContext) -> None:
+def _refine_blocks(outcomes: dict, candidates: Candidates, known: KnownObject) -> None:
     """Relabel the blocks of ``outcomes`` (candidate index → outcome) that only the convex
     decomposition causes (:func:`grasptune.learn.truth.decomposition_blocks`)."""
     index = list(outcomes)
     artefact = decomposition_blocks(
         [outcomes[i].blocked_by for i in index],
         candidates.poses[index],
-        context.surface,
-        context.object_pose,
-        context.boxes,
+        known.surface,
+        known.object_pose,
+        known.boxes,
     )
     for i in np.asarray(index)[artefact]:
         outcomes[i] = replace(outcomes[i], blocked_by=DECOMPOSITION_BLOCK)

@@ -1,35 +1,11 @@
-"""Online grasp candidates: a virtual depth camera sees the object on a table, GPG samples hands.
+"""Grasp candidates on a scene cloud: GPG's hand search (atenpas/gpg, used by PointNetGPD's online
+demo), whole-array numpy over all hands.
 
-This is the perception half of the closed-loop evaluation (issue 4): the object stands posed on a
-table, a head/wrist RGB-D camera takes one view, and grasp candidates are sampled from the scene
-point cloud as GPG (atenpas/gpg, used by PointNetGPD's online demo) does. A network then scores
-their closing regions; the MuJoCo execution is elsewhere.
+Frames: the cloud is in a table frame (:mod:`grasptune.plan.cloud`: metres, z up, the table the
+plane z = ``table_z``). Grasp frame (``DESIGN.md``): origin at the centre of the closing region, x
+the approach (palm → object), y the closing axis, z = x × y.
 
-World frame: metres, z up, the table top is the plane z = ``table_z`` (0 by default) and the
-object is already posed in the world resting on it. Camera frame: OpenCV (x right, y down, z
-forward), as in :mod:`grasptune.reconstruct.camera`. Grasp frame (``DESIGN.md``): origin at the
-centre of the closing region, x the approach (palm → object), y the closing axis, z = x × y.
-
-Pipeline and parameters (each with its source):
-
-1. :func:`view_camera` — a look-at pose at 0.45–0.7 m from the target, 35–65° above the table,
-   random azimuth: the range of a robot's head camera or a wrist camera held over the table, all
-   beyond the D435's minimum range (0.18 m) and where its noise is 1–2 mm.
-2. :func:`capture_cloud` — :class:`~grasptune.reconstruct.render.Renderer` with the D435-like
-   noise model (:mod:`grasptune.reconstruct.sensor`: σ(z) = 0.2 mm + 3.58e-3 z², lateral jitter,
-   stereo shadows, invalid grazing and edge pixels, 1 mm quantisation) at 640 × 480
-   (:data:`~grasptune.reconstruct.camera.D435_COLOUR_640`). The valid pixels are back-projected;
-   the table is removed by height (see :func:`table_margin`), everything outside a workspace
-   box around the target (``crop_half`` = 0.2 m) is dropped, and so are isolated points (fewer
-   than 10 others within 5 mm: the few table pixels whose noise lifted them over the cut).
-3. :func:`preprocess_cloud` — voxel downsampling at 3 mm (GPG's ``voxelize`` 0.003 m, also the
-   offline datasets' surface spacing :data:`~grasptune.defaults.SPACING`, so closing
-   regions online and offline have the same density) and normals by
-   Open3D ``estimate_normals`` (PCA of the neighbours within 1 cm, at most 30) oriented towards
-   the camera. GPG uses a 3 cm radius for its normals on whole table scenes; on a 6 cm box that
-   would tilt every normal within 3 cm of an edge, i.e. the whole face, so we take 1 cm: ~35
-   points of a 3 mm cloud, which averages 2 mm depth noise down to a few degrees.
-4. :func:`sample_candidates` — GPG's hand search, whole-array numpy over all hands:
+:func:`sample_candidates`:
 
    * ``num_samples`` cloud points drawn uniformly (GPG ``num_samples``; 100 here, which gives
      500–800 distinct hands on a 10 cm object: each candidate costs a network pass later);
@@ -69,11 +45,11 @@ Pipeline and parameters (each with its source):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
 
+from grasptune.constants import APPROACH_DISTANCE, MAX_APPROACH_VIEW_ANGLE
 from grasptune.defaults import REGION_POINTS
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.closing_region import closing_regions
@@ -82,43 +58,8 @@ from grasptune.geometry.dedup import deduplicate
 from grasptune.geometry.point_grid import build_grid
 from grasptune.geometry.rotations import points_in_frames, poses_from
 from grasptune.gripper import GripperSpec
-from grasptune.learn.views import MAX_APPROACH_VIEW_ANGLE
-from grasptune.reconstruct.camera import D435_COLOUR_640, Intrinsics, pixel_rays, project
-from grasptune.reconstruct.capture import Plane
-from grasptune.reconstruct.plan import look_at
-from grasptune.reconstruct.render import Renderer, TableScene
-from grasptune.reconstruct.sensor import DEPTH_UNIT, SensorModel, get_sensor
-from grasptune.sim.tabletop import APPROACH_DISTANCE
-
-#: Camera distance to the target, metres: a head camera over a table or a wrist camera above it.
-VIEW_DISTANCE = (0.45, 0.7)
-
-#: Camera elevation above the table plane, degrees.
-VIEW_ELEVATION_DEG = (35.0, 65.0)
-
-#: Half side of the workspace box kept around the target, metres.
-CROP_HALF = 0.2
-
-#: Table removal: points less than TABLE_SIGMAS vertical noise σ plus TABLE_EXTRA metres above the
-#: table are dropped (see :func:`table_margin`).
-TABLE_SIGMAS = 3.0
-TABLE_EXTRA = 0.0015
-
-#: A posed object may dip this far below the table (mesh noise), metres; more is refused.
-TABLE_PENETRATION_TOLERANCE = 0.002
-
-#: Voxel size of the preprocessed cloud, metres (GPG: 3 mm).
-VOXEL = 0.003
-
-#: Neighbourhood radius of the normals, metres (GPG uses 3 cm on table scenes; see module doc).
-NORMAL_RADIUS = 0.01
-
-#: Isolated-point removal of the raw cloud: keep points with at least this many others within
-#: the radius (metres). A surface seen by the D435 at 0.7 m holds ~1 pixel per 1.1 mm square, so
-#: even an edge keeps ~15 neighbours within 5 mm; a table pixel that passed the height cut
-#: (a 3σ tail: 0.1 % of the table) has ~0.3.
-OUTLIER_NEIGHBOURS = 10
-OUTLIER_RADIUS = 0.005
+from grasptune.plan.cloud import VOXEL, SceneCloud, preprocess_cloud
+from grasptune.sensing.camera import project
 
 #: Radius of the Σ nnᵀ neighbourhood of the local frames, metres (GPG ``nn_radius``).
 FRAME_RADIUS = 0.01
@@ -126,38 +67,6 @@ FRAME_RADIUS = 0.01
 #: Duplicate tolerance of the candidates: origin distance (metres) and rotation angle (radians).
 DEDUP_DISTANCE = 0.005
 DEDUP_ANGLE = float(np.deg2rad(15.0))
-
-
-@dataclass(frozen=True)
-class SceneCloud:
-    """The point cloud of one view, world frame.
-
-    Attributes:
-        points: (N, 3) float64, metres, world frame.
-        normals: (N, 3) float64 unit normals oriented towards the camera, or None before
-            :func:`preprocess_cloud`.
-        camera: (3,) float64, the camera centre, metres, world frame.
-        target: (3,) float64, the centre of the workspace box the cloud was cropped to.
-        table_z: height of the table plane, metres.
-        voxel: voxel size the cloud was downsampled at, metres (0: raw back-projected pixels).
-        depth: (H, W) float64 measured depth image, metres, 0 where invalid (None when the
-            cloud did not come from :func:`capture_cloud`).
-        intrinsics: the camera of ``depth``.
-        camera_to_world: (4, 4) its pose, OpenCV frame.
-    """
-
-    points: np.ndarray
-    normals: np.ndarray | None
-    camera: np.ndarray
-    target: np.ndarray
-    table_z: float = 0.0
-    voxel: float = 0.0
-    depth: np.ndarray | None = None
-    intrinsics: Intrinsics | None = None
-    camera_to_world: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return len(self.points)
 
 
 class Candidates(NamedTuple):
@@ -194,161 +103,6 @@ class Candidates(NamedTuple):
         return len(self.poses)
 
 
-def table_scene(
-    vertices: np.ndarray, faces: np.ndarray, object_to_world: np.ndarray | None = None
-) -> TableScene:
-    """A :class:`TableScene` for an object posed in the world on the table z = 0.
-
-    Args:
-        vertices: (V, 3) float, metres, the object's own frame.
-        faces: (F, 3) int triangles.
-        object_to_world: (4, 4) the object's pose (e.g. a stable pose resting on z = 0);
-            identity when the vertices are already in the world.
-
-    Raises:
-        GrasptuneError: when the posed object dips more than 2 mm below the table.
-    """
-    pose = np.eye(4) if object_to_world is None else np.asarray(object_to_world, dtype=float)
-    vertices = np.asarray(vertices, dtype=float) @ pose[:3, :3].T + pose[:3, 3]
-    lowest = float(vertices[:, 2].min())
-    if lowest < -TABLE_PENETRATION_TOLERANCE:
-        raise GrasptuneError(
-            f"the posed object reaches {lowest * 1000:.1f} mm below the table (z = 0); "
-            "pose it resting on the table (lowest point at z = 0)"
-        )
-    table = Plane(np.zeros(3), np.array([0.0, 0.0, 1.0]))
-    return TableScene(vertices, np.asarray(faces, dtype=np.int64), pose, table)
-
-
-def view_camera(
-    target: np.ndarray,
-    rng: np.random.Generator,
-    distance: tuple[float, float] = VIEW_DISTANCE,
-    elevation_deg: tuple[float, float] = VIEW_ELEVATION_DEG,
-) -> np.ndarray:
-    """A random camera pose looking at ``target`` from above the table.
-
-    Distance and elevation are uniform in their ranges, the azimuth uniform in [0, 2π); the
-    image's "up" is towards +z (:func:`grasptune.reconstruct.plan.look_at`).
-
-    Args:
-        target: (3,) the point on the optical axis, metres, world frame.
-        rng: draws distance, elevation and azimuth.
-        distance: (min, max) camera-to-target distance, metres.
-        elevation_deg: (min, max) elevation above the table plane, degrees, in [0, 90).
-
-    Returns:
-        (4, 4) float64 ``camera_to_world``, OpenCV camera frame.
-    """
-    lo, hi = elevation_deg
-    if not (0.0 <= lo <= hi < 90.0):
-        raise GrasptuneError(f"camera elevation must be in [0, 90) degrees, got {lo:g}, {hi:g}")
-    if not (0.0 < distance[0] <= distance[1]):
-        raise GrasptuneError(f"camera distance must be positive, got {distance}")
-    d = rng.uniform(*distance)
-    elevation = np.deg2rad(rng.uniform(lo, hi))
-    azimuth = rng.uniform(0.0, 2.0 * np.pi)
-    direction = np.array(
-        [
-            np.cos(elevation) * np.cos(azimuth),
-            np.cos(elevation) * np.sin(azimuth),
-            np.sin(elevation),
-        ]
-    )
-    target = np.asarray(target, dtype=float).reshape(3)
-    return look_at(target + d * direction, target)[0]
-
-
-def table_margin(sensor: SensorModel, depth: np.ndarray, vertical: np.ndarray) -> np.ndarray:
-    """Height above the table below which a measured point is taken to be the table, metres.
-
-    margin = 3 σ(z) |r_z| + 1.5 mm, with σ(z) the sensor's axial noise at the pixel's depth z,
-    r the pixel's ray (unit optical-axis component) in the world, so σ(z) |r_z| is the noise's
-    vertical component; 1.5 mm covers the 1 mm quantisation (±0.5 mm) and the lateral jitter
-    (a pixel taking a neighbour's depth moves a table point by about 1 mm vertically at 0.7 m and
-    35° elevation). For the D435 this is 4–7 mm over 0.45–0.7 m. Object points that low are
-    dropped too: no finger can reach below the table clearance anyway.
-
-    Args:
-        sensor: the noise model.
-        depth: (N,) measured depth along the optical axis, metres.
-        vertical: (N,) |r_z| of each pixel's ray.
-    """
-    return TABLE_SIGMAS * sensor.axial_sigma(depth) * vertical + TABLE_EXTRA
-
-
-def capture_cloud(
-    scene: TableScene,
-    camera_to_world: np.ndarray,
-    rng: np.random.Generator,
-    sensor: SensorModel | str = "d435",
-    intrinsics: Intrinsics = D435_COLOUR_640,
-    target: np.ndarray | None = None,
-    crop_half: float = CROP_HALF,
-    renderer: Renderer | None = None,
-) -> SceneCloud:
-    """Render one noisy depth view of the scene and return its object points (no table).
-
-    Args:
-        scene: the posed object on the table (:func:`table_scene`); the table plane must be
-            horizontal (normal +z).
-        camera_to_world: (4, 4) camera pose, OpenCV frame, metres, world frame.
-        rng: randomness of the sensor noise.
-        sensor: a :class:`SensorModel` or a preset name (``"d435"``, ``"d415"``, ``"ideal"``).
-        intrinsics: the depth-aligned camera (D435 colour stream at 640 × 480 by default).
-        target: (3,) centre of the workspace box; default the centre of the object's bounding box.
-        crop_half: half side of the workspace box, metres: points with |x − tx| or |y − ty| above
-            it, or higher than tz + crop_half, are dropped.
-        renderer: a :class:`Renderer` of this ``scene`` to reuse over several views.
-
-    Returns:
-        A :class:`SceneCloud` of the raw back-projected points (``normals`` None, ``voxel`` 0).
-
-    Raises:
-        GrasptuneError: when no object point remains (the camera looks away, or everything
-            is out of range).
-    """
-    if isinstance(sensor, str):
-        sensor = get_sensor(sensor)
-    table = scene.table
-    if not np.allclose(table.normal, [0.0, 0.0, 1.0], atol=1e-9):
-        raise GrasptuneError(f"the table must be horizontal (normal +z), got {table.normal}")
-    table_z = float(table.point[2])
-    if target is None:
-        target = (scene.vertices.min(axis=0) + scene.vertices.max(axis=0)) / 2
-    target = np.asarray(target, dtype=float).reshape(3)
-    camera_to_world = np.asarray(camera_to_world, dtype=float)
-    renderer = Renderer(scene) if renderer is None else renderer
-    view = renderer.render(intrinsics, camera_to_world, sensor, rng)
-    valid = view.depth > 0
-    depth = view.depth[valid].astype(np.float64) * DEPTH_UNIT  # (N,) metres
-    rays = pixel_rays(intrinsics)[valid] @ camera_to_world[:3, :3].T  # (N, 3) world
-    points = camera_to_world[:3, 3] + depth[:, None] * rays
-    keep = points[:, 2] - table_z > table_margin(sensor, depth, np.abs(rays[:, 2]))
-    keep &= np.all(np.abs(points[:, :2] - target[:2]) <= crop_half, axis=1)
-    keep &= points[:, 2] <= target[2] + crop_half
-    points = points[keep]
-    if len(points):
-        points = _drop_isolated(points)
-    if len(points) == 0:
-        raise GrasptuneError(
-            f"the camera sees no object point within {crop_half:g} m of the target "
-            f"{np.round(target, 3).tolist()} ({int(valid.sum())} valid depth pixels in all); "
-            "point the camera at the object (see view_camera)"
-        )
-    return SceneCloud(
-        points,
-        None,
-        camera_to_world[:3, 3].copy(),
-        target,
-        table_z,
-        0.0,
-        view.depth.astype(np.float64) * DEPTH_UNIT,
-        intrinsics,
-        camera_to_world.copy(),
-    )
-
-
 OCCLUSION_MARGIN = 0.01
 """Depth behind the measured surface beyond which a point counts as hidden by it, metres (well
 over the sensor's 1–2 mm noise at 0.45–0.7 m, and over the 3 mm voxels)."""
@@ -366,7 +120,7 @@ def hidden_finger_points(
     front of it, and what is behind that is unknown (most often the rest of the object).
 
     Args:
-        cloud: from :func:`capture_cloud` (it keeps the depth image).
+        cloud: a cloud made from a depth image (it keeps the image).
         rotations: (M, 3, 3) hands in the world.
         origins: (M, 3) their grasp origins, metres, world.
         gripper: the hand.
@@ -375,7 +129,7 @@ def hidden_finger_points(
         (M, 2) int, hidden inner-face points of the −y and +y fingers.
     """
     if cloud.depth is None or cloud.intrinsics is None or cloud.camera_to_world is None:
-        raise GrasptuneError("this cloud has no depth image (make it with capture_cloud)")
+        raise GrasptuneError("this cloud has no depth image (make it with cloud_from_depth)")
     nx, nz = FINGER_FACE_SAMPLES
     xs = np.linspace(gripper.finger_base_x, gripper.pad_length / 2, nx)
     zs = np.linspace(-gripper.pad_width / 2, gripper.pad_width / 2, nz)
@@ -394,41 +148,6 @@ def hidden_finger_points(
     measured[inside] = cloud.depth[v[inside], u[inside]]
     hidden = inside & (measured > 0) & (z > measured + OCCLUSION_MARGIN)
     return hidden.sum(axis=-1)
-
-
-def _drop_isolated(points: np.ndarray) -> np.ndarray:
-    """The (N, 3) points with at least OUTLIER_NEIGHBOURS others within OUTLIER_RADIUS."""
-    import open3d as o3d
-
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    _, kept = pcd.remove_radius_outlier(nb_points=OUTLIER_NEIGHBOURS + 1, radius=OUTLIER_RADIUS)
-    return points[np.sort(np.asarray(kept, dtype=np.int64))]
-
-
-def preprocess_cloud(
-    cloud: SceneCloud, voxel: float = VOXEL, normal_radius: float = NORMAL_RADIUS
-) -> SceneCloud:
-    """Voxel-downsample and estimate normals oriented towards the camera.
-
-    Args:
-        cloud: a raw cloud from :func:`capture_cloud`.
-        voxel: voxel size, metres (each occupied voxel becomes the mean of its points).
-        normal_radius: neighbourhood radius of the normals, metres (at most 30 neighbours).
-
-    Returns:
-        A new :class:`SceneCloud` with ``normals`` set and ``voxel`` recorded.
-    """
-    import open3d as o3d
-
-    if len(cloud.points) == 0:
-        raise GrasptuneError("the scene cloud is empty: nothing to preprocess")
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points))
-    pcd = pcd.voxel_down_sample(voxel)
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=normal_radius, max_nn=30))
-    pcd.orient_normals_towards_camera_location(cloud.camera)
-    points = np.asarray(pcd.points, dtype=np.float64)
-    normals = np.asarray(pcd.normals, dtype=np.float64)
-    return replace(cloud, points=points, normals=normals, voxel=float(voxel))
 
 
 def local_frames(cloud: SceneCloud, sample_index: np.ndarray, radius: float = FRAME_RADIUS):
@@ -526,7 +245,7 @@ def sample_candidates(
             at the grasp, radians (80°). GPG's rotations about the curvature axis reach 90° from
             the normal, so at the silhouette a hand may come in from the object's far side,
             where its fingers meet faces the camera never saw. The training views obey the same
-            limit (:data:`grasptune.learn.views.MAX_APPROACH_VIEW_ANGLE`).
+            limit (:data:`grasptune.constants.MAX_APPROACH_VIEW_ANGLE`).
         max_hidden_points: most points of a finger's inner face (of 18) that may lie in space
             the camera could not see (:func:`hidden_finger_points`); None turns the test off,
             and so does a cloud without a depth image. The cloud test only knows the surfaces

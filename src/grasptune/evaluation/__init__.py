@@ -1,0 +1,1 @@
+"""Grasp success in simulation: paired tabletop trials of scorers, and their statistics."""
