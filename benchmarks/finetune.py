@@ -101,7 +101,8 @@ def main() -> int:
 
     from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
     from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
-    from grasptune.learn.stages import DataOptions, finetune_model, load_default_or
+    from grasptune.learn.model import load_default_or
+    from grasptune.learn.stages import DataOptions, finetune_model
     from grasptune.plan.scoring import NetworkScorer
 
     work = args.out / "finetune_work"

@@ -56,8 +56,8 @@ print(json.dumps({"seconds": time.perf_counter() - started, "held": results}))
 def scenes(mesh, mass: float, views: int, per_view: int, seed: int):
     """(V, 4, 4) settled poses and (V, per_view, 4, 4) candidates (NaN-padded)."""
     from grasptune.gripper import load_gripper
-    from grasptune.plan.candidates import sample_candidates
-    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.plan.cloud import capture_cloud
+    from grasptune.plan.planner import view_candidates
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
@@ -70,8 +70,8 @@ def scenes(mesh, mass: float, views: int, per_view: int, seed: int):
         pose = sim.sample_pose(rng)
         scene = table_scene(mesh.vertices, mesh.faces, pose)
         camera = view_camera(scene.vertices.mean(axis=0), rng)
-        cloud = preprocess_cloud(capture_cloud(scene, camera, rng, renderer=Renderer(scene)))
-        candidates = sample_candidates(cloud, gripper, rng)
+        cloud = capture_cloud(scene, camera, rng, renderer=Renderer(scene))
+        candidates = view_candidates(cloud, gripper, rng)
         chosen = rng.permutation(len(candidates))[:per_view]
         padded = np.full((per_view, 4, 4), np.nan)
         padded[: len(chosen)] = candidates.poses[chosen]

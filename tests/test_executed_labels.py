@@ -177,9 +177,9 @@ def test_dataset_mass_reaches_the_simulation(tmp_path):
 def test_finetuning_on_executed_labels_ranks_held_above_dropped():
     from grasptune.learn.data import GraspExamples, replay_examples
     from grasptune.learn.labels import class_scores
+    from grasptune.learn.model import load_default_or, predict_probabilities
     from grasptune.learn.scenes import scene_examples
-    from grasptune.learn.stages import load_default_or
-    from grasptune.learn.train import FINETUNE_DEFAULTS, fit, predict_probabilities
+    from grasptune.learn.train import FINETUNE_DEFAULTS, fit
 
     # A long heavy bar: held near its centre, turned out of the pads further out, although the
     # closing regions look alike (only the centroid input tells them apart).

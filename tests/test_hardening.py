@@ -588,7 +588,7 @@ def test_a_binary_gripper_file_is_one_line(small, tmp_path, capsys):
 
 def test_evaluate_refuses_an_absurd_trial_count_at_once(small, capsys, monkeypatch):
     forbid(monkeypatch, "grasptune.evaluation.trials", "evaluate_objects")
-    forbid(monkeypatch, "grasptune.learn.stages", "load_default_or")
+    forbid(monkeypatch, "grasptune.learn.model", "load_default_or")
     code, _, err = run_cli(["evaluate", small["mesh"], "--trials", 10**9], capsys)
     assert_refused(code, err, "--trials", "10,000")
 

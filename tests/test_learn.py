@@ -357,7 +357,7 @@ def test_cli_errors_are_clear(datasets, tmp_path, capsys):
 
 
 def test_network_scorer_equals_the_network_on_the_full_750_points():
-    from grasptune.learn.train import predict_probabilities
+    from grasptune.learn.model import predict_probabilities
     from grasptune.plan.candidates import Candidates
 
     rng = np.random.default_rng(4)
@@ -383,7 +383,7 @@ def test_network_scorer_equals_the_network_on_the_full_750_points():
 
 
 def test_shipped_base_model_loads_if_present():
-    from grasptune.learn.stages import default_model_path
+    from grasptune.learn.model import default_model_path
 
     path = default_model_path()
     if not Path(path).exists():
@@ -413,7 +413,7 @@ def test_collision_negatives_all_collide_with_the_object(franka, rng):
 
 @pytest.mark.slow
 def test_finetune_and_evaluate_default_to_the_shipped_model(datasets, tmp_path, capsys):
-    from grasptune.learn.stages import default_model_path
+    from grasptune.learn.model import default_model_path
 
     if not default_model_path().exists():
         pytest.skip("no shipped base model in this checkout")

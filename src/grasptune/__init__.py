@@ -23,4 +23,23 @@ _os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
 
 from grasptune.errors import GrasptuneError
 
-__all__ = ["GrasptuneError", "__version__"]
+_API = {
+    "generate_grasps": "grasptune.api",
+    "load_dataset": "grasptune.api",
+    "load_model": "grasptune.api",
+    "Dataset": "grasptune.api",
+    "GraspPlanner": "grasptune.plan.planner",
+    "PlannedGrasps": "grasptune.plan.planner",
+}
+
+__all__ = ["GrasptuneError", "__version__", *_API]
+
+
+def __getattr__(name: str):
+    """The API (:mod:`grasptune.api`), imported on first use."""
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'grasptune' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(module), name)

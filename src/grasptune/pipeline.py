@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -218,18 +219,102 @@ def _generate(
     start: float,
 ) -> GenerateResult:
     """:func:`generate`'s work, with ``out`` checked and locked."""
+    from grasptune.io.dataset import write_generation
+    from grasptune.io.mesh import load_object
+    from grasptune.reconstruct.output import sidecar_path
+
+    timer = StepTimer()
+    with timer("load"):
+        obj = load_object(object_path, units=config.units)
+        observed = sidecar_observation(object_path) if config.observed_only else None
+    notes = obj.notes
+    if config.observed_only and observed is None and sidecar_path(object_path).is_file():
+        notes += ("the reconstruction records no observed surface (made by an older grasptune): "
+                  "contacts were not checked against what the cameras saw",)  # fmt: skip
+    if observed is not None and obj.unit_scale != 1.0:
+        raise GrasptuneError(
+            f"{object_path} is a reconstruction in metres; it cannot be read with --units mm"
+        )
+    made = sample_grasps(obj, config, progress, observed=observed, timer=timer, start=start)
+    with timer("write"):
+        try:
+            write_generation(
+                out, obj, made.gripper, made.grasps, made.regions, made.record, mass=config.mass
+            )
+        except OSError as exc:
+            raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
+    timings = dict(timer.steps)
+    timings["total"] = time.perf_counter() - start
+    return GenerateResult(
+        out=out,
+        object_name=obj.name,
+        notes=notes,
+        funnel=made.funnel,
+        timings=timings,
+        min_friction=made.grasps.min_friction,
+        exhausted=made.exhausted,
+    )
+
+
+@dataclass(frozen=True)
+class GeneratedGrasps:
+    """One object's grasps in memory (what ``generate`` writes).
+
+    Attributes:
+        object: the checked object (its mesh, metres, object frame).
+        gripper: the hand.
+        grasps: N grasps (poses, widths, contacts, normals, μ), object frame, metres.
+        regions: their closing regions (points in each grasp frame, metres).
+        funnel: candidates kept and dropped at each filter.
+        exhausted: the sampler ran out of candidates before ``num_grasps``.
+        record: the settings and timings the dataset records.
+    """
+
+    object: Any
+    gripper: Any
+    grasps: Any
+    regions: Any
+    funnel: dict
+    exhausted: bool
+    record: Any
+
+    def __len__(self) -> int:
+        return len(self.grasps.poses)
+
+
+def sample_grasps(
+    obj,
+    config: GenerateConfig,
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    observed=None,
+    timer: StepTimer | None = None,
+    start: float | None = None,
+) -> GeneratedGrasps:
+    """Sample, filter and de-duplicate one object's grasps and cut their closing regions.
+
+    Args:
+        obj: a checked :class:`grasptune.io.mesh.ObjectModel`.
+        config: the settings (its ``units`` and ``observed_only`` apply to loading, not here).
+        progress: called with (grasps found, grasps wanted).
+        observed: the reconstruction's observed surface, or None.
+        timer: records the steps' times (a new one by default).
+        start: when the whole command started (``time.perf_counter``), for the record.
+
+    Raises:
+        GrasptuneError: when no grasp fits the object.
+    """
     from grasptune.geometry.closing_region import closing_regions
     from grasptune.geometry.point_grid import build_grid
     from grasptune.geometry.surface import sample_dense
     from grasptune.gripper import load_gripper
-    from grasptune.io.dataset import GenerationRecord, write_generation
-    from grasptune.io.mesh import load_object
-    from grasptune.reconstruct.output import sidecar_path
+    from grasptune.io.dataset import GenerationRecord
     from grasptune.samplers.antipodal import AntipodalOptions, sample_antipodal_grasps
     from grasptune.samplers.candidates import SamplerContext, SamplingOptions
     from grasptune.samplers.orientation import OrientationOptions, sample_orientation_grasps
 
-    timer = StepTimer()
+    timer = StepTimer() if timer is None else timer
+    start = time.perf_counter() if start is None else start
     gripper = load_gripper(config.gripper)
     sampling = SamplingOptions(
         spacing=config.spacing,
@@ -246,17 +331,6 @@ def _generate(
     surface_rng, sampler_rng, region_rng = (
         np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(3)
     )
-    with timer("load"):
-        obj = load_object(object_path, units=config.units)
-        observed = sidecar_observation(object_path) if config.observed_only else None
-    notes = obj.notes
-    if config.observed_only and observed is None and sidecar_path(object_path).is_file():
-        notes += ("the reconstruction records no observed surface (made by an older grasptune): "
-                  "contacts were not checked against what the cameras saw",)  # fmt: skip
-    if observed is not None and obj.unit_scale != 1.0:
-        raise GrasptuneError(
-            f"{object_path} is a reconstruction in metres; it cannot be read with --units mm"
-        )
     with timer("surface"):
         context = SamplerContext(obj.mesh, gripper, sampling, surface_rng, observed)
     with timer("sample"):
@@ -309,19 +383,12 @@ def _generate(
         timings=dict(timer.steps),
         started=start,
     )
-    with timer("write"):
-        try:
-            write_generation(out, obj, gripper, grasps, regions, record, mass=config.mass)
-        except OSError as exc:
-            raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
-    timings = dict(timer.steps)
-    timings["total"] = time.perf_counter() - start
-    return GenerateResult(
-        out=out,
-        object_name=obj.name,
-        notes=notes,
+    return GeneratedGrasps(
+        object=obj,
+        gripper=gripper,
+        grasps=grasps,
+        regions=regions,
         funnel=result.funnel.to_dict(),
-        timings=timings,
-        min_friction=grasps.min_friction,
         exhausted=result.exhausted,
+        record=record,
     )

@@ -72,7 +72,7 @@ def register(app: typer.Typer) -> None:
         from grasptune.constants import MAX_TRIALS
         from grasptune.evaluation.trials import EvaluateConfig, evaluate_objects
         from grasptune.io.paths import check_output_path
-        from grasptune.learn.stages import load_default_or
+        from grasptune.learn.model import load_default_or
         from grasptune.plan.scoring import ForceClosureScorer, NetworkScorer
 
         if scorer not in SCORERS:

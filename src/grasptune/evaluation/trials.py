@@ -32,6 +32,7 @@ from grasptune.errors import GrasptuneError
 from grasptune.evaluation.statistics import wilson_interval
 from grasptune.learn.truth import DECOMPOSITION_BLOCK, TRUTH_SPACING, decomposition_blocks
 from grasptune.plan.candidates import Candidates
+from grasptune.plan.planner import NUM_SAMPLES
 from grasptune.plan.scoring import KnownObject, Scorer, true_min_friction
 
 NO_CANDIDATE = "no_candidate"
@@ -57,7 +58,7 @@ class EvaluateConfig:
 
     trials: int = defaults.TRIALS
     seed: int = defaults.SEED
-    num_samples: int = 100
+    num_samples: int = NUM_SAMPLES
     density: float | None = None
     mass: float | None = None
     gripper: str = defaults.GRIPPER
@@ -144,8 +145,8 @@ def evaluate_object(
     from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
     from grasptune.learn.variation import evaluation_draw
-    from grasptune.plan.candidates import sample_candidates
-    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.plan.cloud import capture_cloud
+    from grasptune.plan.planner import view_candidates
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.sensor import get_sensor
     from grasptune.sensing.views import table_scene, view_camera
@@ -176,13 +177,8 @@ def evaluate_object(
         target = scene.vertices.mean(axis=0) + np.asarray(draw.aim_offset)
         camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
         trial_sensor = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
-        cloud = preprocess_cloud(
-            capture_cloud(scene, camera, rng, trial_sensor, renderer=Renderer(scene))
-        )
-        try:
-            candidates = sample_candidates(cloud, gripper, rng, num_samples=config.num_samples)
-        except GrasptuneError:
-            candidates = None
+        cloud = capture_cloud(scene, camera, rng, trial_sensor, renderer=Renderer(scene))
+        candidates = view_candidates(cloud, gripper, rng, config.num_samples)
         known = KnownObject(mesh, pose, gripper.max_opening, surface, boxes)
         picks: dict[str, tuple[int, float]] = {}
         scoring: dict[str, float] = {}

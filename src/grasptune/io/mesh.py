@@ -87,14 +87,12 @@ def _read(path: Path) -> trimesh.Trimesh:
 
 
 def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
-    """Read, check and repair an object mesh.
+    """Read, check and repair an object mesh file (:func:`object_from_mesh`).
 
     Args:
         path: OBJ, PLY, STL, OFF, GLB or glTF file.
         units: ``"m"``, ``"mm"`` or ``"auto"`` (millimetres detected by size, then rescaled).
     """
-    import trimesh
-
     path = Path(path)
     if units not in ("auto", "m", "mm"):
         raise GrasptuneError(f"unknown units '{units}'; use one of: auto, m, mm")
@@ -108,7 +106,57 @@ def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
             f"supported: {', '.join(SUPPORTED_SUFFIXES)}"
         )
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    mesh = _read(path)
+    return object_from_mesh(
+        _read(path),
+        units=units,
+        name=path.stem,
+        source=str(path.resolve()),
+        sha256=digest,
+        label=str(path),
+    )
+
+
+def object_from_mesh(
+    mesh,
+    units: str = "auto",
+    *,
+    name: str = "object",
+    source: str | None = None,
+    sha256: str | None = None,
+    label: str | None = None,
+) -> ObjectModel:
+    """Check and repair an in-memory mesh as :func:`load_object` does a file.
+
+    Args:
+        mesh: a ``trimesh.Trimesh`` (vertices in metres, or millimetres with ``units``); it is
+            not modified.
+        units: ``"m"``, ``"mm"`` or ``"auto"``.
+        name: the object's name.
+        source: where it came from (default ``name``).
+        sha256: the content hash recorded with it (default: of its vertices and faces).
+        label: how errors name it (default ``name``).
+    """
+    import trimesh
+
+    if units not in ("auto", "m", "mm"):
+        raise GrasptuneError(f"unknown units '{units}'; use one of: auto, m, mm")
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise GrasptuneError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
+    path = label or name
+    if len(mesh.faces) == 0:
+        raise GrasptuneError(f"{path} contains no triangles")
+    faces = np.asarray(mesh.faces)
+    if faces.min() < 0 or faces.max() >= len(mesh.vertices):
+        raise GrasptuneError(
+            f"{path} is broken: its faces refer to vertices that do not exist "
+            f"(index {int(faces.max())} of {len(mesh.vertices)} vertices)"
+        )
+    if sha256 is None:
+        sha256 = hashlib.sha256(
+            np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
+            + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()
+        ).hexdigest()
+    digest = sha256
     notes: list[str] = []
 
     vertices = np.asarray(mesh.vertices, dtype=float)
@@ -189,8 +237,8 @@ def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
         )
     return ObjectModel(
         mesh=mesh,
-        name=path.stem,
-        source=str(path.resolve()),
+        name=name,
+        source=source or name,
         sha256=digest,
         unit_scale=scale,
         watertight=bool(mesh.is_watertight),

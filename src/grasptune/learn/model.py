@@ -36,6 +36,7 @@ import io
 import os
 import tempfile
 from dataclasses import asdict, dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -315,3 +316,59 @@ def resample_points(points: np.ndarray, num_points: int, rng: np.random.Generato
         index = rng.integers(0, q, size=(m, num_points))
         index[:, :q] = np.arange(q)
     return np.take_along_axis(points, index[..., None], axis=1).astype(np.float32)
+
+
+def default_model_path() -> Path:
+    """The base model shipped with the package."""
+    return Path(str(resources.files("grasptune") / "models" / "base.pt"))
+
+
+def load_default_or(path: str | Path | None) -> LoadedModel:
+    """The model at ``path``, or the shipped base model when ``path`` is None."""
+    if path is None:
+        default = default_model_path()
+        if not default.is_file():
+            raise GrasptuneError(
+                f"the shipped base model {default} is missing; reinstall grasptune or pass a model"
+            )
+        return load_model(default)
+    return load_model(path)
+
+
+def predict_probabilities(
+    model, points: np.ndarray, centroids: np.ndarray | None = None, batch: int = 512
+) -> np.ndarray:
+    """Class probabilities of closing regions.
+
+    Args:
+        model: a :class:`~grasptune.learn.model.GraspPointNet`.
+        points: (M, P, 3) float, metres, grasp frame.
+        centroids: (M, 3) float, metres, the object's visible centroid in each grasp frame
+            (needed when the model takes it, ignored otherwise).
+        batch: regions per forward pass.
+
+    Returns:
+        (M, num_classes) float64.
+    """
+    import torch
+
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for start in range(0, len(points), batch):
+            x = torch.from_numpy(np.ascontiguousarray(points[start : start + batch], np.float32))
+            c = centroid_tensor(model, centroids, slice(start, start + batch))
+            out.append(torch.softmax(model(x, c), dim=1).double().numpy())
+    if not out:
+        return np.zeros((0, model.config.num_classes))
+    return np.concatenate(out)
+
+
+def centroid_tensor(model, centroids: np.ndarray | None, index):
+    """The rows ``index`` of (N, 3) centroids as a tensor; None for a model without the input,
+    or when none were given (the model then refuses to run)."""
+    import torch
+
+    if not model.config.centroid_input or centroids is None:
+        return None
+    return torch.from_numpy(np.ascontiguousarray(centroids[index], np.float32))

@@ -143,8 +143,8 @@ def scene_examples(
     from grasptune.geometry.surface import sample_even
     from grasptune.learn.model import resample_points
     from grasptune.learn.variation import NOMINAL_DRAW, TRAINING
-    from grasptune.plan.candidates import sample_candidates
-    from grasptune.plan.cloud import capture_cloud, preprocess_cloud
+    from grasptune.plan.cloud import capture_cloud
+    from grasptune.plan.planner import view_candidates
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.protocol import DEFAULT_DENSITY
@@ -179,12 +179,12 @@ def scene_examples(
         scene = table_scene(mesh.vertices, mesh.faces, pose)
         camera = view_camera(scene.vertices.mean(axis=0), rng)
         try:
-            cloud = preprocess_cloud(capture_cloud(scene, camera, rng, renderer=Renderer(scene)))
-            candidates = sample_candidates(cloud, gripper, rng)
+            cloud = capture_cloud(scene, camera, rng, renderer=Renderer(scene))
         except GrasptuneError:
-            continue  # nothing in view or no hand fits: this view adds nothing
-        if len(candidates) == 0:
-            continue
+            continue  # nothing in view: this view adds nothing
+        candidates = view_candidates(cloud, gripper, rng)
+        if candidates is None or len(candidates) == 0:
+            continue  # no hand fits
         chosen = _chosen(candidates, scorer, per_view, rng)
         poses = candidates.poses[chosen]
         if sim is not None:

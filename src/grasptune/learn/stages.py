@@ -12,7 +12,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -32,11 +31,10 @@ from grasptune.learn.data import (
 )
 from grasptune.learn.labels import CLASS_NAMES
 from grasptune.learn.model import (
-    LoadedModel,
     ModelConfig,
     build_model,
     count_parameters,
-    load_model,
+    load_default_or,
     save_model,
 )
 from grasptune.learn.train import (
@@ -61,23 +59,6 @@ REPLAY_PER_OBJECT = 100
 """Grasps per object kept in a model file for replay."""
 VALIDATION_FRACTION = 0.1
 """Share of each object's grasps held out for the per-epoch validation metrics."""
-
-
-def default_model_path() -> Path:
-    """The base model shipped with the package."""
-    return Path(str(resources.files("grasptune") / "models" / "base.pt"))
-
-
-def load_default_or(path: str | Path | None) -> LoadedModel:
-    """The model at ``path``, or the shipped base model when ``path`` is None."""
-    if path is None:
-        default = default_model_path()
-        if not default.is_file():
-            raise GrasptuneError(
-                f"the shipped base model {default} is missing; reinstall grasptune or pass a model"
-            )
-        return load_model(default)
-    return load_model(path)
 
 
 @dataclass

@@ -34,6 +34,7 @@ from grasptune.errors import GrasptuneError
 if TYPE_CHECKING:
     from grasptune.learn.data import GraspExamples
 from grasptune.learn.labels import BAD, CLASS_NAMES, GOOD, class_scores
+from grasptune.learn.model import centroid_tensor, predict_probabilities
 
 
 @dataclass(frozen=True)
@@ -100,35 +101,6 @@ EpochFn = Callable[[dict], None]
 """Called with each epoch's metrics."""
 
 
-def predict_probabilities(
-    model, points: np.ndarray, centroids: np.ndarray | None = None, batch: int = 512
-) -> np.ndarray:
-    """Class probabilities of closing regions.
-
-    Args:
-        model: a :class:`~grasptune.learn.model.GraspPointNet`.
-        points: (M, P, 3) float, metres, grasp frame.
-        centroids: (M, 3) float, metres, the object's visible centroid in each grasp frame
-            (needed when the model takes it, ignored otherwise).
-        batch: regions per forward pass.
-
-    Returns:
-        (M, num_classes) float64.
-    """
-    import torch
-
-    model.eval()
-    out = []
-    with torch.no_grad():
-        for start in range(0, len(points), batch):
-            x = torch.from_numpy(np.ascontiguousarray(points[start : start + batch], np.float32))
-            c = _centroid_tensor(model, centroids, slice(start, start + batch))
-            out.append(torch.softmax(model(x, c), dim=1).double().numpy())
-    if not out:
-        return np.zeros((0, model.config.num_classes))
-    return np.concatenate(out)
-
-
 def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None = None) -> dict:
     """Validation metrics: loss, accuracy, balanced accuracy, and how the ranking separates good
     from bad (share of truly bad among the top-scored tenth, and mean score per class)."""
@@ -155,16 +127,6 @@ def evaluate_examples(model, examples: GraspExamples, weights: np.ndarray | None
         "score_good": float(score[labels == GOOD].mean()) if (labels == GOOD).any() else None,
         "score_bad": float(score[labels == BAD].mean()) if (labels == BAD).any() else None,
     }
-
-
-def _centroid_tensor(model, centroids: np.ndarray | None, index):
-    """The rows ``index`` of (N, 3) centroids as a tensor; None for a model without the input,
-    or when none were given (the model then refuses to run)."""
-    import torch
-
-    if not model.config.centroid_input or centroids is None:
-        return None
-    return torch.from_numpy(np.ascontiguousarray(centroids[index], np.float32))
 
 
 RECALIBRATION_BATCHES = 32
@@ -205,7 +167,7 @@ def recalibrate_batch_norm(
             if len(index) < 2:
                 break
             x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
-            model(x, _centroid_tensor(model, centroids, index))
+            model(x, centroid_tensor(model, centroids, index))
     for m, momentum in zip(norms, saved):
         m.momentum = momentum
     model.eval()
@@ -293,7 +255,7 @@ def fit(
             index = order[b * config.batch_size : (b + 1) * config.batch_size]
             x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
             y = torch.from_numpy(labels[index])
-            loss = loss_fn(model(x, _centroid_tensor(model, centroids, index)), y)
+            loss = loss_fn(model(x, centroid_tensor(model, centroids, index)), y)
             if not torch.isfinite(loss):
                 raise GrasptuneError(
                     f"training diverged: the loss is {float(loss.detach())} at epoch "

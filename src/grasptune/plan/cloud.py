@@ -112,64 +112,73 @@ def table_margin(sensor: SensorModel, depth: np.ndarray, vertical: np.ndarray) -
     return TABLE_SIGMAS * sensor.axial_sigma(depth) * vertical + TABLE_EXTRA
 
 
-def cloud_from_depth(
-    depth: np.ndarray,
-    intrinsics: Intrinsics,
+def cloud_from_points(
+    points: np.ndarray,
     camera_to_world: np.ndarray,
     sensor: SensorModel | str = "d435",
     *,
+    normals: np.ndarray | None = None,
     table_z: float = 0.0,
     target: np.ndarray | None = None,
     crop_half: float | None = CROP_HALF,
     crop_box: np.ndarray | None = None,
-    mask: np.ndarray | None = None,
+    crop_to_world: np.ndarray | None = None,
+    depth_image: np.ndarray | None = None,
+    intrinsics: Intrinsics | None = None,
 ) -> SceneCloud:
-    """The object points of one depth image, table frame (the table itself removed).
+    """The object points of one view, table frame (the table itself removed).
 
     Args:
-        depth: (H, W) float depth along the optical axis, metres, 0 where invalid.
-        intrinsics: the depth image's camera (its width × height must be W × H).
+        points: (N, 3) float, metres, camera frame (OpenCV), all with z > 0.
         camera_to_world: (4, 4) camera pose in the table frame, OpenCV camera frame, metres.
         sensor: the depth noise model (or a preset name) whose σ sets the table margin.
+        normals: (N, 3) unit normals of the points, camera frame, or None.
         table_z: the table height in the table frame, metres; −inf: no table to remove.
-        target: (3,) centre of a workspace box of half side ``crop_half``: points with
-            |x − tx| or |y − ty| above it, or higher than tz + crop_half, are dropped. None: no
-            such box.
+        target: (3,) centre of a workspace box of half side ``crop_half``, table frame: points
+            with |x − tx| or |y − ty| above it, or higher than tz + crop_half, are dropped.
+            None: no such box.
         crop_half: half side of that box, metres (None: no box even with a target).
-        crop_box: (2, 3) min and max corners of a box in the table frame, metres; points
-            outside are dropped.
-        mask: (H, W) bool, pixels that may be used (e.g. an object mask).
+        crop_box: (2, 3) min and max corners of a box, metres, in the frame ``crop_to_world``
+            places in the table frame (default the table frame); points outside are dropped.
+        crop_to_world: (4, 4) pose of the crop box's frame in the table frame.
+        depth_image: (H, W) float metres, 0 where invalid: the depth image the points came
+            from (kept for the hidden-finger test), with its ``intrinsics``.
+        intrinsics: the camera of ``depth_image``.
 
     Returns:
-        A :class:`SceneCloud` of the raw back-projected points (``normals`` None, ``voxel`` 0).
+        A :class:`SceneCloud` of the kept points (``voxel`` 0; ``normals`` the kept ones in the
+        table frame, or None).
 
     Raises:
         GrasptuneError: when no object point remains.
     """
     if isinstance(sensor, str):
         sensor = get_sensor(sensor)
-    depth = np.asarray(depth, dtype=np.float64)
     camera_to_world = np.asarray(camera_to_world, dtype=float)
-    valid = depth > 0
-    if mask is not None:
-        valid &= np.asarray(mask, dtype=bool)
-    measured = depth[valid]  # (N,) metres
-    rays = pixel_rays(intrinsics)[valid] @ camera_to_world[:3, :3].T  # (N, 3) table frame
-    points = camera_to_world[:3, 3] + measured[:, None] * rays
-    keep = np.ones(len(points), dtype=bool)
+    camera_points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    rotation, eye = camera_to_world[:3, :3], camera_to_world[:3, 3]
+    world = camera_points @ rotation.T + eye  # (N, 3) table frame
+    keep = np.ones(len(world), dtype=bool)
     if np.isfinite(table_z):
-        keep &= points[:, 2] - table_z > table_margin(sensor, measured, np.abs(rays[:, 2]))
+        along_axis = camera_points[:, 2]  # depth along the optical axis, metres
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertical = np.abs(world[:, 2] - eye[2]) / along_axis  # |r_z| of the unit-z ray
+        keep &= world[:, 2] - table_z > table_margin(sensor, along_axis, vertical)
     if target is not None and crop_half is not None:
         target = np.asarray(target, dtype=float).reshape(3)
-        keep &= np.all(np.abs(points[:, :2] - target[:2]) <= crop_half, axis=1)
-        keep &= points[:, 2] <= target[2] + crop_half
+        keep &= np.all(np.abs(world[:, :2] - target[:2]) <= crop_half, axis=1)
+        keep &= world[:, 2] <= target[2] + crop_half
     if crop_box is not None:
         box = np.asarray(crop_box, dtype=float).reshape(2, 3)
-        keep &= np.all((points >= box[0]) & (points <= box[1]), axis=1)
-    points = points[keep]
-    if len(points):
-        points = _drop_isolated(points)
-    if len(points) == 0:
+        local = world
+        if crop_to_world is not None:
+            frame = np.asarray(crop_to_world, dtype=float)
+            local = (world - frame[:3, 3]) @ frame[:3, :3]
+        keep &= np.all((local >= box[0]) & (local <= box[1]), axis=1)
+    index = np.flatnonzero(keep)
+    if len(index):
+        index = index[_isolated_kept(world[index])]
+    if len(index) == 0:
         where = (
             f" within {crop_half:g} m of the target {np.round(target, 3).tolist()}"
             if target is not None and crop_half is not None
@@ -177,20 +186,61 @@ def cloud_from_depth(
         )
         raise GrasptuneError(
             f"the camera sees no object point{where} above the table "
-            f"({int(valid.sum())} valid depth pixels in all)"
+            f"({len(camera_points)} measured points in all)"
         )
+    world = world[index]
     if target is None:
-        target = (points.min(axis=0) + points.max(axis=0)) / 2
+        target = (world.min(axis=0) + world.max(axis=0)) / 2
+    kept_normals = None
+    if normals is not None:
+        kept_normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)[index] @ rotation.T
     return SceneCloud(
-        points,
-        None,
-        camera_to_world[:3, 3].copy(),
+        world,
+        kept_normals,
+        eye.copy(),
         np.asarray(target, dtype=float),
         float(table_z),
         0.0,
-        np.where(depth > 0, depth, 0.0),
+        depth_image,
         intrinsics,
         camera_to_world.copy(),
+    )
+
+
+def cloud_from_depth(
+    depth: np.ndarray,
+    intrinsics: Intrinsics,
+    camera_to_world: np.ndarray,
+    sensor: SensorModel | str = "d435",
+    *,
+    mask: np.ndarray | None = None,
+    **crop,
+) -> SceneCloud:
+    """The object points of one depth image, table frame: :func:`cloud_from_points` of its
+    back-projected valid pixels.
+
+    Args:
+        depth: (H, W) float depth along the optical axis, metres, 0 where invalid.
+        intrinsics: the depth image's camera (its width × height must be W × H).
+        camera_to_world: (4, 4) camera pose in the table frame, OpenCV camera frame, metres.
+        sensor: the depth noise model (or a preset name) whose σ sets the table margin.
+        mask: (H, W) bool, pixels that may be used (e.g. an object mask).
+        **crop: ``table_z``, ``target``, ``crop_half``, ``crop_box``, ``crop_to_world`` of
+            :func:`cloud_from_points`.
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.shape != (intrinsics.height, intrinsics.width):
+        raise GrasptuneError(
+            f"the depth image is {depth.shape[1]} x {depth.shape[0]} pixels but the camera is "
+            f"{intrinsics.width} x {intrinsics.height}"
+        )
+    valid = depth > 0
+    if mask is not None:
+        valid &= np.asarray(mask, dtype=bool)
+    points = depth[valid][:, None] * pixel_rays(intrinsics)[valid]  # (N, 3) camera frame
+    image = np.where(depth > 0, depth, 0.0)
+    return cloud_from_points(
+        points, camera_to_world, sensor, depth_image=image, intrinsics=intrinsics, **crop
     )
 
 
@@ -317,13 +367,14 @@ def table_frame(table: Plane) -> np.ndarray:
     return pose
 
 
-def _drop_isolated(points: np.ndarray) -> np.ndarray:
-    """The (N, 3) points with at least OUTLIER_NEIGHBOURS others within OUTLIER_RADIUS."""
+def _isolated_kept(points: np.ndarray) -> np.ndarray:
+    """Sorted indices of the (N, 3) points with at least OUTLIER_NEIGHBOURS others within
+    OUTLIER_RADIUS."""
     import open3d as o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     _, kept = pcd.remove_radius_outlier(nb_points=OUTLIER_NEIGHBOURS + 1, radius=OUTLIER_RADIUS)
-    return points[np.sort(np.asarray(kept, dtype=np.int64))]
+    return np.sort(np.asarray(kept, dtype=np.int64))
 
 
 def preprocess_cloud(

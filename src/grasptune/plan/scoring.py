@@ -72,8 +72,7 @@ class NetworkScorer:
 
     def __call__(self, candidates: Candidates, known: KnownObject | None = None) -> np.ndarray:
         from grasptune.learn.labels import class_scores
-        from grasptune.learn.model import resample_points
-        from grasptune.learn.train import predict_probabilities
+        from grasptune.learn.model import predict_probabilities, resample_points
 
         points = candidates.points
         wanted = self.model.config.num_points

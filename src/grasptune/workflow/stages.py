@@ -143,7 +143,7 @@ def check_run(config: RunConfig) -> None:
 
     from grasptune.evaluation.trials import EvaluateConfig
     from grasptune.gripper import load_gripper
-    from grasptune.learn.stages import load_default_or
+    from grasptune.learn.model import load_default_or
     from grasptune.pipeline import GenerateConfig
     from grasptune.sim.runner import check_ray
 
@@ -437,7 +437,7 @@ def _simulate(ctx: RunContext) -> StageOutput:
 
 
 def base_model_path(ctx: RunContext) -> Path:
-    from grasptune.learn.stages import default_model_path
+    from grasptune.learn.model import default_model_path
 
     return Path(ctx.config.base_model) if ctx.config.base_model else default_model_path()
 

@@ -1,0 +1,491 @@
+"""Ranked grasps for what a depth camera sees: the one online grasping path.
+
+:class:`GraspPlanner` turns one view (a depth image with its intrinsics, or a point cloud) into
+grasps ranked by a scorer (the grasp network, or force closure on a known mesh), in the camera's
+frame and, given the camera's pose, in the robot base's frame. The evaluation's trials, the
+training's table views, ``grasptune plan`` and the Python API all go through
+:func:`view_candidates` and :meth:`GraspPlanner.plan_cloud`.
+
+Frames (metres): the camera frame is OpenCV (x right, y down, z forward); the base frame is the
+robot's, given by ``camera_to_base``; the hand search runs in a *table frame* with z along the
+table's normal (:mod:`grasptune.plan.cloud`), built from the table plane:
+
+* given (``table=``, a plane in the base frame when a camera pose is given, else in the camera
+  frame), or found by RANSAC (``"auto"``; with a camera pose the plane must be within 30° of the
+  base's +z), or absent (``"none"``: nothing below the hand is checked, e.g. a handheld object);
+* with the table given as the base's z = h plane and a camera pose, the table frame is the base
+  frame moved up by h, exactly the simulator's world when h = 0.
+
+Each grasp comes with its pre-grasp pose (the grasp moved back :data:`APPROACH_DISTANCE` along
+its −x: the hand starts there and moves in along the approach, as the simulator executes it),
+its width (the object's extent between the pads along the closing axis, where the fingers
+stop), and its two contacts (the middle of the object points each pad meets first).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grasptune.constants import APPROACH_DISTANCE
+from grasptune.errors import GrasptuneError
+from grasptune.geometry.plane import Plane
+from grasptune.geometry.rotations import pregrasp_pose
+from grasptune.gripper import GripperSpec, load_gripper
+from grasptune.plan.candidates import Candidates, sample_candidates
+from grasptune.plan.cloud import SceneCloud, cloud_from_points, find_table, preprocess_cloud
+from grasptune.plan.scoring import KnownObject, Scorer
+from grasptune.sensing.camera import Intrinsics, check_rigid, invert_rigid, pixel_rays
+
+NUM_SAMPLES = 100
+"""Cloud points GPG grows hands from per view
+(:func:`grasptune.plan.candidates.sample_candidates`)."""
+
+CONTACT_BAND = 0.002
+"""A pad's contact is the middle of the closing-region points within this distance (metres) of
+the region's extreme along the closing axis on that pad's side."""
+
+TABLE_CHOICES = ("auto", "none")
+
+
+def view_candidates(
+    cloud: SceneCloud,
+    gripper: GripperSpec,
+    rng: np.random.Generator,
+    num_samples: int = NUM_SAMPLES,
+    approach_distance: float = APPROACH_DISTANCE,
+) -> Candidates | None:
+    """The hand candidates of one view: 3 mm voxels and normals when the cloud has none
+    (:func:`grasptune.plan.cloud.preprocess_cloud`), then GPG's hand search.
+
+    Args:
+        cloud: the view's object points, table frame.
+        gripper: the hand.
+        rng: draws GPG's samples and the closing-region resampling.
+        num_samples: cloud points to grow hands from.
+        approach_distance: the pre-grasp stand-off whose path must clear the table, metres.
+
+    Returns:
+        The candidates, or None when the view has too few points for any hand.
+    """
+    if cloud.voxel == 0:
+        cloud = preprocess_cloud(cloud)
+    try:
+        return sample_candidates(
+            cloud, gripper, rng, num_samples=num_samples, approach_distance=approach_distance
+        )
+    except GrasptuneError:
+        return None
+
+
+def grasp_widths_and_contacts(region_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where each grasp's pads stop and touch, from its closing region.
+
+    Args:
+        region_points: (M, P, 3) float, metres, grasp frame: each grasp's closing region.
+
+    Returns:
+        widths: (M,) float64, metres, the region's extent along the closing axis y.
+        contacts: (M, 2, 3) float64, metres, grasp frame: the −y and +y pads' contacts.
+    """
+    points = np.asarray(region_points, dtype=np.float64).reshape(-1, *np.shape(region_points)[-2:])
+    if len(points) == 0:
+        return np.zeros(0), np.zeros((0, 2, 3))
+    y = points[..., 1]
+    low, high = y.min(axis=1), y.max(axis=1)
+    contacts = np.empty((len(points), 2, 3))
+    for side, (edge, near) in enumerate(
+        ((low, y <= low[:, None] + CONTACT_BAND), (high, y >= high[:, None] - CONTACT_BAND))
+    ):
+        weight = near.astype(np.float64)
+        middle = np.einsum("mp,mpi->mi", weight, points) / weight.sum(axis=1, keepdims=True)
+        contacts[:, side] = middle
+        contacts[:, side, 1] = edge
+    return high - low, contacts
+
+
+@dataclass(frozen=True)
+class PlannedGrasps:
+    """A view's grasps, best first (K of them), camera frame unless named otherwise.
+
+    Attributes:
+        poses: (K, 4, 4) float64 grasp-to-camera poses, metres (x approach, y closing).
+        pregrasp_poses: (K, 4, 4) the poses the hand starts from, camera frame.
+        widths: (K,) float64, metres, the object's extent between the pads.
+        contacts: (K, 2, 3) float64, metres, camera frame: the −y and +y pads' contacts.
+        scores: (K,) float64, the scorer's values (higher is better).
+        candidate_index: (K,) int64, each grasp's index among the view's candidates.
+        num_candidates: candidates the view had (before taking the top K).
+        gripper: the gripper's name.
+        camera_to_base: (4, 4) the camera's pose in the base frame, or None.
+        table: the table plane in the camera frame, or None without a table.
+        table_to_camera: (4, 4) the table frame's pose in the camera frame.
+        seconds: time per step (cloud, candidates, scoring, total), seconds.
+        cloud: the view's object points (table frame), for drawing.
+        candidates: every candidate of the view (table frame), or None.
+    """
+
+    poses: np.ndarray
+    pregrasp_poses: np.ndarray
+    widths: np.ndarray
+    contacts: np.ndarray
+    scores: np.ndarray
+    candidate_index: np.ndarray
+    num_candidates: int
+    gripper: str
+    camera_to_base: np.ndarray | None
+    table: Plane | None
+    table_to_camera: np.ndarray
+    seconds: dict[str, float] = field(default_factory=dict)
+    cloud: SceneCloud | None = None
+    candidates: Candidates | None = None
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def _to_base(self, poses: np.ndarray) -> np.ndarray | None:
+        return None if self.camera_to_base is None else self.camera_to_base @ poses
+
+    @property
+    def poses_base(self) -> np.ndarray | None:
+        """(K, 4, 4) grasp-to-base poses, or None without a camera pose."""
+        return self._to_base(self.poses)
+
+    @property
+    def pregrasp_poses_base(self) -> np.ndarray | None:
+        """(K, 4, 4) pre-grasp poses in the base frame, or None without a camera pose."""
+        return self._to_base(self.pregrasp_poses)
+
+    @property
+    def contacts_base(self) -> np.ndarray | None:
+        """(K, 2, 3) contacts in the base frame, metres, or None without a camera pose."""
+        if self.camera_to_base is None:
+            return None
+        return self.contacts @ self.camera_to_base[:3, :3].T + self.camera_to_base[:3, 3]
+
+    def cloud_camera(self) -> np.ndarray:
+        """(N, 3) the view's object points in the camera frame, metres (empty without one)."""
+        if self.cloud is None:
+            return np.zeros((0, 3))
+        pose = self.table_to_camera
+        return self.cloud.points @ pose[:3, :3].T + pose[:3, 3]
+
+
+class GraspPlanner:
+    """Ranks the grasps of one view by a scorer.
+
+    Args:
+        model: the grasp network: a model file path, a loaded model
+            (:func:`grasptune.load_model`), or None for the shipped base model; ignored when
+            ``scorer`` is given.
+        gripper: a built-in gripper name, a YAML spec path, or a :class:`GripperSpec`.
+        scorer: any :class:`~grasptune.plan.scoring.Scorer` (e.g. force closure on a known
+            mesh) instead of the network.
+        num_samples: cloud points GPG grows hands from per view.
+        sensor: the depth noise model whose σ sets the table margin (``d435``, ``d415``,
+            ``ideal``).
+    """
+
+    def __init__(
+        self,
+        model: Any = None,
+        gripper: str | Path | GripperSpec = "franka",
+        *,
+        scorer: Scorer | None = None,
+        num_samples: int = NUM_SAMPLES,
+        sensor: str = "d435",
+    ):
+        from grasptune.sensing.sensor import get_sensor
+
+        if num_samples < 1:
+            raise GrasptuneError(f"num_samples must be at least 1, got {num_samples}")
+        self.gripper = gripper if isinstance(gripper, GripperSpec) else load_gripper(gripper)
+        self.sensor = get_sensor(sensor)
+        self.num_samples = int(num_samples)
+        self.scorer = scorer if scorer is not None else network_scorer(model)
+
+    def plan(
+        self,
+        *,
+        depth: np.ndarray | None = None,
+        intrinsics: Intrinsics | None = None,
+        cloud: np.ndarray | None = None,
+        normals: np.ndarray | None = None,
+        camera_pose: np.ndarray | None = None,
+        table: str | Plane | np.ndarray = "auto",
+        crop_box: np.ndarray | None = None,
+        mask: np.ndarray | None = None,
+        top: int | None = 10,
+        seed: int = 0,
+        known: KnownObject | None = None,
+    ) -> PlannedGrasps:
+        """Ranked grasps of one view.
+
+        Args:
+            depth: (H, W) float depth along the optical axis, metres, 0 where invalid; with
+                ``intrinsics``. Or:
+            cloud: (N, 3) float points, metres, camera frame (OpenCV), with optional
+                ``normals`` (N, 3).
+            camera_pose: (4, 4) camera-to-base pose (OpenCV camera frame), metres; the grasps
+                are then also given in the base frame.
+            table: ``"auto"`` (RANSAC), ``"none"``, a :class:`Plane`, or (4,) plane
+                coefficients (a, b, c, d) of a x + b y + c z + d = 0; in the base frame with a
+                camera pose, else in the camera frame.
+            crop_box: (2, 3) min and max corners, metres, base frame with a camera pose, else
+                camera frame: only points inside are grasped.
+            mask: (H, W) bool pixels to use (depth input only).
+            top: keep the K best grasps (None: all).
+            seed: seeds the table RANSAC, GPG's samples and the region resampling.
+            known: the true object (mesh and pose in the table frame), for reference scorers.
+
+        Raises:
+            GrasptuneError: on inconsistent or invalid input (one line).
+        """
+        started = time.perf_counter()
+        if (depth is None) == (cloud is None):
+            raise GrasptuneError("give a depth image (with its intrinsics) or a point cloud")
+        if top is not None and top < 1:
+            raise GrasptuneError(f"top must be at least 1, got {top}")
+        if camera_pose is not None:
+            camera_pose = np.asarray(camera_pose, dtype=float)
+            if camera_pose.shape != (4, 4):
+                raise GrasptuneError(f"the camera pose must be 4 x 4, got {camera_pose.shape}")
+            check_rigid(camera_pose[None], "camera pose")
+        image = None
+        if depth is not None:
+            if intrinsics is None:
+                raise GrasptuneError("a depth image needs its camera intrinsics")
+            image, points = _depth_points(depth, intrinsics, mask)
+            point_normals = None
+        else:
+            if mask is not None:
+                raise GrasptuneError("a pixel mask applies to a depth image, not to a point cloud")
+            points, point_normals = _cloud_points(cloud, normals)
+        rng = np.random.default_rng(seed)
+        plane_input = _table_plane(table, points, camera_pose, seed)  # input frame
+        input_to_camera = np.eye(4) if camera_pose is None else invert_rigid(camera_pose)
+        if plane_input is None:
+            table_to_input, table_z = np.eye(4), -np.inf
+        else:
+            table_to_input, table_z = _table_frame(plane_input), 0.0
+        table_to_camera = input_to_camera @ table_to_input
+        camera_to_table = invert_rigid(table_to_camera)
+        crop_to_table = None if crop_box is None else invert_rigid(table_to_input)
+        scene = cloud_from_points(
+            points,
+            camera_to_table,
+            self.sensor,
+            normals=point_normals,
+            table_z=table_z,
+            crop_half=None,
+            crop_box=crop_box,
+            crop_to_world=crop_to_table,
+            depth_image=image,
+            intrinsics=intrinsics if image is not None else None,
+        )
+        seconds = {"cloud": time.perf_counter() - started}
+        plane_camera = None
+        if plane_input is not None:
+            plane_camera = Plane(table_to_camera[:3, 3].copy(), table_to_camera[:3, 2].copy())
+        planned = self.plan_cloud(
+            scene,
+            rng,
+            table_to_camera=table_to_camera,
+            camera_to_base=camera_pose,
+            table=plane_camera,
+            top=top,
+            known=known,
+        )
+        planned.seconds.update(seconds)
+        planned.seconds["total"] = time.perf_counter() - started
+        return planned
+
+    def plan_cloud(
+        self,
+        cloud: SceneCloud,
+        rng: np.random.Generator,
+        *,
+        table_to_camera: np.ndarray | None = None,
+        camera_to_base: np.ndarray | None = None,
+        table: Plane | None = None,
+        top: int | None = None,
+        known: KnownObject | None = None,
+    ) -> PlannedGrasps:
+        """Ranked grasps of a view's cloud in its table frame (a simulated view's world).
+
+        Args:
+            cloud: the object points, table frame (:mod:`grasptune.plan.cloud`).
+            rng: draws GPG's samples and the region resampling.
+            table_to_camera: (4, 4) the table frame in the camera frame; default the inverse of
+                the cloud's camera pose (then the camera frame is the cloud's camera).
+            camera_to_base: (4, 4) the camera in the base frame, or None.
+            table: the table plane in the camera frame (recorded only).
+            top: keep the K best (None: all).
+            known: the true object, table frame, for reference scorers.
+        """
+        tick = time.perf_counter()
+        if table_to_camera is None:
+            if cloud.camera_to_world is None:
+                raise GrasptuneError("the cloud has no camera pose; give table_to_camera")
+            table_to_camera = invert_rigid(cloud.camera_to_world)
+        candidates = view_candidates(cloud, self.gripper, rng, self.num_samples)
+        found = tick_candidates = time.perf_counter()
+        if candidates is None or len(candidates) == 0:
+            scores, order = np.zeros(0), np.zeros(0, dtype=np.int64)
+        else:
+            scores = np.asarray(self.scorer(candidates, known), dtype=np.float64)
+            order = np.argsort(-scores, kind="stable")
+        if top is not None:
+            order = order[:top]
+        seconds = {"candidates": tick_candidates - tick, "scoring": time.perf_counter() - found}
+        poses_table = np.zeros((0, 4, 4)) if candidates is None else candidates.poses[order]
+        widths, contacts = (
+            (np.zeros(0), np.zeros((0, 2, 3)))
+            if candidates is None
+            else grasp_widths_and_contacts(candidates.points[order])
+        )
+        poses = table_to_camera @ poses_table
+        contacts_world = (
+            np.einsum("kij,ksj->ksi", poses[:, :3, :3], contacts) + poses[:, None, :3, 3]
+        )
+        return PlannedGrasps(
+            poses=poses,
+            pregrasp_poses=pregrasp_pose(poses),
+            widths=widths,
+            contacts=contacts_world,
+            scores=scores[order] if len(scores) else np.zeros(0),
+            candidate_index=order.astype(np.int64),
+            num_candidates=0 if candidates is None else len(candidates),
+            gripper=self.gripper.name,
+            camera_to_base=None if camera_to_base is None else np.asarray(camera_to_base),
+            table=table,
+            table_to_camera=np.asarray(table_to_camera, dtype=float),
+            seconds=seconds,
+            cloud=cloud,
+            candidates=candidates,
+        )
+
+
+def network_scorer(model: Any = None):
+    """The :class:`~grasptune.plan.scoring.NetworkScorer` of a model path, a loaded model
+    (:class:`grasptune.learn.model.LoadedModel` or the network itself), or the base model."""
+    from grasptune.learn.model import LoadedModel, load_default_or
+    from grasptune.plan.scoring import NetworkScorer
+
+    if model is None or isinstance(model, str | Path):
+        loaded = load_default_or(model)
+        return NetworkScorer(loaded.model, name=str(loaded.path))
+    if isinstance(model, LoadedModel):
+        return NetworkScorer(model.model, name=str(model.path))
+    if not hasattr(model, "config"):
+        raise GrasptuneError(
+            f"model must be a model file, grasptune.load_model(...) or None, got {type(model)}"
+        )
+    return NetworkScorer(model)
+
+
+def _depth_points(depth, intrinsics: Intrinsics, mask) -> tuple[np.ndarray, np.ndarray]:
+    """Checked depth (H, W) metres and its valid pixels' (N, 3) camera-frame points."""
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.ndim != 2 or depth.shape != (intrinsics.height, intrinsics.width):
+        raise GrasptuneError(
+            f"the depth image is {' x '.join(map(str, depth.shape[::-1]))} pixels but the "
+            f"intrinsics say {intrinsics.width} x {intrinsics.height}"
+        )
+    bad = int(np.count_nonzero(~np.isfinite(depth)))
+    if bad:
+        raise GrasptuneError(
+            f"the depth image has {bad:,} NaN or infinite pixels; invalid pixels must be 0 "
+            "(e.g. numpy.nan_to_num(depth, nan=0, posinf=0))"
+        )
+    if (depth < 0).any():
+        raise GrasptuneError("the depth image has negative values; invalid pixels must be 0")
+    valid = depth > 0
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != depth.shape:
+            raise GrasptuneError(
+                f"the mask is {mask.shape[1]} x {mask.shape[0]} pixels, the depth image "
+                f"{depth.shape[1]} x {depth.shape[0]}"
+            )
+        valid &= mask
+    if not valid.any():
+        raise GrasptuneError("the depth image has no valid pixel (all 0 or masked out)")
+    return depth, depth[valid][:, None] * pixel_rays(intrinsics)[valid]
+
+
+def _cloud_points(cloud, normals) -> tuple[np.ndarray, np.ndarray | None]:
+    """Checked (N, 3) camera-frame points (and normals) of a cloud input."""
+    points = np.asarray(cloud, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise GrasptuneError(f"the cloud must be N x 3 points, got shape {points.shape}")
+    if len(points) == 0:
+        raise GrasptuneError("the point cloud is empty")
+    if not np.isfinite(points).all():
+        raise GrasptuneError("the point cloud has NaN or infinite coordinates; drop those points")
+    if normals is not None:
+        normals = np.asarray(normals, dtype=np.float64)
+        if normals.shape != points.shape or not np.isfinite(normals).all():
+            raise GrasptuneError("the normals must be finite and as many as the points (N x 3)")
+        length = np.linalg.norm(normals, axis=1, keepdims=True)
+        if (length < 1e-9).any():
+            raise GrasptuneError("some normals have zero length")
+        normals = normals / length
+    if (points[:, 2] <= 0).any():
+        raise GrasptuneError(
+            "some cloud points are behind the camera (z <= 0): give the cloud in the camera "
+            "frame (OpenCV: x right, y down, z forward)"
+        )
+    return points, normals
+
+
+def _table_plane(table, points: np.ndarray, camera_pose, seed: int) -> Plane | None:
+    """The table plane in the input frame (base with a camera pose, else camera), or None."""
+    if isinstance(table, str):
+        if table not in TABLE_CHOICES:
+            raise GrasptuneError(
+                f"table must be auto, none or plane coefficients a,b,c,d, got {table!r}"
+            )
+        if table == "none":
+            return None
+        frame_points, viewpoint, up = points, np.zeros(3), None
+        if camera_pose is not None:
+            frame_points = points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
+            viewpoint, up = camera_pose[:3, 3], np.array([0.0, 0.0, 1.0])
+        return find_table(frame_points, viewpoint, seed=seed, up=up)
+    if isinstance(table, Plane):
+        plane = table
+    else:
+        coefficients = np.asarray(table, dtype=float).reshape(-1)
+        if coefficients.shape != (4,) or not np.isfinite(coefficients).all():
+            raise GrasptuneError("a table plane needs 4 finite coefficients a, b, c, d")
+        normal = coefficients[:3]
+        length = float(np.linalg.norm(normal))
+        if length < 1e-9:
+            raise GrasptuneError("the table plane's normal (a, b, c) is zero")
+        normal = normal / length
+        plane = Plane(-coefficients[3] / length * normal, normal)
+    normal = np.asarray(plane.normal, dtype=float)
+    viewpoint = np.zeros(3) if camera_pose is None else camera_pose[:3, 3]
+    if np.dot(viewpoint - plane.point, normal) < 0:
+        normal = -normal  # the table's normal points to the camera's side
+    return Plane(np.asarray(plane.point, dtype=float), normal)
+
+
+def _table_frame(plane: Plane) -> np.ndarray:
+    """(4, 4) the table frame in the input frame: z along the normal, origin on the plane.
+
+    A horizontal plane (normal +z) keeps the input frame's axes and lies at its origin's
+    height, so the base frame's table z = h gives the base frame moved up by h."""
+    from grasptune.plan.cloud import table_frame
+
+    normal = np.asarray(plane.normal, dtype=float)
+    if np.allclose(normal, [0.0, 0.0, 1.0], atol=1e-12):
+        pose = np.eye(4)
+        pose[2, 3] = float(plane.point[2])
+        return pose
+    return table_frame(plane)
