@@ -301,6 +301,7 @@ def _print_simulate_summary(result, console) -> None:
 from grasptune.evaluation.commands import register as register_evaluation  # noqa: E402
 from grasptune.export.commands import register as register_export  # noqa: E402
 from grasptune.learn.commands import register as register_learning  # noqa: E402
+from grasptune.plan.commands import register as register_plan  # noqa: E402
 from grasptune.reconstruct.commands import register  # noqa: E402
 from grasptune.report.commands import register as register_report  # noqa: E402
 from grasptune.workflow.commands import register as register_run  # noqa: E402
@@ -308,6 +309,7 @@ from grasptune.workflow.commands import register as register_run  # noqa: E402
 register(app)
 register_learning(app)
 register_evaluation(app)
+register_plan(app)
 register_run(app)
 register_export(app)
 register_report(app)
