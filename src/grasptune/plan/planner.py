@@ -40,6 +40,7 @@ from grasptune.plan.candidates import Candidates, sample_candidates
 from grasptune.plan.cloud import SceneCloud, cloud_from_points, find_table, preprocess_cloud
 from grasptune.plan.scoring import KnownObject, Scorer
 from grasptune.sensing.camera import Intrinsics, check_rigid, invert_rigid, pixel_rays
+from grasptune.sensing.sensor import SensorModel
 
 NUM_SAMPLES = 100
 """Cloud points GPG grows hands from per view
@@ -187,7 +188,7 @@ class GraspPlanner:
             mesh) instead of the network.
         num_samples: cloud points GPG grows hands from per view.
         sensor: the depth noise model whose σ sets the table margin (``d435``, ``d415``,
-            ``ideal``).
+            ``ideal``, or a :class:`~grasptune.sensing.sensor.SensorModel`).
     """
 
     def __init__(
@@ -197,14 +198,14 @@ class GraspPlanner:
         *,
         scorer: Scorer | None = None,
         num_samples: int = NUM_SAMPLES,
-        sensor: str = "d435",
+        sensor: str | SensorModel = "d435",
     ):
         from grasptune.sensing.sensor import get_sensor
 
         if num_samples < 1:
             raise GrasptuneError(f"num_samples must be at least 1, got {num_samples}")
         self.gripper = gripper if isinstance(gripper, GripperSpec) else load_gripper(gripper)
-        self.sensor = get_sensor(sensor)
+        self.sensor = get_sensor(sensor) if isinstance(sensor, str) else sensor
         self.num_samples = int(num_samples)
         self.scorer = scorer if scorer is not None else network_scorer(model)
 
@@ -221,6 +222,7 @@ class GraspPlanner:
         mask: np.ndarray | None = None,
         top: int | None = 10,
         seed: int = 0,
+        rng: np.random.Generator | None = None,
         known: KnownObject | None = None,
     ) -> PlannedGrasps:
         """Ranked grasps of one view.
@@ -240,6 +242,8 @@ class GraspPlanner:
             mask: (H, W) bool pixels to use (depth input only).
             top: keep the K best grasps (None: all).
             seed: seeds the table RANSAC, GPG's samples and the region resampling.
+            rng: draws GPG's samples and the region resampling instead of ``seed`` (e.g. to
+                continue the stream a simulated view was rendered with).
             known: the true object (mesh and pose in the table frame), for reference scorers.
 
         Raises:
@@ -265,7 +269,7 @@ class GraspPlanner:
             if mask is not None:
                 raise GrasptuneError("a pixel mask applies to a depth image, not to a point cloud")
             points, point_normals = _cloud_points(cloud, normals)
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(seed) if rng is None else rng
         plane_input = _table_plane(table, points, camera_pose, seed)  # input frame
         input_to_camera = np.eye(4) if camera_pose is None else invert_rigid(camera_pose)
         if plane_input is None:

@@ -1,0 +1,285 @@
+"""The online path: a rendered depth view of a known scene gives grasps on the true surface, in
+the camera and the base frame; ``grasptune plan`` writes what the API returns; bad input is one
+line and exit 2; the planner's pick is the evaluation's pick on the same view."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasptune.cli import main
+from grasptune.errors import GrasptuneError
+from grasptune.geometry.plane import Plane
+from grasptune.plan.output import planned_arrays, read_planned_json
+from grasptune.plan.planner import GraspPlanner, view_candidates
+from grasptune.reconstruct.capture import write_image
+from grasptune.sensing.camera import D435_COLOUR_640, invert_rigid
+from grasptune.sensing.sensor import DEPTH_UNIT, get_sensor
+
+pytest.importorskip("open3d")
+
+SENSOR_NOISE = 0.004
+"""Distance (metres) within which a contact must lie of the true surface: the D435's 1–2 mm
+noise at 0.5 m plus the 3 mm voxels' averaging at edges."""
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return GraspPlanner(None, "franka")
+
+
+@pytest.fixture(scope="module")
+def view():
+    """A 5 × 7 × 12 cm box lying on the table z = 0, seen from 0.5 m at 50° elevation."""
+    from grasptune.sensing.camera import look_at
+    from grasptune.sensing.render import Renderer
+    from grasptune.sensing.views import table_scene
+
+    mesh = trimesh.creation.box((0.12, 0.07, 0.05))
+    pose = np.eye(4)
+    pose[:3, 3] = [0.02, -0.01, 0.025]
+    scene = table_scene(mesh.vertices, mesh.faces, pose)
+    target = np.array([0.02, -0.01, 0.025])
+    elevation, azimuth = np.deg2rad(50.0), np.deg2rad(30.0)
+    eye = target + 0.5 * np.array(
+        [
+            np.cos(elevation) * np.cos(azimuth),
+            np.cos(elevation) * np.sin(azimuth),
+            np.sin(elevation),
+        ]
+    )
+    camera = look_at(eye[None], target)[0]
+    rendered = Renderer(scene).render(
+        D435_COLOUR_640, camera, get_sensor("d435"), np.random.default_rng(4)
+    )
+    posed = mesh.copy()
+    posed.apply_transform(pose)
+    return {
+        "mesh": posed,
+        "camera_to_base": camera,
+        "depth_counts": rendered.depth,
+        "depth": rendered.depth.astype(np.float64) * DEPTH_UNIT,
+        "color": rendered.color,
+    }
+
+
+def surface_distance(mesh, points: np.ndarray) -> np.ndarray:
+    return np.abs(trimesh.proximity.signed_distance(mesh, points.reshape(-1, 3)))
+
+
+def test_depth_view_gives_grasps_on_the_true_surface_in_both_frames(planner, view):
+    planned = planner.plan(
+        depth=view["depth"],
+        intrinsics=D435_COLOUR_640,
+        camera_pose=view["camera_to_base"],
+        table=[0.0, 0.0, 1.0, 0.0],
+        top=10,
+        seed=1,
+    )
+    assert len(planned) == 10 and planned.num_candidates > 10
+    assert np.all(np.diff(planned.scores) <= 0)  # best first
+    # Contacts lie on the true box, within the sensor noise.
+    assert surface_distance(view["mesh"], planned.contacts_base).max() < SENSOR_NOISE
+    # Base-frame poses are the camera-frame poses moved by the camera pose.
+    np.testing.assert_allclose(
+        planned.poses_base, view["camera_to_base"] @ planned.poses, atol=1e-12
+    )
+    # Camera-frame contacts are where the camera sees them: in front of it, inside the image.
+    assert (planned.contacts[..., 2] > 0.3).all()
+    # Every hand stays above the table and opens wider than what it holds.
+    assert (planned.poses_base[:, 2, 3] > 0.0).all()
+    assert (planned.widths > 0).all() and (planned.widths <= planner.gripper.max_opening).all()
+    # The pre-grasp pose is the grasp moved back 10 cm along its approach.
+    back = planned.poses[:, :3, 3] - planned.pregrasp_poses[:, :3, 3]
+    np.testing.assert_allclose(back, 0.10 * planned.poses[:, :3, 0], atol=1e-12)
+
+
+def test_table_found_by_ransac_matches_the_true_table(planner, view):
+    planned = planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, top=3, seed=2)
+    base_to_camera = invert_rigid(view["camera_to_base"])
+    true_normal = base_to_camera[:3, 2]  # the base's +z in the camera frame
+    angle = np.degrees(np.arccos(np.clip(planned.table.normal @ true_normal, -1, 1)))
+    assert angle < 1.0
+    height = (planned.table.point - base_to_camera[:3, 3]) @ true_normal
+    assert abs(height) < 0.003
+    # Without a camera pose the grasps are still on the box (moved to the base to compare).
+    contacts = planned.contacts @ view["camera_to_base"][:3, :3].T + view["camera_to_base"][:3, 3]
+    assert surface_distance(view["mesh"], contacts).max() < SENSOR_NOISE
+    assert planned.camera_to_base is None and planned.poses_base is None
+
+
+def test_a_cloud_input_gives_grasps_on_the_true_surface(planner, view):
+    from grasptune.sensing.camera import pixel_rays
+
+    depth = view["depth"]
+    valid = depth > 0
+    points = depth[valid][:, None] * pixel_rays(D435_COLOUR_640)[valid]
+    planned = planner.plan(cloud=points, camera_pose=view["camera_to_base"], top=5, seed=3)
+    assert len(planned) == 5
+    assert surface_distance(view["mesh"], planned.contacts_base).max() < SENSOR_NOISE
+
+
+def test_a_crop_box_keeps_grasps_inside_it(planner, view):
+    box = np.array([[0.02, -0.06, 0.0], [0.09, 0.04, 0.1]])  # the box's +x half
+    planned = planner.plan(
+        depth=view["depth"],
+        intrinsics=D435_COLOUR_640,
+        camera_pose=view["camera_to_base"],
+        table=[0, 0, 1, 0],
+        crop_box=box,
+        top=None,
+        seed=1,
+    )
+    assert len(planned) > 0
+    inside = (planned.cloud.points >= box[0] - 1e-9) & (planned.cloud.points <= box[1] + 1e-9)
+    assert inside.all()
+
+
+def test_the_plan_pick_is_the_evaluation_pick_on_the_same_view(planner, view):
+    """Same cloud, same candidate draws: the same code ranks and picks."""
+    from grasptune.plan.cloud import cloud_from_depth
+
+    cloud = cloud_from_depth(view["depth"], D435_COLOUR_640, view["camera_to_base"], crop_half=None)
+    candidates = view_candidates(cloud, planner.gripper, np.random.default_rng(5))
+    pick = int(np.argmax(planner.scorer(candidates, None)))
+    planned = planner.plan(
+        depth=view["depth"],
+        intrinsics=D435_COLOUR_640,
+        camera_pose=view["camera_to_base"],
+        table=Plane(np.zeros(3), np.array([0.0, 0.0, 1.0])),
+        top=1,
+        seed=5,
+    )
+    assert planned.candidate_index[0] == pick
+    np.testing.assert_allclose(planned.poses_base[0], candidates.poses[pick], atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def view_files(view, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("view")
+    write_image(folder / "depth.png", view["depth_counts"])
+    write_image(folder / "color.png", view["color"])
+    (folder / "cam.json").write_text(
+        json.dumps({**D435_COLOUR_640.to_dict(), "depth_scale": DEPTH_UNIT})
+    )
+    (folder / "pose.json").write_text(json.dumps(view["camera_to_base"].tolist()))
+    return folder
+
+
+def run(args, capsys):
+    code = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_plan_cli_writes_json_npy_and_pictures(view, view_files, tmp_path, capsys):
+    out = tmp_path / "grasps.json"
+    code, stdout, err = run(
+        ["plan", "--depth", view_files / "depth.png", "--intrinsics", view_files / "cam.json",
+         "--camera-pose", view_files / "pose.json", "--table", "0,0,1,0", "--top", "5",
+         "--out", out, "--npy", tmp_path / "arrays", "--show", "--color",
+         view_files / "color.png"],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert "5 of" in stdout
+    document = json.loads(out.read_text())
+    assert document["format"] == "grasptune-grasps" and document["gripper"] == "franka"
+    assert len(document["grasps"]) == 5 and document["grasps"][0]["rank"] == 1
+    arrays = read_planned_json(out)
+    for stem in ("poses_camera", "poses_base", "pregrasp_base", "contacts_base", "widths"):
+        np.testing.assert_allclose(
+            np.load(tmp_path / "arrays" / f"{stem}.npy"), arrays[stem], atol=1e-12
+        )
+    pose = np.array(view["camera_to_base"])
+    np.testing.assert_allclose(arrays["poses_base"], pose @ arrays["poses_camera"], atol=1e-12)
+    assert surface_distance(view["mesh"], arrays["contacts_base"]).max() < SENSOR_NOISE
+    # The quaternion (x, y, z, w) is the pose's rotation.
+    from scipy.spatial.transform import Rotation
+
+    rotation = Rotation.from_quat(arrays["quaternions_base"]).as_matrix()
+    np.testing.assert_allclose(rotation, arrays["poses_base"][:, :3, :3], atol=1e-9)
+    assert (tmp_path / "grasps.png").stat().st_size > 10_000
+    assert (tmp_path / "grasps.html").is_file()
+
+
+def test_the_json_round_trip_keeps_every_array(planner, view, tmp_path):
+    from grasptune.plan.output import write_planned_json
+
+    planned = planner.plan(
+        depth=view["depth"], intrinsics=D435_COLOUR_640, camera_pose=view["camera_to_base"],
+        table=[0, 0, 1, 0], top=4, seed=1,
+    )  # fmt: skip
+    back = read_planned_json(write_planned_json(planned, tmp_path / "g.json"))
+    for stem, array in planned_arrays(planned).items():
+        np.testing.assert_allclose(back[stem], array, atol=1e-12)
+
+
+def refused(code, err, *words):
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("grasptune: error: "), err
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    "case, words",
+    [
+        ("wrong_size", ("320 x 240", "640 x 480")),
+        ("nan_depth", ("NaN",)),
+        ("no_valid_pixel", ("no valid",)),
+        ("empty_cloud", ("empty",)),
+        ("missing_field", ("fy",)),
+        ("non_rigid_pose", ("pose",)),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(case, words, view, view_files, tmp_path, capsys):
+    cam, depth, pose = view_files / "cam.json", view_files / "depth.png", None
+    args = []
+    if case == "wrong_size":
+        write_image(tmp_path / "small.png", view["depth_counts"][::2, ::2].copy())
+        depth = tmp_path / "small.png"
+    elif case == "nan_depth":
+        array = view["depth"].copy()
+        array[10, 10] = np.nan
+        np.save(tmp_path / "nan.npy", array)
+        depth = tmp_path / "nan.npy"
+    elif case == "no_valid_pixel":
+        write_image(tmp_path / "zero.png", np.zeros((480, 640), np.uint16))
+        depth = tmp_path / "zero.png"
+    elif case == "missing_field":
+        intrinsics = D435_COLOUR_640.to_dict()
+        del intrinsics["fy"]
+        (tmp_path / "cam.json").write_text(json.dumps(intrinsics))
+        cam = tmp_path / "cam.json"
+    elif case == "non_rigid_pose":
+        matrix = np.array(view["camera_to_base"])
+        matrix[:3, :3] *= 2.0
+        (tmp_path / "pose.json").write_text(json.dumps(matrix.tolist()))
+        pose = tmp_path / "pose.json"
+    if case == "empty_cloud":
+        np.save(tmp_path / "empty.npy", np.zeros((0, 3)))
+        args = ["--cloud", tmp_path / "empty.npy"]
+    else:
+        args = ["--depth", depth, "--intrinsics", cam]
+    if pose is not None:
+        args += ["--camera-pose", pose]
+    out = tmp_path / "g.json"
+    code, _, err = run(["plan", *args, "--out", out], capsys)
+    refused(code, err, *words)
+    assert not out.exists()
+
+
+def test_the_planner_refuses_inconsistent_input(planner, view):
+    with pytest.raises(GrasptuneError, match=r"depth image .* or a point cloud"):
+        planner.plan()
+    with pytest.raises(GrasptuneError, match="intrinsics"):
+        planner.plan(depth=view["depth"])
+    with pytest.raises(GrasptuneError, match="behind the camera"):
+        planner.plan(cloud=np.array([[0.0, 0.0, -1.0]] * 200))
+    with pytest.raises(GrasptuneError, match="table"):
+        planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, table="floor")
