@@ -59,8 +59,6 @@ def write_view(folder: Path, depth_counts, intrinsics, camera_to_base) -> dict[s
 def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
     """The planner against the evaluation on ``trials`` trials of one object."""
     sys.path.insert(0, str(Path(__file__).parent))
-    from novel_objects import object_file
-
     from grasptune.evaluation.trials import EvaluateConfig, evaluate_object
     from grasptune.io.mesh import load_object
     from grasptune.learn.model import load_default_or
@@ -73,6 +71,7 @@ def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
     from grasptune.sensing.sensor import get_sensor
     from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
+    from novel_objects import object_file
 
     path, mass = object_file(name, work)
     mesh = load_object(path).mesh
@@ -109,7 +108,9 @@ def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
         if len(planned):
             with sim.physics(draw.physics):
                 outcome = sim.execute_many(pose, planned.poses_base[:1])[0]
-            row.update(plan_pick=int(planned.candidate_index[0]), plan_success=bool(outcome.success))
+            row.update(
+                plan_pick=int(planned.candidate_index[0]), plan_success=bool(outcome.success)
+            )
         else:
             row.update(plan_pick=None, plan_success=False)
         rows.append(row)
