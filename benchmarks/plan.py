@@ -37,9 +37,15 @@ import numpy as np
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 OBJECTS = (
-    "048_hammer", "010_potted_meat_can", "061_foam_brick", "065-a_cups", "006_mustard_bottle",
-    "013_apple", "037_scissors", "003_cracker_box",
-)  # fmt: skip
+    "048_hammer",
+    "010_potted_meat_can",
+    "061_foam_brick",
+    "065-a_cups",
+    "006_mustard_bottle",
+    "013_apple",
+    "037_scissors",
+    "003_cracker_box",
+)
 
 
 def write_view(folder: Path, depth_counts, intrinsics, camera_to_base) -> dict[str, Path]:
@@ -48,8 +54,14 @@ def write_view(folder: Path, depth_counts, intrinsics, camera_to_base) -> dict[s
     from grasptune.sensing.sensor import DEPTH_UNIT
 
     folder.mkdir(parents=True, exist_ok=True)
-    files = {k: folder / n for k, n in (("depth", "depth.png"), ("intrinsics", "camera.json"),
-                                          ("pose", "camera_pose.json"))}  # fmt: skip
+    files = {
+        k: folder / n
+        for k, n in (
+            ("depth", "depth.png"),
+            ("intrinsics", "camera.json"),
+            ("pose", "camera_pose.json"),
+        )
+    }
     write_image(files["depth"], depth_counts)
     files["intrinsics"].write_text(json.dumps({**intrinsics.to_dict(), "depth_scale": DEPTH_UNIT}))
     files["pose"].write_text(json.dumps(np.asarray(camera_to_base).tolist()))
@@ -92,19 +104,29 @@ def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
         camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
         trial_sensor = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
         view = Renderer(scene).render(D435_COLOUR_640, camera, trial_sensor, rng)
-        written = write_view(work / "views" / name / f"{trial:03d}", view.depth,
-                             D435_COLOUR_640, camera)  # fmt: skip
+        written = write_view(
+            work / "views" / name / f"{trial:03d}", view.depth, D435_COLOUR_640, camera
+        )
         intrinsics, scale = plan_files.read_intrinsics(written["intrinsics"])
         depth = plan_files.read_depth(written["depth"], intrinsics, scale)
         camera_pose = plan_files.read_pose(written["pose"])
         planner = GraspPlanner(base, "franka", sensor=trial_sensor)
         started = time.perf_counter()
-        planned = planner.plan(depth=depth, intrinsics=intrinsics, camera_pose=camera_pose,
-                               table=[0.0, 0.0, 1.0, 0.0], top=10, rng=rng)  # fmt: skip
+        planned = planner.plan(
+            depth=depth,
+            intrinsics=intrinsics,
+            camera_pose=camera_pose,
+            table=[0.0, 0.0, 1.0, 0.0],
+            top=10,
+            rng=rng,
+        )
         seconds.append(time.perf_counter() - started)
         record = records[trial]
-        row = {"trial": trial, "evaluation_pick": record.get("pick"),
-               "evaluation_success": bool(record["success"])}  # fmt: skip
+        row = {
+            "trial": trial,
+            "evaluation_pick": record.get("pick"),
+            "evaluation_success": bool(record["success"]),
+        }
         if len(planned):
             with sim.physics(draw.physics):
                 outcome = sim.execute_many(pose, planned.poses_base[:1])[0]
@@ -116,10 +138,16 @@ def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
         rows.append(row)
     same_pick = sum(r["plan_pick"] == r["evaluation_pick"] for r in rows)
     same_outcome = sum(r["plan_success"] == r["evaluation_success"] for r in rows)
-    return {"object": name, "trials": trials, "same_pick": same_pick, "same_outcome": same_outcome,
-            "evaluation_successes": sum(r["evaluation_success"] for r in rows),
-            "plan_successes": sum(r["plan_success"] for r in rows),
-            "plan_seconds": seconds, "rows": rows}  # fmt: skip
+    return {
+        "object": name,
+        "trials": trials,
+        "same_pick": same_pick,
+        "same_outcome": same_outcome,
+        "evaluation_successes": sum(r["evaluation_success"] for r in rows),
+        "plan_successes": sum(r["plan_success"] for r in rows),
+        "plan_seconds": seconds,
+        "rows": rows,
+    }
 
 
 def base_gripper():
@@ -130,9 +158,21 @@ def base_gripper():
 
 def cold_command(view: dict[str, Path], out: Path) -> float:
     """Seconds of the whole ``grasptune plan`` command on one view, fresh process."""
-    command = [str(REPO_ROOT / ".venv" / "bin" / "grasptune"), "plan", "--depth",
-               str(view["depth"]), "--intrinsics", str(view["intrinsics"]), "--camera-pose",
-               str(view["pose"]), "--table", "0,0,1,0", "--out", str(out), "--overwrite"]  # fmt: skip
+    command = [
+        str(REPO_ROOT / ".venv" / "bin" / "grasptune"),
+        "plan",
+        "--depth",
+        str(view["depth"]),
+        "--intrinsics",
+        str(view["intrinsics"]),
+        "--camera-pose",
+        str(view["pose"]),
+        "--table",
+        "0,0,1,0",
+        "--out",
+        str(out),
+        "--overwrite",
+    ]
     started = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True)
     return time.perf_counter() - started
@@ -148,27 +188,40 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="plan-bench-"))
     results = [compare_object(n, args.trials, args.seed, work) for n in args.objects]
     first = work / "views" / args.objects[0] / "000"
-    view = {"depth": first / "depth.png", "intrinsics": first / "camera.json",
-            "pose": first / "camera_pose.json"}  # fmt: skip
+    view = {
+        "depth": first / "depth.png",
+        "intrinsics": first / "camera.json",
+        "pose": first / "camera_pose.json",
+    }
     cold = [cold_command(view, work / "cold.json") for _ in range(3)]
     print(f"machine: {platform.processor() or platform.machine()}, Python {sys.version.split()[0]}")
-    print(f"{'object':<22} {'trials':>6} {'same pick':>10} {'same outcome':>13} "
-          f"{'held (eval)':>12} {'held (plan)':>12} {'plan s/view':>12}")  # fmt: skip
+    print(
+        f"{'object':<22} {'trials':>6} {'same pick':>10} {'same outcome':>13} "
+        f"{'held (eval)':>12} {'held (plan)':>12} {'plan s/view':>12}"
+    )
     total = {"trials": 0, "same_pick": 0, "same_outcome": 0}
     every = []
     for r in results:
         every += r["plan_seconds"]
         for k in total:
             total[k] += r[k]
-        print(f"{r['object']:<22} {r['trials']:>6} {r['same_pick']:>10} {r['same_outcome']:>13} "
-              f"{r['evaluation_successes']:>12} {r['plan_successes']:>12} "
-              f"{np.mean(r['plan_seconds']):>12.3f}")  # fmt: skip
-    print(f"all: same pick {total['same_pick']}/{total['trials']}, same outcome "
-          f"{total['same_outcome']}/{total['trials']}")  # fmt: skip
-    print(f"plan per 640x480 view, warm: mean {np.mean(every):.3f} s, median "
-          f"{np.median(every):.3f} s, max {np.max(every):.3f} s over {len(every)} views")  # fmt: skip
-    print(f"grasptune plan command, fresh process (imports, model, JSON): "
-          f"{', '.join(f'{c:.2f}' for c in cold)} s")  # fmt: skip
+        print(
+            f"{r['object']:<22} {r['trials']:>6} {r['same_pick']:>10} {r['same_outcome']:>13} "
+            f"{r['evaluation_successes']:>12} {r['plan_successes']:>12} "
+            f"{np.mean(r['plan_seconds']):>12.3f}"
+        )
+    print(
+        f"all: same pick {total['same_pick']}/{total['trials']}, same outcome "
+        f"{total['same_outcome']}/{total['trials']}"
+    )
+    print(
+        f"plan per 640x480 view, warm: mean {np.mean(every):.3f} s, median "
+        f"{np.median(every):.3f} s, max {np.max(every):.3f} s over {len(every)} views"
+    )
+    print(
+        f"grasptune plan command, fresh process (imports, model, JSON): "
+        f"{', '.join(f'{c:.2f}' for c in cold)} s"
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "plan.json").write_text(json.dumps({"objects": results, "cold": cold}, indent=1))
     return 0
