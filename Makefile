@@ -45,6 +45,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/simulation.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tabletop.py
+	$(BIN)/python benchmarks/plan.py
 	$(BIN)/python benchmarks/finetune.py --trials 100
 	$(BIN)/python benchmarks/sim_transfer.py --names 048_hammer 006_mustard_bottle 010_potted_meat_can 061_foam_brick --trials 400
 	$(BIN)/python benchmarks/run.py

@@ -42,6 +42,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
     from grasptune.learn.stages import DataOptions
     from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
     from grasptune.pipeline import GenerateConfig
+    from grasptune.plan.planner import GraspPlanner
     from grasptune.reconstruct.fusion import FusionConfig
     from grasptune.reconstruct.plan import plan_views
     from grasptune.reconstruct.synthetic import render_capture_file
@@ -105,6 +106,14 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "scorer": (defaults.SCORER, None),
             "ceiling": (field(EvaluateConfig, "ceiling"), None),
             "physics": (field(EvaluateConfig, "physics"), None),
+        },
+        "plan": {
+            "gripper": (param(GraspPlanner, "gripper"), None),
+            "top": (param(GraspPlanner.plan, "top"), None),
+            "frame": (0, None),
+            "num_samples": (param(GraspPlanner, "num_samples"), None),
+            "sensor": (param(GraspPlanner, "sensor"), None),
+            "seed": (param(GraspPlanner.plan, "seed"), None),
         },
         "run": {
             name: (field(RunConfig, name), None)

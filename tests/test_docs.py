@@ -55,9 +55,9 @@ def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
     (tmp_path / "examples").symlink_to(REPO / "examples")
     monkeypatch.chdir(tmp_path)
     exec(compile(example, "README.md (From Python)", "exec"), {"__name__": "readme_example"})
-    out = capsys.readouterr().out
-    assert (tmp_path / "mustard.h5").is_file()
-    assert "held" in out
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "300 (300, 4, 4) (300, 750, 3)", out
+    assert len(out) > 1 and "[[" in out[1]  # the best grasp's 4 x 4 pose in the base frame
 
 
 def _local_links(page: Path) -> list[str]:

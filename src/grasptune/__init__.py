@@ -28,6 +28,7 @@ _API = {
     "load_dataset": "grasptune.api",
     "load_model": "grasptune.api",
     "Dataset": "grasptune.api",
+    "read_view": "grasptune.api",
     "GraspPlanner": "grasptune.plan.planner",
     "PlannedGrasps": "grasptune.plan.planner",
 }

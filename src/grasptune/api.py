@@ -144,3 +144,29 @@ def load_model(path: str | Path | None = None):
     from grasptune.learn.model import load_default_or
 
     return load_default_or(path)
+
+
+def read_view(
+    depth: str | Path,
+    intrinsics: str | Path,
+    camera_pose: str | Path | None = None,
+) -> dict[str, Any]:
+    """One camera view from files, as keyword arguments of :meth:`GraspPlanner.plan`.
+
+    Args:
+        depth: a 16-bit depth PNG (counts of the intrinsics' ``depth_scale``) or a ``.npy``.
+        intrinsics: a JSON (fx, fy, cx, cy, width, height, depth_scale) or a ROS CameraInfo
+            YAML.
+        camera_pose: a camera-to-base pose JSON (4 × 4, or position + quaternion x, y, z, w).
+
+    Returns:
+        ``{"depth": (H, W) metres, "intrinsics": Intrinsics, "camera_pose": (4, 4) or None}``.
+    """
+    from grasptune.plan.files import read_depth, read_intrinsics, read_pose
+
+    camera, scale = read_intrinsics(intrinsics)
+    return {
+        "depth": read_depth(depth, camera, scale),
+        "intrinsics": camera,
+        "camera_pose": None if camera_pose is None else read_pose(camera_pose),
+    }

@@ -156,3 +156,13 @@ SMOOTHING_ITERATIONS = 10
 """Mesh smoothing passes of ``reconstruct`` (``--smoothing``)."""
 SMOOTHING_FILTER = "laplacian"
 """Smoothing filter of ``reconstruct`` (``--smoothing-filter``): laplacian or taubin."""
+
+# --- plan ----------------------------------------------------------------------------------------
+VIEW_SAMPLES = 100
+"""Cloud points GPG grows hands from per view (GPG's ``num_samples``): ``plan --num-samples``,
+``GraspPlanner`` and every evaluation and training view (500–800 distinct hands on a 10 cm
+object)."""
+PLAN_TOP = 10
+"""Grasps ``plan`` keeps, best first (``--top``)."""
+PLAN_TABLE = "auto"
+"""How ``plan`` finds the table: RANSAC on the view (``--table``)."""

@@ -70,7 +70,7 @@ def register(app: typer.Typer) -> None:
         gripper: Annotated[
             str, typer.Option(help="Built-in gripper (franka, robotiq_2f85) or a YAML spec path.")
         ] = defaults.GRIPPER,
-        top: Annotated[int, typer.Option(help="Grasps to keep, best first.")] = 10,
+        top: Annotated[int, typer.Option(help="Grasps to keep, best first.")] = defaults.PLAN_TOP,
         table: Annotated[
             str | None,
             typer.Option(
@@ -90,10 +90,10 @@ def register(app: typer.Typer) -> None:
         ] = None,
         num_samples: Annotated[
             int, typer.Option(help="Cloud points the hand search grows hands from.")
-        ] = 100,
+        ] = defaults.VIEW_SAMPLES,
         sensor: Annotated[
             str, typer.Option(help="Depth noise model for the table margin: d435, d415, ideal.")
-        ] = "d435",
+        ] = defaults.SENSOR,
         seed: Annotated[int, typer.Option(help="Random seed.")] = defaults.SEED,
         npy: Annotated[
             Path | None, typer.Option(help="Also write the arrays as .npy files into this folder.")
@@ -160,7 +160,7 @@ def run_plan(
 
     camera_intrinsics = depth_image = colour_image = pixel_mask = None
     points = normals = None
-    table_plane: object = "auto" if table is None else table
+    table_plane: object = defaults.PLAN_TABLE if table is None else table
     base_pose = None
     inputs: dict = {}
     if depth is not None:

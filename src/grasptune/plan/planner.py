@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from grasptune import defaults
 from grasptune.constants import APPROACH_DISTANCE
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.plane import Plane
@@ -42,7 +43,7 @@ from grasptune.plan.scoring import KnownObject, Scorer
 from grasptune.sensing.camera import Intrinsics, check_rigid, invert_rigid, pixel_rays
 from grasptune.sensing.sensor import SensorModel
 
-NUM_SAMPLES = 100
+NUM_SAMPLES = defaults.VIEW_SAMPLES
 """Cloud points GPG grows hands from per view
 (:func:`grasptune.plan.candidates.sample_candidates`)."""
 
@@ -194,11 +195,11 @@ class GraspPlanner:
     def __init__(
         self,
         model: Any = None,
-        gripper: str | Path | GripperSpec = "franka",
+        gripper: str | Path | GripperSpec = defaults.GRIPPER,
         *,
         scorer: Scorer | None = None,
         num_samples: int = NUM_SAMPLES,
-        sensor: str | SensorModel = "d435",
+        sensor: str | SensorModel = defaults.SENSOR,
     ):
         from grasptune.sensing.sensor import get_sensor
 
@@ -217,11 +218,11 @@ class GraspPlanner:
         cloud: np.ndarray | None = None,
         normals: np.ndarray | None = None,
         camera_pose: np.ndarray | None = None,
-        table: str | Plane | np.ndarray = "auto",
+        table: str | Plane | np.ndarray = defaults.PLAN_TABLE,
         crop_box: np.ndarray | None = None,
         mask: np.ndarray | None = None,
-        top: int | None = 10,
-        seed: int = 0,
+        top: int | None = defaults.PLAN_TOP,
+        seed: int = defaults.SEED,
         rng: np.random.Generator | None = None,
         known: KnownObject | None = None,
     ) -> PlannedGrasps:
