@@ -283,3 +283,31 @@ def test_the_planner_refuses_inconsistent_input(planner, view):
         planner.plan(cloud=np.array([[0.0, 0.0, -1.0]] * 200))
     with pytest.raises(GrasptuneError, match="table"):
         planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, table="floor")
+
+
+def test_plan_on_a_capture_frame_uses_its_pose_and_table(tmp_path, capsys):
+    from grasptune.reconstruct.capture import read_capture
+    from grasptune.reconstruct.plan import plan_views
+    from grasptune.reconstruct.synthetic import render_capture
+
+    mesh = trimesh.creation.box((0.06, 0.07, 0.09))
+    plan = plan_views(3, object_distance=0.5)
+    render_capture(mesh.vertices, mesh.faces, plan, get_sensor("d435"), tmp_path / "cap",
+                   np.random.default_rng(0))  # fmt: skip
+    capture = read_capture(tmp_path / "cap")
+    truth = mesh.copy()
+    truth.apply_transform(capture.scene["object_to_world"])
+    out = tmp_path / "g.json"
+    code, _, err = run(["plan", "--capture", tmp_path / "cap", "--frame", "-1", "--top", "3",
+                        "--out", out], capsys)  # fmt: skip
+    assert code == 0, err
+    document = json.loads(out.read_text())
+    np.testing.assert_allclose(document["camera_to_base"], capture.camera_to_world[-1])
+    arrays = read_planned_json(out)
+    assert len(arrays["scores"]) == 3
+    assert surface_distance(truth, arrays["contacts_base"]).max() < SENSOR_NOISE
+    # The capture's recorded table plane was used: its normal, in the camera frame.
+    base_to_camera = invert_rigid(capture.camera_to_world[-1])
+    np.testing.assert_allclose(document["table"]["normal"], base_to_camera[:3, 2], atol=1e-9)
+    refused(*run(["plan", "--capture", tmp_path / "cap", "--frame", "7", "--out", out,
+                  "--overwrite"], capsys)[::2], "3")  # fmt: skip
