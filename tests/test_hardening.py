@@ -522,7 +522,7 @@ def _free_port() -> int:
 
 
 def test_a_dead_ray_address_fails_fast_with_one_line(work, capsys, monkeypatch):
-    from grasptune.sim.runner import RAY_CONNECT_TIMEOUT
+    from grasptune.distributed import RAY_CONNECT_TIMEOUT
 
     dataset = work["dataset"]
     before = dataset.read_bytes()

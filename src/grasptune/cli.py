@@ -298,6 +298,7 @@ def _print_simulate_summary(result, console) -> None:
     console.print("time: " + "  ".join(f"{k} {v:.2f}s" for k, v in result.timings.items()))
 
 
+from grasptune.batch.commands import register as register_batch  # noqa: E402
 from grasptune.evaluation.commands import register as register_evaluation  # noqa: E402
 from grasptune.export.commands import register as register_export  # noqa: E402
 from grasptune.learn.commands import register as register_learning  # noqa: E402
@@ -311,6 +312,7 @@ register_learning(app)
 register_evaluation(app)
 register_plan(app)
 register_run(app)
+register_batch(app)
 register_export(app)
 register_report(app)
 

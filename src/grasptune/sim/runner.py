@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from grasptune import defaults
+from grasptune.distributed import check_ray, ray_session
 from grasptune.errors import GrasptuneError
-from grasptune.extras import require
 from grasptune.gripper import GripperSpec
 from grasptune.io.hashing import file_sha256
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions
@@ -224,53 +224,6 @@ def simulate(
         return _simulate(dataset, config, progress, overwrite=overwrite, status=status)
 
 
-RAY_CONNECT_TIMEOUT = 5.0
-"""Seconds a Ray cluster's address (``--ray HOST:PORT``, or the one ``--ray auto`` finds) has to
-accept a connection before ``simulate`` gives up with one line. Ray itself retries a dead
-address for minutes; a live head node answers in milliseconds, even across a data centre."""
-
-
-def check_ray(address: str | None) -> None:
-    """Before any work: Ray is installed, and a cluster address answers within
-    :data:`RAY_CONNECT_TIMEOUT` (``local`` starts a Ray here and needs no answer)."""
-    import socket
-
-    if address is None:
-        return
-    require("ray", "simulate --ray")
-    if address == "local":
-        return
-    remedy = "Start one with `ray start --head`, or use --ray local to start Ray on this machine"
-    target = address
-    if address == "auto":
-        import importlib
-
-        try:
-            services = importlib.import_module("ray._private.services")
-            target = services.canonicalize_bootstrap_address_or_die("auto")
-        except (ImportError, AttributeError):  # another Ray layout: ray.init searches itself
-            return
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise GrasptuneError(
-                f"cannot find a running Ray cluster for --ray auto ({str(exc).rstrip('.')}). "
-                f"{remedy}"
-            ) from None
-    host, _, port = target.removeprefix("ray://").rpartition(":")
-    if not host or not port.isdigit():
-        raise GrasptuneError(
-            f"--ray must be local, auto or HOST:PORT of a Ray cluster, got '{address}'"
-        )
-    found = "" if target == address else f" (the address Ray recorded: {target})"
-    try:
-        socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT).close()
-    except OSError as exc:
-        reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
-        raise GrasptuneError(
-            f"cannot connect to a Ray cluster at '{address}'{found}: {reason} within "
-            f"{RAY_CONNECT_TIMEOUT:g} s. {remedy}"
-        ) from None
-
-
 def _check_writable(dataset: Path) -> None:
     """Refuse a dataset whose folder cannot take the updated copy (written beside it)."""
     from grasptune.io.paths import folder_writable
@@ -460,27 +413,7 @@ def _pad(outcomes: TrialOutcomes, score: np.ndarray, n_all: int):
 
 
 def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, resumed: int) -> None:
-    ray = require("ray", "simulate --ray")
-    started_here = False
-    if not ray.is_initialized():
-        try:
-            if config.ray == "local":  # a new Ray here, whatever a stale session file says
-                ray.init(
-                    address="local",
-                    num_cpus=config.workers,
-                    include_dashboard=False,
-                    log_to_driver=False,
-                )
-            else:
-                ray.init(address=config.ray, include_dashboard=False, log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise GrasptuneError(
-                f"cannot connect to a Ray cluster at '{config.ray}': {str(exc).rstrip('.')}. "
-                "Start one with "
-                "`ray start --head`, or use --ray local to start Ray on this machine"
-            ) from exc
-        started_here = True
-    try:
+    with ray_session(config.ray, config.workers, "simulate --ray") as ray:
         task = ray.remote(num_cpus=1)(_chunk_task)
         recipe_ref = ray.put(recipe)
         pending = {
@@ -499,6 +432,3 @@ def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, resumed:
             done += bounds[i][1] - bounds[i][0]
             if progress:
                 progress(done, n)
-    finally:
-        if started_here:
-            ray.shutdown()

@@ -136,16 +136,16 @@ def check_run(config: RunConfig) -> None:
     Each stage checks its own settings when it starts, which for ``finetune`` or ``evaluate``
     is minutes into a run; here they are all made up front, in the order of the stages: the
     gripper and generate's options, the simulation's (and a Ray address,
-    :func:`grasptune.sim.runner.check_ray`), the fine-tuning's and its base model (loaded: a
+    :func:`grasptune.distributed.check_ray`), the fine-tuning's and its base model (loaded: a
     file that is no model is refused now), and the evaluation's object and settings.
     """
     from types import SimpleNamespace
 
+    from grasptune.distributed import check_ray
     from grasptune.evaluation.trials import EvaluateConfig
     from grasptune.gripper import load_gripper
     from grasptune.learn.model import load_default_or
     from grasptune.pipeline import GenerateConfig
-    from grasptune.sim.runner import check_ray
 
     load_gripper(config.gripper)
     friction = defaults.MAX_FRICTION if config.max_friction is None else config.max_friction

@@ -1,0 +1,1 @@
+"""Datasets for many objects: the batch's objects, one task per object, the driver's manifest."""

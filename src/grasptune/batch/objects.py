@@ -1,0 +1,161 @@
+"""Which objects a batch holds: mesh files from folders, globs and list files, with masses.
+
+Every object has a unique name (its file stem; two files with one stem are refused, since their
+datasets would share a name) and an optional mass (kg) from a CSV of ``name,mass_kg`` rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+from dataclasses import dataclass
+from pathlib import Path
+
+from grasptune.errors import GrasptuneError
+from grasptune.io.mesh import SUPPORTED_SUFFIXES
+
+LIST_SUFFIXES = (".txt", ".lst", ".list")
+"""A file with one of these suffixes lists objects, one path per line (``#`` comments)."""
+
+
+@dataclass(frozen=True)
+class BatchObject:
+    """One object of a batch.
+
+    Attributes:
+        name: unique name (file stem), the dataset's stem.
+        path: the mesh file.
+        mass: its mass, kg, or None (the simulation's default density).
+    """
+
+    name: str
+    path: Path
+    mass: float | None = None
+
+
+def _meshes_in(folder: Path) -> list[Path]:
+    return sorted(
+        p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in SUPPORTED_SUFFIXES
+    )
+
+
+def expand_sources(sources: list[str | Path]) -> list[Path]:
+    """Mesh files of folders, glob patterns, list files and single files, in order given.
+
+    Raises:
+        GrasptuneError: on a source that names nothing, or a file that is not a mesh.
+    """
+    found: list[Path] = []
+    for source in sources:
+        text = str(source)
+        path = Path(text)
+        if any(c in text for c in "*?["):
+            matches = [Path(m) for m in sorted(glob.glob(text, recursive=True))]
+            meshes = [m for m in matches if m.is_file() and m.suffix.lower() in SUPPORTED_SUFFIXES]
+            if not meshes:
+                raise GrasptuneError(f"the pattern {text!r} matches no mesh file")
+            found += meshes
+        elif path.is_dir():
+            meshes = _meshes_in(path)
+            if not meshes:
+                raise GrasptuneError(
+                    f"the folder {path} holds no mesh file ({', '.join(SUPPORTED_SUFFIXES)})"
+                )
+            found += meshes
+        elif path.suffix.lower() in LIST_SUFFIXES and path.is_file():
+            found += _listed(path)
+        elif path.is_file():
+            if path.suffix.lower() not in SUPPORTED_SUFFIXES:
+                raise GrasptuneError(
+                    f"{path} is not a mesh file ({', '.join(SUPPORTED_SUFFIXES)}) or an object "
+                    f"list ({', '.join(LIST_SUFFIXES)})"
+                )
+            found.append(path)
+        else:
+            raise GrasptuneError(f"object source not found: {path}")
+    if not found:
+        raise GrasptuneError("no objects given")
+    return found
+
+
+def _listed(path: Path) -> list[Path]:
+    """The mesh files a list file names, relative paths taken from the list's folder."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GrasptuneError(f"cannot read the object list {path}: {exc}") from None
+    files = []
+    for number, line in enumerate(lines, start=1):
+        entry = line.split("#", 1)[0].strip()
+        if not entry:
+            continue
+        listed = Path(entry) if Path(entry).is_absolute() else path.parent / entry
+        if not listed.is_file():
+            raise GrasptuneError(f"{path}, line {number}: {listed} does not exist")
+        if listed.suffix.lower() not in SUPPORTED_SUFFIXES:
+            raise GrasptuneError(f"{path}, line {number}: {listed} is not a mesh file")
+        files.append(listed)
+    if not files:
+        raise GrasptuneError(f"the object list {path} names no file")
+    return files
+
+
+def read_masses(path: str | Path) -> dict[str, float]:
+    """``name → mass`` (kg) from a CSV of ``name,mass_kg`` rows (a header row is skipped).
+
+    Raises:
+        GrasptuneError: on an unreadable file, a row without two fields, a mass that is not a
+            positive number, or a name given twice.
+    """
+    path = Path(path)
+    try:
+        rows = list(csv.reader(path.read_text().splitlines()))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GrasptuneError(f"cannot read the masses file {path}: {exc}") from None
+    masses: dict[str, float] = {}
+    for number, row in enumerate(rows, start=1):
+        cells = [c.strip() for c in row]
+        if not cells or not any(cells) or cells[0].startswith("#"):
+            continue
+        if len(cells) < 2:
+            raise GrasptuneError(f"{path}, line {number}: expected name,mass_kg, got {row}")
+        try:
+            mass = float(cells[1])
+        except ValueError:
+            if number == 1:
+                continue  # a header
+            raise GrasptuneError(
+                f"{path}, line {number}: the mass {cells[1]!r} is not a number"
+            ) from None
+        if not (0.0 < mass < 1000.0):
+            raise GrasptuneError(f"{path}, line {number}: the mass must be in (0, 1000) kg")
+        if cells[0] in masses:
+            raise GrasptuneError(f"{path}, line {number}: {cells[0]} is given twice")
+        masses[cells[0]] = mass
+    return masses
+
+
+def batch_objects(
+    sources: list[str | Path], masses: dict[str, float] | None = None
+) -> list[BatchObject]:
+    """The batch's objects: :func:`expand_sources`, named by stem, with their masses.
+
+    Raises:
+        GrasptuneError: when two files share a stem.
+    """
+    files = expand_sources(sources)
+    masses = masses or {}
+    seen: dict[str, Path] = {}
+    objects = []
+    for path in files:
+        name = path.stem
+        if name in seen:
+            if seen[name].resolve() == path.resolve():
+                continue  # the same file named twice
+            raise GrasptuneError(
+                f"{seen[name]} and {path} have the same name {name!r}; their datasets would "
+                "collide: rename one"
+            )
+        seen[name] = path
+        objects.append(BatchObject(name, path, masses.get(name)))
+    return objects

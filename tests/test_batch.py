@@ -1,0 +1,211 @@
+"""``grasptune batch``: objects from folders, globs and lists with masses; each object's datasets
+written once by the driver with a resumable manifest; a failed object recorded while the rest go
+on; the same datasets locally and as Ray tasks, on a two-node cluster whose worker dies mid-task
+included."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasptune.batch.objects import batch_objects, expand_sources, read_masses
+from grasptune.batch.runner import MANIFEST, SUMMARY, BatchConfig, run_batch
+from grasptune.cli import main
+from grasptune.errors import GrasptuneError
+from grasptune.pipeline import GenerateConfig
+from grasptune.sim.runner import SimulateConfig
+
+
+@pytest.fixture()
+def objects_dir(tmp_path) -> Path:
+    folder = tmp_path / "objects"
+    folder.mkdir()
+    trimesh.creation.box((0.05, 0.06, 0.08)).export(folder / "box.obj")
+    trimesh.creation.cylinder(radius=0.03, height=0.1, sections=32).export(folder / "can.stl")
+    (folder / "notes.md").write_text("not a mesh")
+    return folder
+
+
+def small_config(**changes) -> BatchConfig:
+    settings = {
+        "generate": GenerateConfig(num_grasps=60, num_directions=512, num_rolls=16),
+        "simulate": SimulateConfig(workers=1),
+        "workers": 1,
+    }
+    return BatchConfig(**{**settings, **changes})
+
+
+def test_sources_expand_folders_globs_and_lists(objects_dir, tmp_path):
+    assert [p.name for p in expand_sources([objects_dir])] == ["box.obj", "can.stl"]
+    assert [p.name for p in expand_sources([str(objects_dir / "*.stl")])] == ["can.stl"]
+    listing = tmp_path / "objects.txt"
+    listing.write_text("# two objects\nobjects/can.stl\n\nobjects/box.obj  # the box\n")
+    assert [p.name for p in expand_sources([listing])] == ["can.stl", "box.obj"]
+    with pytest.raises(GrasptuneError, match="matches no mesh"):
+        expand_sources([str(tmp_path / "*.ply")])
+    with pytest.raises(GrasptuneError, match="not a mesh file"):
+        expand_sources([objects_dir / "notes.md"])
+    with pytest.raises(GrasptuneError, match="not found"):
+        expand_sources([tmp_path / "missing"])
+    listing.write_text("objects/gone.obj\n")
+    with pytest.raises(GrasptuneError, match="line 1"):
+        expand_sources([listing])
+
+
+def test_two_files_with_one_name_are_refused(objects_dir, tmp_path):
+    other = tmp_path / "other"
+    other.mkdir()
+    trimesh.creation.box((0.04, 0.04, 0.04)).export(other / "box.ply")
+    with pytest.raises(GrasptuneError, match="same name 'box'"):
+        batch_objects([objects_dir, other])
+
+
+def test_masses_come_from_a_csv(objects_dir, tmp_path):
+    csv = tmp_path / "masses.csv"
+    csv.write_text("name,mass_kg\nbox,0.25\nunused,1.0\n")
+    found = {o.name: o.mass for o in batch_objects([objects_dir], read_masses(csv))}
+    assert found == {"box": 0.25, "can": None}
+    csv.write_text("box,0.2\ncan,heavy\n")
+    with pytest.raises(GrasptuneError, match="not a number"):
+        read_masses(csv)
+    csv.write_text("box,0.2\nbox,0.3\n")
+    with pytest.raises(GrasptuneError, match="twice"):
+        read_masses(csv)
+    csv.write_text("box,-1\n")
+    with pytest.raises(GrasptuneError, match="must be in"):
+        read_masses(csv)
+
+
+def test_a_batch_writes_each_object_once_and_resumes(objects_dir, tmp_path):
+    import grasptune
+
+    (objects_dir / "broken.obj").write_text("v 0 0 0\nf 1 2 3\n")
+    out = tmp_path / "out"
+    found = batch_objects([objects_dir], {"box": 0.25})
+    result = run_batch(found, out, small_config())
+    assert sorted(result.ran) == ["box", "broken", "can"] and result.failed == ["broken"]
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert "broken.obj" in manifest["objects"]["broken"]["error"]  # named by its source
+    assert "grasptune-batch-" not in manifest["objects"]["broken"]["error"]
+    box = grasptune.load_dataset(out / "box.h5")
+    assert len(box) == 60 and box.mass == 0.25 and len(box.simulations) == 1
+    entry = manifest["objects"]["box"]
+    assert entry["status"] == "done" and entry["simulated"] == 60
+    assert 0 <= entry["held_rate"] <= 1
+    summary = json.loads((out / SUMMARY).read_text())
+    assert (summary["objects"], summary["done"], summary["failed"]) == (3, 2, 1)
+
+    # A re-run does only what is not done: the failed object.
+    again = run_batch(found, out, small_config())
+    assert again.ran == ["broken"] and sorted(again.skipped) == ["box", "can"]
+    # A changed mass, and a damaged dataset file, make that object run again.
+    (out / "can.h5").write_bytes(b"damaged")
+    third = run_batch(batch_objects([objects_dir], {"box": 0.3}), out, small_config())
+    assert sorted(third.ran) == ["box", "broken", "can"]
+    assert grasptune.load_dataset(out / "can.h5").mass is None
+
+
+def test_the_cli_reports_a_failed_object_and_goes_on(objects_dir, tmp_path, capsys):
+    (objects_dir / "broken.obj").write_text("v 0 0 0\nf 1 2 3\n")
+    out = tmp_path / "out"
+    code = main(["batch", str(objects_dir), "--out", str(out), "--num-grasps", "40",
+                 "--no-simulate", "--workers", "1"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "2 of 3 objects done" in captured.out
+    assert (out / "box.h5").is_file() and (out / "can.h5").is_file()
+    code = main(["batch", str(tmp_path / "nothing"), "--out", str(out)])
+    assert code == 2
+
+
+def dataset_arrays(path: Path) -> dict[str, np.ndarray]:
+    import grasptune
+
+    data = grasptune.load_dataset(path)
+    sim = data.simulation()
+    return {"poses": data.grasps.poses, "points": data.regions.points, "failure": sim["failure"]}
+
+
+@pytest.mark.slow
+def test_ray_tasks_give_the_local_datasets(objects_dir, tmp_path):
+    found = batch_objects([objects_dir])
+    run_batch(found, tmp_path / "local", small_config())
+    result = run_batch(found, tmp_path / "ray", small_config(ray="local", workers=2))
+    assert sorted(result.ran) == ["box", "can"] and not result.failed
+    for name in ("box", "can"):
+        a = dataset_arrays(tmp_path / "local" / f"{name}.h5")
+        b = dataset_arrays(tmp_path / "ray" / f"{name}.h5")
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name} {key}")
+
+
+@pytest.mark.slow
+def test_a_two_node_cluster_survives_a_worker_dying_mid_task(objects_dir, tmp_path):
+    """Two Ray nodes (ray.cluster_utils.Cluster); the worker of the first running task is
+    killed: Ray runs the task again, and every object is written once."""
+    import os
+    import signal
+
+    import ray
+    from ray.cluster_utils import Cluster
+
+    for k in range(4):  # more objects than CPUs, so tasks run on both nodes
+        trimesh.creation.box((0.04 + 0.005 * k, 0.06, 0.07)).export(objects_dir / f"b{k}.obj")
+    cluster = Cluster(
+        initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False}
+    )
+    cluster.add_node(num_cpus=1)
+    killed: list[int] = []
+
+    def kill_one_worker() -> None:
+        """SIGKILL the first worker process that runs an object's task (Ray titles a busy
+        worker ``ray::run_object``), half a second into the task."""
+        deadline = time.time() + 120
+        while time.time() < deadline and not killed:
+            for proc in Path("/proc").iterdir():
+                if not proc.name.isdigit():
+                    continue
+                try:
+                    title = (proc / "cmdline").read_bytes().replace(b"\0", b" ")
+                except OSError:
+                    continue
+                if title.startswith(b"ray::run_object"):
+                    time.sleep(0.5)  # mid-task: generating or simulating
+                    try:
+                        if not (proc / "cmdline").read_bytes().startswith(b"ray::run_object"):
+                            continue  # it finished meanwhile: not mid-task
+                        os.kill(int(proc.name), signal.SIGKILL)
+                    except OSError:
+                        continue
+                    killed.append(int(proc.name))
+                    return
+            time.sleep(0.1)
+
+    try:
+        ray.init(address=cluster.address, include_dashboard=False, log_to_driver=False)
+        assert len(ray.nodes()) == 2
+        killer = threading.Thread(target=kill_one_worker, daemon=True)
+        killer.start()
+        found = batch_objects([objects_dir])
+        result = run_batch(found, tmp_path / "out", small_config(ray=cluster.address))
+        killer.join(timeout=5)
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    assert killed, "no running task was found to kill"
+    assert not result.failed, result.entries
+    assert sorted(result.ran) == sorted(o.name for o in found)  # each object once
+    manifest = json.loads((tmp_path / "out" / MANIFEST).read_text())
+    assert all(e["status"] == "done" for e in manifest["objects"].values())
+    local = run_batch(found[:1], tmp_path / "local", small_config())
+    name = local.ran[0]
+    a = dataset_arrays(tmp_path / "local" / f"{name}.h5")
+    b = dataset_arrays(tmp_path / "out" / f"{name}.h5")
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
