@@ -38,6 +38,8 @@ import sys
 import time
 from pathlib import Path
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 NOVEL = (
@@ -96,7 +98,9 @@ def main() -> int:
     parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
     parser.add_argument("--tag", default="finetune", help="name of the results files")
+    add_record_options(parser, "finetune")
     args = parser.parse_args()
+    started = snapshot()
     sys.path.insert(0, str(Path(__file__).parent))
 
     from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
@@ -214,6 +218,8 @@ def main() -> int:
     results["pooled"] = pooled
     write(args.out, args.tag, results)
     print(markdown(results))
+    if not args.no_record:
+        record_section(args.record_as, markdown(results), command_line(__file__), snapshot=started)
     return 0
 
 

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OBJECTS = REPO_ROOT.parent / "shared" / "objects"
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
@@ -656,11 +658,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--keep-datasets", action="store_true", help="keep the .h5 files in OUT_DIR/datasets"
     )
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per command")
+    add_record_options(parser, "generation")
     return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    started = snapshot()
     objects = find_objects(args.objects, args.only)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     work = args.out_dir / "datasets"
@@ -751,7 +755,28 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"FAILED {res.name} {method}: {res.methods[method].error}")
     plots = sum(r.plot is not None for r in results)
     print(f"wrote {args.out_dir}/results.json, results.md and {plots} plot(s)")
-    return 0 if all(m.ok for r in results for m in r.methods.values()) else 1
+    ok = all(m.ok for r in results for m in r.methods.values())
+    if ok and not args.no_record:
+        section = [
+            f"N = {args.num_grasps}, seed {args.seed}, gripper {args.gripper}, warm-up "
+            f"{'on' if args.warmup else 'off'}, {len(results)} object(s).",
+            "",
+            f"Per object and method (N = {args.num_grasps}):",
+            "",
+            markdown_table(METHOD_COLUMNS, rows_m),
+            "",
+            "Orientation (o) vs antipodal (a); ratio > 1: orientation faster:",
+            "",
+            markdown_table(COMPARE_COLUMNS, rows_c),
+            "",
+            "Diagnostics:",
+            "",
+            markdown_table(DIAGNOSTIC_COLUMNS, rows_d),
+        ]
+        record_section(
+            args.record_as, "\n".join(section), command_line(__file__, argv), snapshot=started
+        )
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

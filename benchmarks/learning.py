@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OBJECTS = REPO_ROOT.parent / "shared" / "objects"
 DEFAULT_DATASET = (
@@ -69,7 +71,25 @@ def throughput(point_widths, head_widths, conv: bool, points: int, steps: int = 
     return 64 * steps / (time.perf_counter() - started)
 
 
-def hidden_fingers(objects: Path, names, views: int) -> None:
+def markdown_table(columns: list[str], rows: list[list[str]]) -> str:
+    """A GitHub Markdown table."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+HIDDEN_COLUMNS = [
+    "object",
+    "hands",
+    "collide with truth",
+    "kept of those",
+    "good",
+    "kept of good",
+    "views with a good hand kept",
+]
+
+
+def hidden_fingers(objects: Path, names, views: int) -> list[list[str]]:
+    """Prints the hidden-finger test per object; returns its rows (``HIDDEN_COLUMNS``)."""
     from grasptune.evaluation.trials import load_evaluation_object
     from grasptune.geometry.collision import collides
     from grasptune.geometry.point_grid import build_grid
@@ -83,6 +103,7 @@ def hidden_fingers(objects: Path, names, views: int) -> None:
     from grasptune.sim.tabletop import TabletopSim
 
     gripper = load_gripper("franka")
+    rows = []
     print("\nhidden-finger test (8 settled poses and views per object, seed 0):")
     print("object | hands | collide with truth | kept of those | good | kept of good | views")
     for name in names:
@@ -113,6 +134,18 @@ def hidden_fingers(objects: Path, names, views: int) -> None:
             f"{gk / max(g, 1):.0%} | good hand kept in {views_with_good[1]} of the "
             f"{views_with_good[0]} views that had one"
         )
+        rows.append(
+            [
+                name,
+                f"{n:.0f}",
+                f"{h / n:.0%}",
+                f"{hk / max(h, 1):.0%}",
+                f"{g:.0f}",
+                f"{gk / max(g, 1):.0%}",
+                f"{views_with_good[1]} of the {views_with_good[0]} that had one",
+            ]
+        )
+    return rows
 
 
 def main() -> int:
@@ -120,11 +153,14 @@ def main() -> int:
     parser.add_argument("--objects", type=Path, default=DEFAULT_OBJECTS)
     parser.add_argument("--dataset", type=Path, default=DEFAULT_DATASET)
     parser.add_argument("--views", type=int, default=8)
+    add_record_options(parser, "learning")
     args = parser.parse_args()
+    started = snapshot()
 
     import torch
 
     torch.set_num_threads(2)
+    rates_rows = []
     print("training throughput, examples/s (batch 64, 2 threads):")
     print("widths | layers | P=750 | P=256")
     for widths, head, label in (
@@ -135,6 +171,13 @@ def main() -> int:
             rates = [throughput(widths, head, conv, p) for p in (750, 256)]
             kind = "Conv1d" if conv else "Linear"
             print(f"{label} | {kind} | {rates[0]:.0f} | {rates[1]:.0f}")
+            rates_rows.append([label, kind, f"{rates[0]:.0f}", f"{rates[1]:.0f}"])
+    sections = [
+        "Training throughput, examples/s (batch 64, 2 threads):",
+        "",
+        markdown_table(["widths", "layers", "P=750", "P=256"], rates_rows),
+        "",
+    ]
 
     if args.dataset.exists():
         from grasptune.io.dataset import read_gripper, read_mesh, read_scores
@@ -152,10 +195,29 @@ def main() -> int:
             f"\nsingle-view regions of {args.dataset.name}: distinct points "
             + ", ".join(f"p{p} {v:.0f}" for p, v in zip((5, 25, 50, 75, 95), q))
         )
+        sections += [
+            "Distinct points in single-view training regions (percentiles):",
+            "",
+            markdown_table(
+                ["dataset", "p5", "p25", "p50", "p75", "p95"],
+                [[args.dataset.name, *(f"{v:.0f}" for v in q)]],
+            ),
+            "",
+        ]
     else:
         print(f"\n{args.dataset} missing (made by benchmarks/simulation.py): region counts skipped")
+        sections += [f"`{args.dataset.name}` missing: region counts skipped.", ""]
 
-    hidden_fingers(args.objects, HIDDEN_OBJECTS, args.views)
+    hidden = hidden_fingers(args.objects, HIDDEN_OBJECTS, args.views)
+    sections += [
+        f"Hidden-finger test ({args.views} settled poses and views per object, seed 0):",
+        "",
+        markdown_table(HIDDEN_COLUMNS, hidden),
+    ]
+    if not args.no_record:
+        record_section(
+            args.record_as, "\n".join(sections), command_line(__file__), snapshot=started
+        )
     return 0
 
 

@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 OBJECTS = (
@@ -184,7 +186,9 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=6)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    add_record_options(parser, "plan")
     args = parser.parse_args()
+    started = snapshot()
     work = Path(tempfile.mkdtemp(prefix="plan-bench-"))
     results = [compare_object(n, args.trials, args.seed, work) for n in args.objects]
     first = work / "views" / args.objects[0] / "000"
@@ -201,6 +205,11 @@ def main() -> int:
     )
     total = {"trials": 0, "same_pick": 0, "same_outcome": 0}
     every = []
+    lines = [
+        "| object | trials | same pick | same outcome | held (evaluation) | held (plan) "
+        "| plan s/view |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in results:
         every += r["plan_seconds"]
         for k in total:
@@ -210,20 +219,30 @@ def main() -> int:
             f"{r['evaluation_successes']:>12} {r['plan_successes']:>12} "
             f"{np.mean(r['plan_seconds']):>12.3f}"
         )
-    print(
+        lines.append(
+            f"| {r['object']} | {r['trials']} | {r['same_pick']} | {r['same_outcome']} | "
+            f"{r['evaluation_successes']} | {r['plan_successes']} | "
+            f"{np.mean(r['plan_seconds']):.3f} |"
+        )
+    summary = [
         f"all: same pick {total['same_pick']}/{total['trials']}, same outcome "
-        f"{total['same_outcome']}/{total['trials']}"
-    )
-    print(
+        f"{total['same_outcome']}/{total['trials']}",
         f"plan per 640x480 view, warm: mean {np.mean(every):.3f} s, median "
-        f"{np.median(every):.3f} s, max {np.max(every):.3f} s over {len(every)} views"
-    )
-    print(
+        f"{np.median(every):.3f} s, max {np.max(every):.3f} s over {len(every)} views",
         f"grasptune plan command, fresh process (imports, model, JSON): "
-        f"{', '.join(f'{c:.2f}' for c in cold)} s"
-    )
+        f"{', '.join(f'{c:.2f}' for c in cold)} s",
+    ]
+    for line in summary:
+        print(line)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "plan.json").write_text(json.dumps({"objects": results, "cold": cold}, indent=1))
+    if not args.no_record:
+        caption = (
+            f"{len(results)} objects, {args.trials} evaluation trials each (seed {args.seed}), "
+            f"on {platform.processor() or platform.machine()}:"
+        )
+        body = "\n".join([caption, "", *lines, "", *(f"- {line}" for line in summary)])
+        record_section(args.record_as, body, command_line(__file__), snapshot=started)
     return 0
 
 

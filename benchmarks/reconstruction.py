@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OBJECTS = REPO_ROOT.parent / "shared" / "objects"
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
@@ -438,7 +440,9 @@ def main() -> None:
     parser.add_argument("--num-grasps", type=int, default=1000)
     parser.add_argument("--grasps-only", action="store_true",
                         help="the 32-view capture only (no 16 / 8 views, no noise)")  # fmt: skip
+    add_record_options(parser, "reconstruction")
     args = parser.parse_args()
+    started = snapshot()
     settings = SETTINGS[:1] if args.grasps_only else SETTINGS
     paths = sorted(args.objects.glob("*.obj"))
     if args.only:
@@ -471,6 +475,9 @@ def main() -> None:
     (args.out / "reconstruction.json").write_text(json.dumps({**meta, "objects": rows}, indent=1))
     scope = f"{len(rows)} objects, " + ("32 views only" if args.grasps_only else "all settings")
     (args.out / "reconstruction.md").write_text(f"commit {commit} ({scope})\n\n{table}\n")
+    if not args.no_record:
+        body = f"{scope}, {args.num_grasps} grasps per reconstruction:\n\n{table}"
+        record_section(args.record_as, body, command_line(__file__), snapshot=started)
 
 
 if __name__ == "__main__":

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 RESULTS = REPO_ROOT / "benchmarks" / "results"
 PAPER_GENERATION_S = 1.2 * 3600  # the paper: 1.2 h of grasp generation per object
@@ -71,8 +73,10 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--keep", type=Path, help="Keep the run folder here.")
     parser.add_argument("--captures", action="store_true", help="Start from a synthetic capture.")
+    add_record_options(parser, None, "run, or run_captures with --captures")
     args, extra = parser.parse_known_args()
     commit = _commit()  # taken now: others may commit while it runs
+    started = snapshot()
 
     grasptune = str(Path(sys.executable).with_name("grasptune"))
     work = Path(tempfile.mkdtemp(prefix="grasptune-run-"))
@@ -160,6 +164,8 @@ def main() -> None:
     if args.keep:
         shutil.copytree(run_dir, args.keep, dirs_exist_ok=True)
     shutil.rmtree(work, ignore_errors=True)
+    if not args.no_record:
+        record_section(args.record_as or name, text, command_line(__file__), snapshot=started)
 
 
 if __name__ == "__main__":

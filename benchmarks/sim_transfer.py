@@ -16,8 +16,10 @@ failures, and the held share by the gravity torque about the closing axis, |((c 
 (c the centre of mass, o the grasp centre, y the closing axis; the object's mass at the
 tabletop's density): the torque that turns the object between the pads during the lift.
 
-The datasets come from ``benchmarks/results/simulation_work/`` (made when missing, as in
-``benchmarks/finetune.py``). Run from the repository root with nothing else running::
+The datasets come from ``benchmarks/results/simulation_work/`` (made when missing: 6,500
+orientation-sampled grasps at the default density, simulated with the ``simulate`` defaults, as
+``benchmarks/simulation.py`` makes them). Run from the repository root with nothing else
+running::
 
     .venv/bin/python benchmarks/sim_transfer.py
 """
@@ -32,8 +34,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from finetune import DEFAULT_OBJECTS, DEFAULT_OUT, dataset
+from record import add_record_options, command_line, record_section, snapshot
 
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_OBJECTS = REPO_ROOT.parent / "shared" / "objects"
+DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 MATCH_DISTANCE = 0.015
 """Largest distance between a candidate's centre and its matched dataset grasp's, metres."""
 MATCH_ANGLE = np.deg2rad(30.0)
@@ -47,6 +52,22 @@ TORQUE_BINS = (
 )
 """Ranges of the weight torque about the closing axis, N m (0.2: the table views' rule,
 :data:`grasptune.learn.scenes.MAX_GRAVITY_TORQUE`)."""
+
+
+def dataset(work: Path, objects: Path, name: str, method: str) -> Path:
+    """The object's dataset for ``method`` with simulation scores (made when missing)."""
+    from grasptune.io.dataset import sim_groups
+    from grasptune.pipeline import GenerateConfig, generate
+    from grasptune.sim.runner import SimulateConfig, simulate
+
+    path = work / f"{name}_{method}.h5"
+    if not path.exists():
+        print(f"  generating {path.name}", flush=True)
+        generate(objects / f"{name}.obj", path, GenerateConfig(method=method))
+    if not sim_groups(path):
+        print(f"  simulating {path.name}", flush=True)
+        simulate(path, SimulateConfig())
+    return path
 
 
 def share(counts: dict) -> str:
@@ -133,7 +154,9 @@ def main() -> int:
     parser.add_argument("--names", nargs="*", default=["048_hammer", "061_foam_brick"])
     parser.add_argument("--trials", type=int, default=300)
     parser.add_argument("--seed", type=int, default=7)
+    add_record_options(parser, "sim_transfer")
     args = parser.parse_args()
+    started = snapshot()
 
     from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.io.dataset import read_gripper, read_scores, read_sim
@@ -226,6 +249,14 @@ def main() -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "sim_transfer.json").write_text(json.dumps(results, indent=2))
     (args.out / "sim_transfer.md").write_text("\n".join(lines) + "\n")
+    if not args.no_record:
+        caption = (
+            f"{args.trials} tabletop trials per object (seed {args.seed}); candidates held on the "
+            "table, by the nearest dataset grasp's free-floating outcome and by the weight "
+            "torque about the closing axis:"
+        )
+        body = caption + "\n\n" + "\n".join(lines)
+        record_section(args.record_as, body, command_line(__file__), snapshot=started)
     return 0
 
 

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OBJECTS = REPO_ROOT.parent / "shared" / "objects"
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
@@ -254,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--probe-trials", type=int, default=300)
     parser.add_argument("--out-dir", type=Path, default=DEFAULT_OUT)
+    add_record_options(parser, "simulation")
     args = parser.parse_args(argv)
+    started = snapshot()
     args.out_dir.mkdir(parents=True, exist_ok=True)
     work = args.out_dir / "simulation_work"
     work.mkdir(exist_ok=True)
@@ -284,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     with open(args.out_dir / "simulation.json", "w") as f:
         json.dump({"meta": meta, "objects": rows, "engine_probe": probe}, f, indent=2)
+    if not args.no_record:
+        record_section(args.record_as, text, command_line(__file__, argv), snapshot=started)
     return 0
 
 

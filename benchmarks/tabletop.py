@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 OBJECTS = ("048_hammer", "010_potted_meat_can", "061_foam_brick")
@@ -88,7 +90,9 @@ def main() -> int:
     parser.add_argument("--baseline-commit", default="5fd8715")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    add_record_options(parser, "tabletop")
     args = parser.parse_args()
+    started = snapshot()
     sys.path.insert(0, str(Path(__file__).parent))
     from grasptune.io.mesh import load_object
     from novel_objects import object_file
@@ -157,6 +161,8 @@ def main() -> int:
     }
     (args.out / "tabletop.json").write_text(json.dumps(results, indent=2) + "\n")
     print(markdown(results))
+    if not args.no_record:
+        record_section(args.record_as, markdown(results), command_line(__file__), snapshot=started)
     return 0
 
 

@@ -550,7 +550,7 @@ def test_ray_auto_with_a_stale_session_file_names_the_dead_address(
 def test_ray_local_starts_a_new_ray_whatever_a_stale_session_file_says(work, capsys, monkeypatch):
     import types
 
-    import grasptune.sim.runner as runner
+    import grasptune.distributed as runner
 
     calls: list[dict] = []
 
