@@ -56,12 +56,12 @@ bench: $(STAMP)
 SHARED ?= ../shared/objects
 NOVEL_OBJECTS := 006_mustard_bottle 010_potted_meat_can 048_hammer 061_foam_brick 065-a_cups
 BASE_OBJECTS := $(filter-out $(NOVEL_OBJECTS),$(basename $(notdir $(wildcard $(SHARED)/*.obj))))
-BASE_DATA := $(BASE_OBJECTS:%=build/base/%_antipodal.h5)
+BASE_DATA := $(BASE_OBJECTS:%=build/base/%.h5)
 
-build/base/%_antipodal.h5: $(SHARED)/%.obj | $(STAMP)
-	$(BIN)/grasptune generate $< --method antipodal --num-grasps 6500 --seed 0 --out $@ --overwrite
-
-base-model: $(BASE_DATA)
+# `grasptune batch` skips the objects its manifest records as done (same mesh, same settings).
+base-model: | $(STAMP)
+	$(BIN)/grasptune batch $(BASE_OBJECTS:%=$(SHARED)/%.obj) --method antipodal --num-grasps 6500 \
+		--seed 0 --no-simulate --out build/base
 	$(BIN)/grasptune train $(BASE_DATA) --labels friction --max-grasps 3000 --epochs 5 --seed 0 \
 		--scene-views 12 --scene-candidates 0 --scene-labels force-closure \
 		--out src/grasptune/models/base.pt --overwrite

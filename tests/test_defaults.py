@@ -36,6 +36,7 @@ def param(function, name):
 def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
     """Per verb, per CLI option (Python name): the API's default and the factor from the CLI's
     unit to the API's (None: compared as is)."""
+    from grasptune.batch.runner import BatchConfig
     from grasptune.evaluation.trials import EvaluateConfig
     from grasptune.export.exporter import export_dataset
     from grasptune.learn.model import ModelConfig
@@ -114,6 +115,14 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "num_samples": (param(GraspPlanner, "num_samples"), None),
             "sensor": (param(GraspPlanner, "sensor"), None),
             "seed": (param(GraspPlanner.plan, "seed"), None),
+        },
+        "batch": {
+            "workers": (field(BatchConfig, "workers"), None),
+            "gripper": (field(GenerateConfig, "gripper"), None),
+            "method": (field(GenerateConfig, "method"), None),
+            "num_grasps": (field(GenerateConfig, "num_grasps"), None),
+            "seed": (field(GenerateConfig, "seed"), None),
+            "simulate": (True, None),
         },
         "run": {
             name: (field(RunConfig, name), None)

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from grasptune import defaults
 from grasptune.batch.objects import BatchObject
 from grasptune.batch.task import ObjectJob, ObjectResult, run_object
 from grasptune.errors import GrasptuneError
@@ -49,7 +50,7 @@ class BatchConfig:
     simulate: SimulateConfig | None
     baseline: bool = False
     ray: str | None = None
-    workers: int = 2
+    workers: int = defaults.SIM_WORKERS
 
     def key(self) -> str:
         """Hash of every setting that decides the datasets (not where or how they run)."""
