@@ -238,8 +238,9 @@ def _generate(
     made = sample_grasps(obj, config, progress, observed=observed, timer=timer, start=start)
     with timer("write"):
         try:
+            mass = config.mass if config.mass is not None else obj.mass  # a URDF's mass
             write_generation(
-                out, obj, made.gripper, made.grasps, made.regions, made.record, mass=config.mass
+                out, obj, made.gripper, made.grasps, made.regions, made.record, mass=mass
             )
         except OSError as exc:
             raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None

@@ -34,9 +34,13 @@ class BatchObject:
 
 
 def _meshes_in(folder: Path) -> list[Path]:
-    return sorted(
+    """The object files of a folder: its URDFs when it holds any (their meshes lie beside
+    them, as in pybullet's ``random_urdfs``), else its mesh files."""
+    files = sorted(
         p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in SUPPORTED_SUFFIXES
     )
+    urdfs = [p for p in files if p.suffix.lower() == ".urdf"]
+    return urdfs or files
 
 
 def expand_sources(sources: list[str | Path]) -> list[Path]:

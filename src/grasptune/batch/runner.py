@@ -158,9 +158,10 @@ def run_batch(
     for obj in objects:
         try:
             data = obj.path.read_bytes()
+            beside = _referenced_files(obj.path)
         except OSError as exc:
             raise GrasptuneError(f"cannot read {obj.path}: {exc.strerror or exc}") from None
-        meshes[obj.name] = _sha256(data)
+        meshes[obj.name] = _sha256(data + b"".join(beside[k] for k in sorted(beside)))
         if _is_done(manifest["objects"].get(obj.name), obj, meshes[obj.name], key, out):
             skipped.append(obj.name)
             continue
@@ -175,6 +176,7 @@ def run_batch(
                 config.baseline,
                 version,
                 str(obj.path),
+                beside,
             )
         )
     sources = {o.name: o for o in objects}
@@ -208,6 +210,24 @@ def run_batch(
     result = BatchResult(out, entries, ran, skipped, time.perf_counter() - started)
     _write_json(out / SUMMARY, summary(result))
     return result
+
+
+def _referenced_files(path: Path) -> dict[str, bytes]:
+    """The files an object file needs beside it (a URDF's mesh), by path relative to it."""
+    if path.suffix.lower() != ".urdf":
+        return {}
+    import os
+
+    from grasptune.io.urdf import read_urdf
+
+    mesh = read_urdf(path).mesh_path
+    relative = os.path.relpath(mesh, path.parent)
+    if relative.startswith(".."):
+        raise GrasptuneError(
+            f"{path} names the mesh {mesh} outside its folder; a batch object's files must lie "
+            "in the URDF's folder or below it"
+        )
+    return {relative: mesh.read_bytes()}
 
 
 def _local_simulate(config: BatchConfig) -> SimulateConfig | None:

@@ -34,6 +34,8 @@ class ObjectJob:
         baseline: also generate with the antipodal baseline (not simulated).
         code_version: the driver's :func:`grasptune.io.hashing.code_version`.
         source: the mesh file's path on the driver (how errors name it).
+        beside: files the object file refers to (a URDF's mesh), by path relative to it, and
+            their bytes.
     """
 
     name: str
@@ -45,6 +47,7 @@ class ObjectJob:
     baseline: bool
     code_version: str
     source: str = ""
+    beside: dict[str, bytes] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,9 @@ def _run(job: ObjectJob, started: float) -> ObjectResult:
         folder = Path(tmp)
         mesh = folder / f"{job.name}{job.suffix}"
         mesh.write_bytes(job.mesh)
+        for relative, data in job.beside.items():
+            (folder / relative).parent.mkdir(parents=True, exist_ok=True)
+            (folder / relative).write_bytes(data)
         dataset = folder / f"{job.name}.h5"
         tick = time.perf_counter()
         made = generate(mesh, dataset, replace(job.generate, mass=job.mass))

@@ -102,7 +102,8 @@ def ceiling_order(candidates: Candidates, known: KnownObject) -> np.ndarray:
 
 
 def load_evaluation_object(path: str | Path):
-    """A mesh file (or a grasptune dataset, whose stored mesh is used) → ``trimesh.Trimesh``."""
+    """A mesh file, a URDF (its mass kept in ``metadata["mass"]``) or a grasptune dataset (its
+    stored mesh and mass) → ``trimesh.Trimesh``."""
     path = Path(path)
     if path.suffix.lower() in (".h5", ".hdf5"):
         from grasptune.io.dataset import read_mesh
@@ -110,7 +111,10 @@ def load_evaluation_object(path: str | Path):
         return read_mesh(path)
     from grasptune.io.mesh import load_object
 
-    return load_object(path).mesh
+    obj = load_object(path)
+    if obj.mass is not None:
+        obj.mesh.metadata["mass"] = obj.mass  # a URDF's mass, used without --mass/--density
+    return obj.mesh
 
 
 TrialFn = Callable[[str, int, dict], None]

@@ -25,7 +25,8 @@ from grasptune.errors import GrasptuneError
 if TYPE_CHECKING:
     import trimesh
 
-SUPPORTED_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+SUPPORTED_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".urdf")
+"""Object files ``load_object`` reads: meshes, and one-object URDFs (:mod:`grasptune.io.urdf`)."""
 
 #: A mesh thinner than this in its thinnest direction has no volume to grasp, metres.
 MIN_THICKNESS = 1e-4
@@ -49,6 +50,7 @@ class ObjectModel:
         unit_scale: factor applied to the file's coordinates (1.0, or 0.001 for millimetres).
         watertight: whether the main body is closed.
         notes: what was changed or found while loading, one sentence each.
+        mass: the object's mass, kg, when the file gives one (a URDF), else None.
     """
 
     mesh: trimesh.Trimesh
@@ -58,6 +60,7 @@ class ObjectModel:
     unit_scale: float
     watertight: bool
     notes: tuple[str, ...]
+    mass: float | None = None
 
     @property
     def extents(self) -> np.ndarray:
@@ -105,6 +108,8 @@ def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
             f"unsupported mesh format '{path.suffix}' for {path}; "
             f"supported: {', '.join(SUPPORTED_SUFFIXES)}"
         )
+    if path.suffix.lower() == ".urdf":
+        return _load_urdf(path, units)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     return object_from_mesh(
         _read(path),
@@ -114,6 +119,28 @@ def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
         sha256=digest,
         label=str(path),
     )
+
+
+def _load_urdf(path: Path, units: str) -> ObjectModel:
+    """A URDF's object: its mesh scaled and placed in the link frame, with the URDF's mass."""
+    from dataclasses import replace
+
+    from grasptune.io.urdf import read_urdf
+
+    urdf = read_urdf(path)
+    if urdf.mesh_path.suffix.lower() not in SUPPORTED_SUFFIXES[:-1]:
+        raise GrasptuneError(
+            f"{path} names the mesh {urdf.mesh_path.name}, which is not a supported mesh format"
+        )
+    mesh = _read(urdf.mesh_path)
+    mesh.apply_transform(np.diag([*urdf.scale, 1.0]))
+    mesh.apply_transform(urdf.origin)
+    digest = hashlib.sha256(path.read_bytes() + urdf.mesh_path.read_bytes()).hexdigest()
+    obj = object_from_mesh(
+        mesh, units=units, name=path.stem, source=str(path.resolve()), sha256=digest,
+        label=f"{path} (mesh {urdf.mesh_path.name})",
+    )  # fmt: skip
+    return replace(obj, mass=urdf.mass)
 
 
 def object_from_mesh(
