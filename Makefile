@@ -20,6 +20,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet $(TORCH)
 	$(BIN)/python -m pip install --quiet -e '.[all,dev]'
+	$(BIN)/grasptune warmup
 	touch $(STAMP)
 
 # The bundled mustard bottle at its published YCB mass (603 g, ../shared/objects/MASSES.md).

@@ -73,6 +73,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "observed_only": (field(GenerateConfig, "observed_only"), None),
         },
         "info": {},
+        "warmup": {},
         "simulate": {
             "workers": (field(SimulateConfig, "workers"), None),
             "friction": (field(SimProtocol, "friction"), None),

@@ -159,6 +159,15 @@ def _print_generate_summary(result, console) -> None:
 
 
 @app.command()
+def warmup() -> None:
+    """Compile and cache the numba kernels now (once per install; make does it)."""
+    from grasptune.kernels import warm_up
+
+    seconds = warm_up()
+    stderr_console().print(f"kernels compiled and cached in {seconds:.1f} s")
+
+
+@app.command()
 def info(
     dataset: Annotated[Path, typer.Argument(help="A grasptune dataset (.h5).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,

@@ -1,0 +1,51 @@
+"""Compiling the numba kernels ahead of the first real command.
+
+numba compiles each kernel (collision, closing regions, duplicates, the orientation sweep) on
+its first call and caches the machine code beside the sources (or in ``NUMBA_CACHE_DIR``), so
+a fresh install's first ``generate`` spends 15–20 s compiling on 2 cores and every later one
+reads the cache. :func:`warm_up` runs the real code paths once on a small box, which compiles and
+caches exactly the signatures the commands use; ``grasptune warmup`` calls it and ``make``
+runs it after installing.
+"""
+
+from __future__ import annotations
+
+import time
+
+KERNELS = (
+    "grasptune.geometry.collision:_any_point_in_boxes",
+    "grasptune.geometry.collision:_box_holds_a_point",
+    "grasptune.geometry.closing_region:_count_regions",
+    "grasptune.geometry.closing_region:_fill_regions",
+    "grasptune.geometry.dedup:_greedy_suppress",
+    "grasptune.samplers.orientation:_visit_and_filter",
+)
+"""Every top-level numba kernel, ``module:function``."""
+
+
+def kernel_dispatchers() -> dict[str, object]:
+    """``module:function`` → the numba dispatcher."""
+    import importlib
+
+    found = {}
+    for entry in KERNELS:
+        module, name = entry.split(":")
+        found[entry] = getattr(importlib.import_module(module), name)
+    return found
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) every kernel through the commands' own code paths:
+    the orientation method and the antipodal baseline on a small box, their closing regions
+    and duplicates. Returns the seconds it took."""
+    import trimesh
+
+    from grasptune.io.mesh import object_from_mesh
+    from grasptune.pipeline import GenerateConfig, sample_grasps
+
+    started = time.perf_counter()
+    box = object_from_mesh(trimesh.creation.box((0.05, 0.06, 0.08)), name="warm-up box")
+    for method in ("orientation", "antipodal"):
+        config = GenerateConfig(method=method, num_grasps=20, num_directions=64, num_rolls=8)
+        sample_grasps(box, config)
+    return time.perf_counter() - started
