@@ -11,6 +11,7 @@ URDF's for pybullet objects):
   - ``views_fc``: + the table-view candidates labelled by force closure on the true mesh;
   - ``views_exec_nominal``: + the same candidates executed in MuJoCo at nominal physics;
   - ``views_exec``: + executed under physics drawn per view (the default of ``finetune``);
+  - ``views_exec_96``: the same with twice the table views (96);
 
 * evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
   same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
@@ -58,6 +59,7 @@ VARIANTS = {
     "views_fc": {"scene_labels": "force-closure"},
     "views_exec_nominal": {"scene_labels": "executed", "scene_physics": "nominal"},
     "views_exec": {"scene_labels": "executed", "scene_physics": "training"},
+    "views_exec_96": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 96},
 }
 HEADLINE = "views_exec"
 
