@@ -12,6 +12,7 @@ URDF's for pybullet objects):
   - ``views_exec_nominal``: + the same candidates executed in MuJoCo at nominal physics;
   - ``views_exec``: + executed under physics drawn per view (the default of ``finetune``);
   - ``views_exec_96``: the same with twice the table views (96);
+  - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
 
 * evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
   same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
@@ -37,6 +38,7 @@ import platform
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from record import add_record_options, command_line, record_section, snapshot
@@ -60,6 +62,11 @@ VARIANTS = {
     "views_exec_nominal": {"scene_labels": "executed", "scene_physics": "nominal"},
     "views_exec": {"scene_labels": "executed", "scene_physics": "training"},
     "views_exec_96": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 96},
+    "views_exec_rank": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "train": {"rank_weight": 1.0},
+    },
 }
 HEADLINE = "views_exec"
 
@@ -109,6 +116,7 @@ def main() -> int:
     from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.learn.model import load_default_or
     from grasptune.learn.stages import DataOptions, finetune_model
+    from grasptune.learn.train import FINETUNE_DEFAULTS
     from grasptune.plan.scoring import NetworkScorer
 
     work = args.out / "finetune_work"
@@ -143,11 +151,13 @@ def main() -> int:
             out = work / f"{name}_{variant}_s{args.seed}.pt"
             started = time.perf_counter()
             if not out.exists():
+                options = {k: v for k, v in VARIANTS[variant].items() if k != "train"}
                 finetune_model(
                     [path],
                     out,
                     base=base.path,
-                    data=DataOptions(seed=args.seed, **VARIANTS[variant]),
+                    train_config=replace(FINETUNE_DEFAULTS, **VARIANTS[variant].get("train", {})),
+                    data=DataOptions(seed=args.seed, **options),
                     overwrite=True,
                 )
             loaded = load_default_or(out)

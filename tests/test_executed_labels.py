@@ -134,7 +134,8 @@ def _lift(height: float) -> np.ndarray:
 def test_executed_scene_labels_on_a_box(brick, rng):
     from grasptune.learn.scenes import scene_examples
 
-    _, _, labels, info = scene_examples(brick, FRANKA, 2, 64, rng)
+    _, _, labels, info, views = scene_examples(brick, FRANKA, 2, 64, rng)
+    assert len(views) == len(labels) and set(views.tolist()) <= {0, 1}
     assert set(np.unique(labels)) <= {BAD, GOOD}
     outcomes = info["scene_outcomes"]
     executed = sum(v for k, v in outcomes.items() if k != "decomposition")

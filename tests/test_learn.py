@@ -436,10 +436,11 @@ def test_scene_examples_label_hidden_collisions_bad(franka, rng):
     from grasptune.learn.scenes import scene_examples
 
     brick = trimesh.creation.box((0.05, 0.075, 0.05))
-    points, centroids, labels, info = scene_examples(
+    points, centroids, labels, info, views = scene_examples(
         brick, franka, 3, 128, rng, labels="force-closure", per_view=200
     )
     assert points.shape == (len(labels), 128, 3) and info["scene_candidates"] == len(labels)
+    assert views.shape == labels.shape and set(views.tolist()) <= {0, 1, 2}
     assert centroids.shape == (len(labels), 3) and np.all(np.isfinite(centroids))
     # a hand's region lies between its pads; the seen brick's centroid is within its size
     assert np.all(np.linalg.norm(centroids, axis=1) < 0.1)
@@ -504,3 +505,74 @@ def test_gravity_torque_is_about_the_closing_axis_only():
     assert gravity_torque(poses, np.array([0.0, 0.0, -0.1]), 1.0)[0] == pytest.approx(
         0.0, abs=1e-12
     )
+
+
+def test_view_groups_are_the_views_with_two_labels():
+    from grasptune.learn.train import view_groups
+
+    labels = np.array([GOOD, BAD, GOOD, GOOD, BAD, BAD, GOOD])
+    examples = GraspExamples(
+        np.zeros((7, 4, 3), np.float32), np.zeros((7, 3), np.float32), labels,
+        np.array([0, 0, 0, 0, 1, 1, 1]), ["a", "b"],
+        view=np.array([0, 0, 1, -1, 0, 0, 1]),
+    )  # fmt: skip
+    groups = [g.tolist() for g in view_groups(examples)]
+    # (a, view 0) has GOOD and BAD; (a, view 1) and (b, view 1) one label; (b, view 0) only BAD.
+    assert groups == [[0, 1]]
+
+
+@pytest.mark.slow
+def test_the_ranking_loss_orders_candidates_within_their_views(tmp_path):
+    """Regions that look alike, told apart by the centroid: with the within-view ranking loss
+    the held candidate of each view scores above the dropped ones of the same view."""
+    from grasptune.learn.model import predict_probabilities
+    from grasptune.learn.train import view_groups
+
+    rng = np.random.default_rng(5)
+    train, val = centred_examples(768, rng), centred_examples(256, rng)
+    train = GraspExamples(
+        train.points, train.centroids, train.labels, train.source, train.names,
+        view=np.arange(len(train)) // 8,
+    )  # fmt: skip
+    val = GraspExamples(
+        val.points, val.centroids, val.labels, val.source, val.names,
+        view=np.arange(len(val)) // 8,
+    )  # fmt: skip
+    config = TrainConfig(epochs=4, learning_rate=3e-3, train_points=64, threads=1, rank_weight=1.0)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(num_points=64))
+    history = fit(model, train, {"val": val}, config, out=tmp_path / "r.pt", key="k", views=train)
+    assert all(np.isfinite(h["rank_loss"]) for h in history)
+    scores = class_scores(predict_probabilities(model, val.points, val.centroids))
+    right = [
+        (scores[g][val.labels[g] == GOOD][:, None] > scores[g][val.labels[g] == BAD][None]).mean()
+        for g in view_groups(val)
+    ]
+    assert np.mean(right) > 0.85
+
+
+def test_ranking_steps_raise_the_better_candidates_of_a_view():
+    """The loss's sign: a few steps on one view's candidates move the better ones' scores
+    above the worse ones' (random regions, so only the ranking loss can do it)."""
+    from grasptune.learn.model import predict_probabilities
+    from grasptune.learn.train import _ranking_pass
+
+    rng = np.random.default_rng(2)
+    points = rng.normal(0, 0.01, (8, 64, 3)).astype(np.float32)
+    labels = np.array([GOOD, BAD, BAD, GOOD, BAD, MID, BAD, GOOD])
+    views = GraspExamples(
+        points, np.zeros((8, 3), np.float32), labels, np.zeros(8, np.int64), ["x"],
+        view=np.zeros(8, np.int64),
+    )  # fmt: skip
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(num_points=64))
+    optimiser = torch.optim.Adam(model.parameters(), lr=1e-2)
+
+    def gap() -> float:
+        scores = class_scores(predict_probabilities(model, points, views.centroids))
+        return float(scores[labels == GOOD].min() - scores[labels == BAD].max())
+
+    before = gap()
+    losses = [_ranking_pass(model, views, 1.0, optimiser, rng) for _ in range(40)]
+    assert losses[-1] < losses[0]
+    assert gap() > max(before, 0.0)

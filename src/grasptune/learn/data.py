@@ -46,8 +46,9 @@ class GraspExamples:
         source: (N,) int64 index into ``names``.
         names: object names, one per source.
         sources: per object, what the examples were made from (file, sha256, label source, counts).
-        table_view: (N,) bool, the example is a candidate of a simulated table view
-            (:mod:`grasptune.learn.scenes`), not a dataset grasp (None: none is).
+        view: (N,) int64, the simulated table view (:mod:`grasptune.learn.scenes`) of its
+            object the example is a candidate of, numbered from 0; −1 for a dataset grasp
+            (None: no example is a view's).
     """
 
     points: np.ndarray
@@ -56,7 +57,7 @@ class GraspExamples:
     source: np.ndarray
     names: list[str]
     sources: list[dict] = field(default_factory=list)
-    table_view: np.ndarray | None = None
+    view: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -69,14 +70,18 @@ class GraspExamples:
             self.source[index],
             self.names,
             self.sources,
-            None if self.table_view is None else self.table_view[index],
+            None if self.view is None else self.view[index],
         )
 
     def is_table_view(self) -> np.ndarray:
-        """(N,) bool: :attr:`table_view`, all False when None."""
-        if self.table_view is None:
-            return np.zeros(len(self), dtype=bool)
-        return self.table_view
+        """(N,) bool: the example is a table view's candidate."""
+        return self.view_ids() >= 0
+
+    def view_ids(self) -> np.ndarray:
+        """(N,) int64: :attr:`view`, all −1 when None."""
+        if self.view is None:
+            return np.full(len(self.labels), -1, dtype=np.int64)
+        return self.view
 
     def class_counts(self) -> dict[str, int]:
         counts = np.bincount(self.labels, minlength=len(CLASS_NAMES))
@@ -98,7 +103,7 @@ class GraspExamples:
             np.concatenate(shifted),
             names,
             sources,
-            np.concatenate([p.is_table_view() for p in parts]),
+            np.concatenate([p.view_ids() for p in parts]),
         )
 
 
@@ -242,7 +247,7 @@ def load_examples(
     if scene_views > 0:
         from grasptune.learn.scenes import SCENE_CANDIDATES, scene_examples
 
-        scene_points, scene_centroids, scene_classes, scene_info = scene_examples(
+        scene_points, scene_centroids, scene_classes, scene_info, scene_view = scene_examples(
             mesh,
             gripper,
             scene_views,
@@ -256,7 +261,9 @@ def load_examples(
         points = np.concatenate([points, scene_points])
         centroids = np.concatenate([centroids, scene_centroids])
         labels_kept = np.concatenate([labels_kept, scene_classes])
-    table_view = np.arange(len(labels_kept)) >= int(keep.sum())
+    view = np.full(len(labels_kept), -1, dtype=np.int64)
+    if scene_views > 0:
+        view[int(keep.sum()) :] = scene_view
     info = {
         "file": str(path),
         "sha256": file_sha256(path),
@@ -275,7 +282,7 @@ def load_examples(
         np.zeros(len(labels_kept), dtype=np.int64),
         [name],
         [info],
-        table_view,
+        view,
     )
 
 

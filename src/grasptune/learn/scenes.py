@@ -137,7 +137,8 @@ def scene_examples(
 
     Returns:
         points (N, P, 3) float32 in the grasp frame, centroids (N, 3) float32 (the view's
-        centroid in each grasp frame, metres), labels (N,) int64, and counts by kind.
+        centroid in each grasp frame, metres), labels (N,) int64, counts by kind, and the view
+        (N,) int64 each candidate came from (0 … ``num_views`` − 1).
     """
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.surface import sample_even
@@ -167,9 +168,9 @@ def scene_examples(
     # candidates drawn from ``rng`` (the force-closure labels draw the same as without them).
     physics_rng = rng.spawn(1)[0]
     boxes = gripper.boxes().collision
-    points, centroids, classes_all = [], [], []
+    points, centroids, classes_all, view_all = [], [], [], []
     counts: dict[str, int] = {}
-    for _ in range(num_views):
+    for view_number in range(num_views):
         executed = sim is not None and physics == "training"
         draw = TRAINING.draw(physics_rng) if executed else NOMINAL_DRAW
         pose = sample_resting_pose(mesh, rng)
@@ -213,9 +214,11 @@ def scene_examples(
         points.append(resample_points(candidates.points[index], num_points, rng))
         centroids.append(candidates.centroids[index])
         classes_all.append(classes[keep])
+        view_all.append(np.full(len(index), view_number, dtype=np.int64))
     if not points:
         empty = np.zeros((0, num_points, 3), np.float32)
-        return empty, np.zeros((0, 3), np.float32), np.zeros(0, np.int64), {}
+        none = np.zeros(0, np.int64)
+        return empty, np.zeros((0, 3), np.float32), none, {}, none
     labels_all = np.concatenate(classes_all)
     info = {
         "scene_views": num_views,
@@ -225,4 +228,10 @@ def scene_examples(
         "scene_outcomes": counts,
         "scene_mass": inertia.mass,
     }
-    return np.concatenate(points), np.concatenate(centroids), labels_all, info
+    return (
+        np.concatenate(points),
+        np.concatenate(centroids),
+        labels_all,
+        info,
+        np.concatenate(view_all),
+    )

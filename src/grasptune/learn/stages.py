@@ -324,6 +324,7 @@ def finetune_model(
         examples = _load_all(paths, data, num_points, callbacks, scorer=_view_scorer(model))
         rng = np.random.default_rng(data.seed)
         train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+        views = train.take(np.flatnonzero(train.is_table_view()))  # each once, for ranking
         train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
         if replay_paths:
             replay_options = DataOptions(
@@ -363,6 +364,7 @@ def finetune_model(
             out=out,
             key=key,
             replay=replay_train,
+            views=views,
             on_batch=callbacks.on_batch,
             on_epoch=callbacks.on_epoch,
         )

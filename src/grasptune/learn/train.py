@@ -33,7 +33,7 @@ from grasptune.errors import GrasptuneError
 
 if TYPE_CHECKING:
     from grasptune.learn.data import GraspExamples
-from grasptune.learn.labels import BAD, CLASS_NAMES, GOOD, class_scores
+from grasptune.learn.labels import BAD, CLASS_NAMES, GOOD, MID, class_scores
 from grasptune.learn.model import centroid_tensor, predict_probabilities
 
 
@@ -54,6 +54,12 @@ class TrainConfig:
             training on 256 draws of the same points gives the same features 3.6× faster on this
             CPU (241 → 857 examples/s, batch 64, 2 threads; ``benchmarks/learning.py``).
         threads: torch threads (None: torch's default, the core count).
+        rank_weight: weight of the within-view ranking loss (0: none). After each epoch's
+            classification batches, every simulated table view's candidates are scored
+            together and each pair of a better- and a worse-labelled candidate of the same view
+            adds RankNet's ``log(1 + exp(z_worse − z_better))``, z the log-odds of the
+            network's expected class value: the evaluation picks the best candidate of a
+            view, so the order within a view is what decides a pick.
     """
 
     epochs: int = defaults.TRAIN_EPOCHS
@@ -64,6 +70,7 @@ class TrainConfig:
     seed: int = defaults.SEED
     train_points: int = 256
     threads: int | None = None
+    rank_weight: float = 0.0
 
     def __post_init__(self) -> None:
         check_seed(self.seed)
@@ -77,6 +84,8 @@ class TrainConfig:
             raise GrasptuneError(f"train_points must be at least 16, got {self.train_points}")
         if self.decay_every < 1:
             raise GrasptuneError(f"decay_every must be at least 1, got {self.decay_every}")
+        if not (self.rank_weight >= 0 and np.isfinite(self.rank_weight)):
+            raise GrasptuneError(f"rank_weight must be 0 or more, got {self.rank_weight}")
 
 
 MAX_SEED = 2**32 - 1
@@ -191,6 +200,7 @@ def fit(
     out: Path,
     key: str,
     replay: GraspExamples | None = None,
+    views: GraspExamples | None = None,
     on_batch: ProgressFn | None = None,
     on_epoch: EpochFn | None = None,
 ) -> list[dict]:
@@ -204,6 +214,8 @@ def fit(
         out: the model file the run will produce (its partial checkpoint sits beside it).
         key: fingerprint of the run; a checkpoint with another key is ignored and replaced.
         replay: examples mixed one to one into every epoch (drawn anew each epoch).
+        views: the simulated table views' candidates (each once) for the ranking loss of
+            ``config.rank_weight``.
         on_batch, on_epoch: progress callbacks.
     """
     import torch
@@ -268,6 +280,9 @@ def fit(
             total += float(loss.detach())
             if on_batch is not None:
                 on_batch(b + 1, num_batches)
+        ranking = None
+        if config.rank_weight > 0 and views is not None and len(views):
+            ranking = _ranking_pass(model, views, config.rank_weight, optimiser, rng)
         scheduler.step()
         recalibrate_batch_norm(model, points, centroids, config.batch_size, rng)
         record: dict[str, Any] = {
@@ -276,6 +291,8 @@ def fit(
             "learning_rate": optimiser.param_groups[0]["lr"],
             "examples": len(labels),
         }
+        if ranking is not None:
+            record["rank_loss"] = ranking
         for name, examples in val.items():
             record[name] = evaluate_examples(model, examples, weights)
         record["seconds"] = time.perf_counter() - started
@@ -294,6 +311,46 @@ def fit(
         if on_epoch is not None:
             on_epoch(record)
     return history
+
+
+def view_groups(examples: GraspExamples) -> list[np.ndarray]:
+    """Indices of each (object, table view) whose candidates have at least two labels."""
+    view = examples.view_ids()
+    groups = []
+    keys = examples.source.astype(np.int64) * (int(view.max(initial=0)) + 1) + view
+    for key in np.unique(keys[view >= 0]):
+        index = np.flatnonzero(keys == key)
+        if len(np.unique(examples.labels[index])) > 1:
+            groups.append(index)
+    return groups
+
+
+def _ranking_pass(model, views: GraspExamples, weight: float, optimiser, rng) -> float | None:
+    """One step per table view of the within-view RankNet loss (:class:`TrainConfig`); batch
+    norm uses its running statistics (a view's candidates are no sample of the data). Returns
+    the mean loss, or None without a view that has two labels."""
+    import torch
+
+    groups = view_groups(views)
+    if not groups:
+        return None
+    model.eval()  # batch norm's running statistics; gradients still flow
+    total = 0.0
+    for g in rng.permutation(len(groups)):
+        index = groups[g]
+        x = torch.from_numpy(np.ascontiguousarray(views.points[index], np.float32))
+        probabilities = torch.softmax(model(x, centroid_tensor(model, views.centroids, index)), 1)
+        value = probabilities[:, GOOD] + 0.5 * probabilities[:, MID]
+        z = torch.logit(value.clamp(1e-4, 1 - 1e-4))
+        labels = torch.from_numpy(views.labels[index])
+        better = labels[:, None] > labels[None, :]  # (n, n): i better than j
+        loss = weight * torch.nn.functional.softplus(z[None, :] - z[:, None])[better].mean()
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        total += float(loss.detach())
+    model.train()
+    return total / len(groups)
 
 
 def _read_checkpoint(path: Path) -> dict | None:
