@@ -1,0 +1,74 @@
+"""Benchmark of a fresh install's first ``generate``: with the numba cache empty, after
+``grasptune warmup``, and warm.
+
+Each measurement is the whole command in a new process (``NUMBA_CACHE_DIR`` pointing at a new,
+empty folder stands in for a fresh install): the cold command compiles every kernel it meets;
+``warmup`` then compiles them all; a command after it, and a second command, read the cache.
+
+Run from the repository root with nothing else running (2 cores)::
+
+    .venv/bin/python benchmarks/first_run.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
+SHARED = REPO_ROOT.parent / "shared" / "objects"
+GRASPTUNE = REPO_ROOT / ".venv" / "bin" / "grasptune"
+
+
+def timed(command: list[str], env: dict) -> float:
+    started = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True, env=env)
+    return time.perf_counter() - started
+
+
+def generate(mesh: Path, out: Path, env: dict) -> float:
+    """Seconds of the whole ``grasptune generate`` of ``mesh`` into ``out``."""
+    return timed([str(GRASPTUNE), "generate", str(mesh), "--out", str(out)], env)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", nargs="+", default=["048_hammer", "006_mustard_bottle"])
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = parser.parse_args()
+    rows = []
+    for name in args.objects:
+        mesh = SHARED / f"{name}.obj"
+        with tempfile.TemporaryDirectory() as work:
+            work = Path(work)
+
+            cold_env = {**os.environ, "NUMBA_CACHE_DIR": str(work / "cold-cache")}
+            cold = generate(mesh, work / "cold.h5", cold_env)
+            warm = generate(mesh, work / "warm.h5", cold_env)
+            fresh_env = {**os.environ, "NUMBA_CACHE_DIR": str(work / "fresh-cache")}
+            warmup = timed([str(GRASPTUNE), "warmup"], fresh_env)
+            after = generate(mesh, work / "after.h5", fresh_env)
+        rows.append(
+            {"object": name, "cold": cold, "warmup": warmup, "after_warmup": after, "warm": warm}
+        )
+        print(
+            f"{name}: first generate, empty cache {cold:.2f} s; warmup {warmup:.2f} s, then "
+            f"generate {after:.2f} s; warm generate {warm:.2f} s",
+            flush=True,
+        )
+    print(f"machine: {platform.processor() or platform.machine()}, Python {sys.version.split()[0]}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "first_run.json").write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
