@@ -43,6 +43,7 @@ test-fast: lint
 # committed figures are in benchmarks/RESULTS.md, updated by hand from these runs.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
+	$(BIN)/python benchmarks/first_run.py
 	$(BIN)/python benchmarks/simulation.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tabletop.py

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 SHARED = REPO_ROOT.parent / "shared" / "objects"
@@ -87,7 +89,9 @@ def main() -> int:
     parser.add_argument("--modes", nargs="+", default=["local", "ray", "cluster1", "cluster2"])
     parser.add_argument("--cluster-objects", type=int, default=4)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    add_record_options(parser, "batch")
     args = parser.parse_args()
+    started = snapshot()
     masses = shared_masses()
     objects = batch_objects(args.objects, masses)
     work = Path(tempfile.mkdtemp(prefix="batch-bench-"))
@@ -114,7 +118,28 @@ def main() -> int:
         )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "batch.json").write_text(json.dumps(rows, indent=1) + "\n")
+    if not args.no_record:
+        record_section(args.record_as, markdown(rows), command_line(__file__), snapshot=started)
     return 0
+
+
+def markdown(rows: list[dict]) -> str:
+    """The modes' table, and the cluster's scaling when both cluster modes ran."""
+    lines = [
+        "| mode | objects | seconds | objects/h | trials/s (whole batch) | held |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['mode']} | {r['done']}/{r['objects']} | {r['seconds']:.0f} | "
+            f"{r['objects_per_hour']:.0f} | {r['trials'] / r['seconds']:.0f} | "
+            f"{r['held']:,}/{r['trials']:,} |"
+        )
+    by_mode = {r["mode"]: r for r in rows}
+    if "cluster1" in by_mode and "cluster2" in by_mode:
+        speedup = by_mode["cluster1"]["seconds"] / by_mode["cluster2"]["seconds"]
+        lines += ["", f"Scaling from 1 to 2 nodes (1 CPU each): {speedup:.2f}×."]
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

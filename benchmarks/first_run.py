@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from record import add_record_options, command_line, record_section, snapshot
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = REPO_ROOT / "benchmarks" / "results"
 SHARED = REPO_ROOT.parent / "shared" / "objects"
@@ -43,7 +45,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=["048_hammer", "006_mustard_bottle"])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    add_record_options(parser, "first_run")
     args = parser.parse_args()
+    started = snapshot()
     rows = []
     for name in args.objects:
         mesh = SHARED / f"{name}.obj"
@@ -67,6 +71,18 @@ def main() -> int:
     print(f"machine: {platform.processor() or platform.machine()}, Python {sys.version.split()[0]}")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "first_run.json").write_text(json.dumps(rows, indent=1) + "\n")
+    if not args.no_record:
+        lines = [
+            "| object | first generate, empty cache | warmup | generate after warmup | warm "
+            "generate |",
+            "|---|---|---|---|---|",
+            *(
+                f"| {r['object']} | {r['cold']:.2f} s | {r['warmup']:.2f} s | "
+                f"{r['after_warmup']:.2f} s | {r['warm']:.2f} s |"
+                for r in rows
+            ),
+        ]
+        record_section(args.record_as, "\n".join(lines), command_line(__file__), snapshot=started)
     return 0
 
 
