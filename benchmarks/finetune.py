@@ -11,7 +11,7 @@ URDF's for pybullet objects):
   - ``views_fc``: + the table-view candidates labelled by force closure on the true mesh;
   - ``views_exec_nominal``: + the same candidates executed in MuJoCo at nominal physics;
   - ``views_exec``: + executed under physics drawn per view (the default of ``finetune``);
-  - ``views_exec_96``: the same with twice the table views (96);
+  - ``views_exec_96``, ``views_exec_192``: the same with twice and four times the table views;
   - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
 
 * evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
@@ -62,6 +62,7 @@ VARIANTS = {
     "views_exec_nominal": {"scene_labels": "executed", "scene_physics": "nominal"},
     "views_exec": {"scene_labels": "executed", "scene_physics": "training"},
     "views_exec_96": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 96},
+    "views_exec_192": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 192},
     "views_exec_rank": {
         "scene_labels": "executed",
         "scene_physics": "training",
