@@ -29,6 +29,8 @@ BLOCKS = {
     "sim_transfer": ("sim_transfer",),
     "run": ("run", "run_captures"),
     "reconstruction": ("reconstruction",),
+    "first_run": ("first_run",),
+    "batch": ("batch",),
 }
 
 
@@ -317,7 +319,7 @@ def test_every_bench_script_records_its_block():
     assert {"generation", "simulation", "finetune", "run"} <= set(scripts), scripts
     unknown = set(scripts) - set(BLOCKS)
     assert not unknown, f"add the RESULTS.md block(s) of {sorted(unknown)} to BLOCKS"
-    for script in {*scripts, "reconstruction"}:
+    for script in {*scripts, "reconstruction", "batch"}:
         tree = ast.parse((BENCHMARKS / f"{script}.py").read_text())
         calls = _calls(tree)
         assert "record_section" in calls, f"benchmarks/{script}.py never calls record_section"
