@@ -107,6 +107,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="fine-tuning seed")
     parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    parser.add_argument(
+        "--headline",
+        default=HEADLINE,
+        choices=list(VARIANTS),
+        help=f"the variant whose models are checked on the base set (default {HEADLINE})",
+    )
     parser.add_argument("--tag", default="finetune", help="name of the results files")
     add_record_options(parser, "finetune")
     args = parser.parse_args()
@@ -137,6 +143,7 @@ def main() -> int:
         "seed": args.seed,
         "eval_seed": args.eval_seed,
         "variants": args.variants,
+        "headline": args.headline,
         "novel": {},
         "regression": {},
     }
@@ -170,7 +177,7 @@ def main() -> int:
             }
             print(f"  fine-tune {variant}: {time.perf_counter() - started:.0f} s", flush=True)
             scorers[variant] = NetworkScorer(loaded.model)
-            if variant == HEADLINE:
+            if variant == args.headline:
                 headline[name] = loaded.model
         config = EvaluateConfig(
             trials=args.trials,
@@ -293,7 +300,8 @@ def markdown(results: dict) -> str:
         lines += [
             "",
             "Objects of the base set: the base model against each object's "
-            f"{HEADLINE} model (⚠: a paired loss with p < 0.05 or more than 5 points).",
+            f"{results.get('headline', HEADLINE)} model (⚠: a paired loss with p < 0.05 or more "
+            "than 5 points).",
             "",
             "| object | base | " + " | ".join(t.removeprefix("tuned_") for t in tuned) + " |",
             "|---|---|" + "---|" * len(tuned),
