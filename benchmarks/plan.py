@@ -29,7 +29,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -73,17 +72,15 @@ def write_view(folder: Path, depth_counts, intrinsics, camera_to_base) -> dict[s
 def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
     """The planner against the evaluation on ``trials`` trials of one object."""
     sys.path.insert(0, str(Path(__file__).parent))
-    from grasptune.evaluation.trials import EvaluateConfig, evaluate_object
+    from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, trial_view
     from grasptune.io.mesh import load_object
     from grasptune.learn.model import load_default_or
-    from grasptune.learn.variation import evaluation_draw
     from grasptune.plan import files as plan_files
     from grasptune.plan.planner import GraspPlanner
     from grasptune.plan.scoring import NetworkScorer
     from grasptune.sensing.camera import D435_COLOUR_640
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.sensor import get_sensor
-    from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
     from novel_objects import object_file
 
@@ -97,14 +94,14 @@ def compare_object(name: str, trials: int, seed: int, work: Path) -> dict:
     sensor = get_sensor("d435")
     rows, seconds = [], []
     for trial in range(trials):
-        rng = np.random.default_rng([seed, trial])
-        draw = evaluation_draw(config.physics, seed, trial)
-        with sim.physics(draw.physics):
-            pose = sim.sample_pose(rng)
-        scene = table_scene(mesh.vertices, mesh.faces, pose)
-        target = scene.vertices.mean(axis=0) + np.asarray(draw.aim_offset)
-        camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
-        trial_sensor = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
+        trial_world = trial_view(sim, mesh, config, trial, sensor)
+        rng, draw, pose, scene = (
+            trial_world.rng,
+            trial_world.draw,
+            trial_world.pose,
+            trial_world.scene,
+        )
+        camera, trial_sensor = trial_world.camera, trial_world.sensor
         view = Renderer(scene).render(D435_COLOUR_640, camera, trial_sensor, rng)
         written = write_view(
             work / "views" / name / f"{trial:03d}", view.depth, D435_COLOUR_640, camera

@@ -9,7 +9,7 @@ the tasks check the code version they run against the driver's.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Hashable, Iterator
 from typing import Any
 
 from grasptune.errors import GrasptuneError
@@ -91,3 +91,17 @@ def ray_session(address: str, num_cpus: int | None, purpose: str) -> Iterator[An
     finally:
         if started_here:
             ray.shutdown()
+
+
+def finished(ray: Any, pending: dict[Any, Hashable]) -> Iterator[tuple[Hashable, Any]]:
+    """``(key, ref)`` of each task of ``pending`` (object ref → key) as it finishes; Ctrl-C
+    cancels the tasks still running."""
+    pending = dict(pending)
+    while pending:
+        try:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+        except KeyboardInterrupt:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+        yield pending.pop(ready[0]), ready[0]

@@ -278,21 +278,14 @@ def _store(out: Path, result: ObjectResult, obj: BatchObject, mesh_sha: str, key
 
 def _run_ray(jobs: list[ObjectJob], config: BatchConfig, finish: Callable) -> None:
     """Each job a Ray task (1 CPU, retried when its worker dies); results in finishing order."""
-    from grasptune.distributed import ray_session
+    from grasptune.distributed import finished, ray_session
 
     with ray_session(config.ray, config.workers, "batch --ray") as ray:
         task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(run_object)
         pending = {task.remote(job): job.name for job in jobs}
-        while pending:
+        for name, ref in finished(ray, pending):
             try:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-            except KeyboardInterrupt:
-                for ref in pending:
-                    ray.cancel(ref, force=True)
-                raise
-            name = pending.pop(ready[0])
-            try:
-                result = ray.get(ready[0])
+                result = ray.get(ref)
             except Exception as exc:
                 reason = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
                 result = ObjectResult(

@@ -117,6 +117,53 @@ def load_evaluation_object(path: str | Path):
     return obj.mesh
 
 
+@dataclass(frozen=True)
+class TrialView:
+    """The world of one trial before its depth image: what :func:`trial_view` draws.
+
+    Attributes:
+        rng: the trial's stream, drawn up to the camera; the render's noise and GPG's samples
+            continue it.
+        draw: the trial's physics and camera draw
+            (:func:`grasptune.learn.variation.evaluation_draw`).
+        pose: (4, 4) the settled object's pose, world frame, metres.
+        scene: the posed object on the table.
+        camera: (4, 4) camera-to-world pose, OpenCV frame.
+        sensor: the depth-noise model with the trial's noise scale.
+    """
+
+    rng: np.random.Generator
+    draw: Any
+    pose: np.ndarray
+    scene: Any
+    camera: np.ndarray
+    sensor: Any
+
+
+def trial_view(sim, mesh, config: EvaluateConfig, trial: int, sensor) -> TrialView:
+    """Trial ``trial``'s settled pose, camera and sensor, seeded by ``(config.seed, trial)``.
+
+    Args:
+        sim: the object's :class:`~grasptune.sim.tabletop.TabletopSim`.
+        mesh: the object's mesh, metres, object frame.
+        config: the evaluation's settings (seed, physics).
+        trial: the trial's number.
+        sensor: the nominal depth-noise model.
+    """
+    from grasptune.learn.variation import evaluation_draw
+    from grasptune.sensing.views import table_scene, view_camera
+
+    rng = np.random.default_rng([config.seed, trial])
+    draw = evaluation_draw(config.physics, config.seed, trial)
+    with sim.physics(draw.physics):
+        pose = sim.sample_pose(rng)
+    scene = table_scene(mesh.vertices, mesh.faces, pose)
+    target = scene.vertices.mean(axis=0) + np.asarray(draw.aim_offset)
+    camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
+    scaled = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
+    return TrialView(rng, draw, pose, scene, camera, scaled)
+
+
 TrialFn = Callable[[str, int, dict], None]
 """``on_trial(object_name, trial, record)`` after each trial."""
 
@@ -148,12 +195,10 @@ def evaluate_object(
     """
     from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
-    from grasptune.learn.variation import evaluation_draw
     from grasptune.plan.cloud import capture_cloud
     from grasptune.plan.planner import view_candidates
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.sensor import get_sensor
-    from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.tabletop import TabletopSim
 
     gripper = load_gripper(config.gripper)
@@ -173,15 +218,9 @@ def evaluate_object(
     seconds = {s: float(sum(r["seconds"] for r in records[s])) for s in scorers}
     for trial in range(first, config.trials):
         started = time.perf_counter()
-        rng = np.random.default_rng([config.seed, trial])
-        draw = evaluation_draw(config.physics, config.seed, trial)
-        with sim.physics(draw.physics):
-            pose = sim.sample_pose(rng)
-        scene = table_scene(mesh.vertices, mesh.faces, pose)
-        target = scene.vertices.mean(axis=0) + np.asarray(draw.aim_offset)
-        camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
-        trial_sensor = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
-        cloud = capture_cloud(scene, camera, rng, trial_sensor, renderer=Renderer(scene))
+        view = trial_view(sim, mesh, config, trial, sensor)
+        rng, draw, pose, scene = view.rng, view.draw, view.pose, view.scene
+        cloud = capture_cloud(scene, view.camera, rng, view.sensor, renderer=Renderer(scene))
         candidates = view_candidates(cloud, gripper, rng, config.num_samples)
         known = KnownObject(mesh, pose, gripper.max_opening, surface, boxes)
         picks: dict[str, tuple[int, float]] = {}

@@ -338,7 +338,7 @@ class GraspPlanner:
                 raise GrasptuneError("the cloud has no camera pose; give table_to_camera")
             table_to_camera = invert_rigid(cloud.camera_to_world)
         candidates = view_candidates(cloud, self.gripper, rng, self.num_samples)
-        found = tick_candidates = time.perf_counter()
+        found = time.perf_counter()
         if candidates is None or len(candidates) == 0:
             scores, order = np.zeros(0), np.zeros(0, dtype=np.int64)
         else:
@@ -346,7 +346,7 @@ class GraspPlanner:
             order = np.argsort(-scores, kind="stable")
         if top is not None:
             order = order[:top]
-        seconds = {"candidates": tick_candidates - tick, "scoring": time.perf_counter() - found}
+        seconds = {"candidates": found - tick, "scoring": time.perf_counter() - found}
         poses_table = np.zeros((0, 4, 4)) if candidates is None else candidates.poses[order]
         widths, contacts = (
             (np.zeros(0), np.zeros((0, 2, 3)))

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from grasptune import defaults
-from grasptune.distributed import check_ray, ray_session
+from grasptune.distributed import check_ray, finished, ray_session
 from grasptune.errors import GrasptuneError
 from grasptune.gripper import GripperSpec
 from grasptune.io.hashing import file_sha256
@@ -420,15 +420,8 @@ def _run_ray(config, recipe, setup, bounds, todo, checkpoint, progress, resumed:
             task.remote(recipe_ref, setup.take(slice(*bounds[i])), 1, config.batch): i for i in todo
         }
         done, n = resumed, bounds[-1][1]
-        while pending:
-            try:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-            except KeyboardInterrupt:
-                for ref in pending:
-                    ray.cancel(ref, force=True)
-                raise
-            i = pending.pop(ready[0])
-            checkpoint.store(i, slice(*bounds[i]), ray.get(ready[0]))
+        for i, ref in finished(ray, pending):
+            checkpoint.store(i, slice(*bounds[i]), ray.get(ref))
             done += bounds[i][1] - bounds[i][0]
             if progress:
                 progress(done, n)
