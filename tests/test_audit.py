@@ -3,7 +3,8 @@
 The samplers test collision against surface samples and the closing path with single rays. Here
 every box of the open gripper is filled with a grid of points and tested with the mesh's own
 inside test, the contacts are checked to lie on the mesh, and the stored minimal friction is
-recomputed from the mesh's face normals at the contacts.
+recomputed from normals found with trimesh's own queries at the contacts. For pad contacts, the
+volume each pad sweeps before its contact is checked to hold no part of the object.
 """
 
 import numpy as np
@@ -24,24 +25,88 @@ def box_grid(lo, hi, step=0.003):
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
-@pytest.mark.parametrize("name", AUDITED)
-@pytest.mark.parametrize("sampler", [sample_orientation_grasps, sample_antipodal_grasps])
-def test_kept_grasps_pass_a_volumetric_audit(name, sampler, franka):
+def audited_grasps(name, sampler, franka, options):
+    """60 of 400 grasps of a shared scan, its mesh; skips without the shared objects."""
     paths = [p for p in shared_meshes() if p.stem == name]
     if not paths:
         pytest.skip("shared objects not available")
-    obj = load_object(paths[0])
-    mesh = obj.mesh
-    context = SamplerContext(mesh, franka, SamplingOptions(), np.random.default_rng(0))
+    mesh = load_object(paths[0]).mesh
+    context = SamplerContext(mesh, franka, options, np.random.default_rng(0))
     grasps = sampler(context, 400, np.random.default_rng(1)).grasps
     pick = np.random.default_rng(2).choice(len(grasps), size=60, replace=False)
-    grasps = grasps.take(pick)
+    return grasps.take(pick), mesh
 
-    # 1. No part of the open gripper is inside the object (3 mm grid in every box).
+
+def assert_open_hand_is_outside(grasps, mesh, franka):
+    """No part of the open gripper is inside the object (3 mm grid in every box)."""
     local = np.concatenate([box_grid(lo, hi) for lo, hi in franka.boxes().collision])
     world = np.einsum("nij,pj->npi", grasps.rotations, local) + grasps.origins[:, None]
     inside = mesh.contains(world.reshape(-1, 3)).reshape(len(grasps), -1)
     assert not inside.any(), f"{inside.any(axis=1).sum()} of {len(grasps)} grasps penetrate"
+
+
+def reference_normals(mesh, points: np.ndarray, facing: np.ndarray, radius: float) -> np.ndarray:
+    """Area-weighted normals of the faces whose centroid lies within ``radius`` of each point
+    and that face the same way as ``facing``, by trimesh's KD-tree: (M, 3)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(mesh.triangles_center)
+    out = np.empty_like(points)
+    for i, near in enumerate(tree.query_ball_point(points, radius)):
+        n = mesh.face_normals[near] * mesh.area_faces[near, None]
+        n = n[n @ facing[i] > 0]
+        mean = n.sum(axis=0)
+        out[i] = mean / np.linalg.norm(mean) if len(n) else facing[i]
+    return out
+
+
+@pytest.mark.parametrize("name", AUDITED)
+@pytest.mark.parametrize("sampler", [sample_orientation_grasps, sample_antipodal_grasps])
+def test_pad_contact_grasps_pass_a_volumetric_audit(name, sampler, franka):
+    options = SamplingOptions()
+    grasps, mesh = audited_grasps(name, sampler, franka, options)
+    assert_open_hand_is_outside(grasps, mesh, franka)
+
+    # 1. Each contact is on the surface, up to its patch's depth.
+    _, distance, _ = mesh.nearest.on_surface(grasps.contacts.reshape(-1, 3))
+    assert distance.max() < 2 * options.pad_depth
+
+    # 2. Before its contact, each pad sweeps through empty space: a 1 mm grid of its face,
+    #    from the open finger to 1.5 mm short of its first point (the dense cloud has a point
+    #    per mm², so a feature may reach about that much nearer), holds no point of the mesh.
+    lo, hi = franka.boxes().closing_region
+    face = box_grid([lo[0], 0.0, lo[2]], [hi[0], 0.001, hi[2]], step=0.001)[:, [0, 2]]
+    local = np.einsum("nji,nkj->nki", grasps.rotations, grasps.contacts - grasps.origins[:, None])
+    for side, sign in ((0, -1.0), (1, 1.0)):
+        stop = np.abs(local[:, side, 1]) + options.pad_depth + 0.0015  # (N,) |y| of the stop
+        travel = np.linspace(0.0, 1.0, 12)
+        ys = sign * (lo[1] * -1 - travel[None, :] * (lo[1] * -1 - stop[:, None]))  # (N, T)
+        swept = np.zeros((len(grasps), len(travel), len(face), 3))
+        swept[..., 0] = face[None, None, :, 0]
+        swept[..., 1] = ys[:, :, None]
+        swept[..., 2] = face[None, None, :, 1]
+        world = np.einsum("nij,ntpj->ntpi", grasps.rotations, swept) + grasps.origins[:, None, None]
+        inside = mesh.contains(world.reshape(-1, 3)).reshape(len(grasps), -1)
+        assert inside.mean() < 1e-3, f"pad {side}: {inside.any(axis=1).sum()} sweeps hit the object"
+
+    # 3. The normals agree with trimesh's own neighbourhood query, and so does μ.
+    facing = np.concatenate([-grasps.rotations[:, :, 1], grasps.rotations[:, :, 1]])
+    points = np.concatenate([grasps.contacts[:, 0], grasps.contacts[:, 1]])
+    reference = reference_normals(mesh, points, facing, options.normal_radius)
+    reference = np.stack([reference[: len(grasps)], reference[len(grasps) :]], axis=1)
+    cos = np.sum(reference * grasps.normals, axis=-1)
+    assert np.median(np.degrees(np.arccos(np.clip(cos, -1, 1)))) < 3.0
+    recomputed = min_friction(grasps.contacts, reference)
+    close = np.abs(np.arctan(recomputed) - np.arctan(grasps.min_friction)) < np.radians(5)
+    assert close.mean() > 0.9
+
+
+@pytest.mark.parametrize("name", AUDITED)
+@pytest.mark.parametrize("sampler", [sample_orientation_grasps, sample_antipodal_grasps])
+def test_centre_line_grasps_pass_a_volumetric_audit(name, sampler, franka):
+    options = SamplingOptions(contact_model="centre-line", normal_radius=0.0)
+    grasps, mesh = audited_grasps(name, sampler, franka, options)
+    assert_open_hand_is_outside(grasps, mesh, franka)
 
     # 2. Contacts on the surface; recomputed minimal friction matches the stored one.
     _, distance, faces = mesh.nearest.on_surface(grasps.contacts.reshape(-1, 3))

@@ -70,6 +70,8 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "rolls": (field(GenerateConfig, "num_rolls"), None),
             "dedup_distance": (field(GenerateConfig, "dedup_distance"), MM),
             "dedup_angle": (field(GenerateConfig, "dedup_angle_deg"), None),
+            "contacts": (field(GenerateConfig, "contact_model"), None),
+            "normal_radius": (field(GenerateConfig, "normal_radius"), MM),
             "observed_only": (field(GenerateConfig, "observed_only"), None),
         },
         "info": {},

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from grasptune.geometry.force_closure import min_friction
 from grasptune.geometry.rotations import orientation_set
 from grasptune.samplers.antipodal import (
     AntipodalOptions,
@@ -49,6 +50,15 @@ def box_context(franka):
     return SamplerContext(box, franka, SamplingOptions(), np.random.default_rng(0))
 
 
+@pytest.fixture(scope="module")
+def box_line_context(franka):
+    """The box with Dex-Net's centre-line contacts and the triangles' own normals."""
+    box = trimesh.creation.box(extents=EXTENTS)
+    box.apply_translation([0.1, 0.2, 0.3])
+    options = SamplingOptions(contact_model="centre-line", normal_radius=0.0)
+    return SamplerContext(box, franka, options, np.random.default_rng(0))
+
+
 def test_axis_aligned_box_grasp_width_equals_extent(box_context):
     """Closing straight across each face pair gives exactly the box's extent as the width."""
     centre = np.array([0.1, 0.2, 0.3])
@@ -62,7 +72,10 @@ def test_axis_aligned_box_grasp_width_equals_extent(box_context):
         grasps.append(found)
         assert len(grasps[-1]) == 1, funnel
         assert grasps[-1].widths[0] == pytest.approx(EXTENTS[axis], abs=1e-6)
-        assert grasps[-1].min_friction[0] == pytest.approx(0.0, abs=1e-6)
+        # The pads' contacts are the centroids of random samples (1 per mm²) of the two faces
+        # they press on: their line is within about a degree of the closing axis.
+        assert grasps[-1].min_friction[0] < 0.03
+        assert np.allclose(grasps[-1].normals[0], [-closing, closing], atol=1e-9)
     closing = np.eye(3)[2]  # across the 120 mm: wider than the gripper
     rot = np.column_stack([np.eye(3)[0], closing, np.cross(np.eye(3)[0], closing)])
     none, funnel = evaluate_one(box_context, centre - closing * EXTENTS[2] / 2, rot)
@@ -70,12 +83,12 @@ def test_axis_aligned_box_grasp_width_equals_extent(box_context):
 
 
 @pytest.mark.parametrize("method", ["orientation", "antipodal"])
-def test_box_grasps_span_the_box_and_are_valid(box_context, franka, method):
+def test_centre_line_box_grasps_span_the_box_and_are_valid(box_line_context, franka, method):
     rng = np.random.default_rng(5)
     if method == "orientation":
-        result = sample_orientation_grasps(box_context, 800, rng)
+        result = sample_orientation_grasps(box_line_context, 800, rng)
     else:
-        result = sample_antipodal_grasps(box_context, 800, rng)
+        result = sample_antipodal_grasps(box_line_context, 800, rng)
     grasps = result.grasps
     assert len(grasps) == 800 and not result.exhausted
     assert grasps.widths.max() <= franka.max_opening
@@ -100,9 +113,70 @@ def test_box_grasps_span_the_box_and_are_valid(box_context, franka, method):
     assert f.tried == sum(f.removed.values()) + f.distinct and f.kept == 800
 
 
-def test_sphere_grasps_are_symmetric_and_near_antipodal_with_a_tight_filter(franka):
-    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
+@pytest.mark.parametrize("method", ["orientation", "antipodal"])
+def test_pad_contacts_on_a_box_are_where_the_pads_first_touch(box_context, franka, method):
+    """Each pad closes over its whole face: its contact lies on the box within the pad's
+    footprint, the width is where the fingers stop (the region's extreme points), and μ is the
+    force closure of those contacts with the faces' normals."""
+    rng = np.random.default_rng(5)
+    if method == "orientation":
+        result = sample_orientation_grasps(box_context, 600, rng)
+    else:
+        result = sample_antipodal_grasps(box_context, 600, rng)
+    grasps = result.grasps
+    assert len(grasps) == 600
+    centre = np.array([0.1, 0.2, 0.3])
+    depth = np.min(EXTENTS / 2 - np.abs(grasps.contacts - centre), axis=-1)  # (N, 2) inside
+    assert depth.min() >= -1e-9 and depth.max() <= 2 * box_context.options.pad_depth
+    local = np.einsum("nji,nkj->nki", grasps.rotations, grasps.contacts - grasps.origins[:, None])
+    half_pad = np.array([franka.pad_length, franka.pad_width]) / 2
+    assert np.all(np.abs(local[..., [0, 2]]) <= half_pad + 1e-9)
+    assert np.all(local[:, 0, 1] < 0) and np.all(local[:, 1, 1] > 0)
+    # Each contact is its patch's centroid, at most the patch's depth behind the first point.
+    behind = grasps.widths - (local[:, 1, 1] - local[:, 0, 1])
+    assert behind.min() >= -1e-9 and behind.max() <= 2 * box_context.options.pad_depth + 1e-9
+    assert grasps.widths.max() <= franka.max_opening - 2 * box_context.options.clearance
+    # The normals are the box's face normals (flat faces: the neighbourhood mean is exact),
+    # except within the radius of an edge, where at most the two faces' normals mix.
+    face_axis = np.abs(grasps.normals).max(axis=-1)
+    assert np.mean(face_axis > 1 - 1e-9) > 0.8
+    np.testing.assert_allclose(
+        grasps.min_friction, min_friction(grasps.contacts, grasps.normals), rtol=1e-12
+    )
+    f = result.funnel
+    assert f.tried == sum(f.removed.values()) + f.distinct
+
+
+def test_pads_on_a_sphere_touch_where_its_normal_faces_them(franka):
+    """A flat pad meets a sphere where the sphere's normal is along the closing axis whenever
+    that tangent point lies on the pad: the contacts are the two tangent points, μ is near 0
+    and the width is the diameter (a centre line off the centre would need friction). Off the
+    pad, the pad's edge touches first."""
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=0.03)
     context = SamplerContext(sphere, franka, SamplingOptions(), np.random.default_rng(0))
+    grasps = sample_orientation_grasps(context, 400, np.random.default_rng(1)).grasps
+    closing = grasps.rotations[:, :, 1]
+    centre = np.einsum("nji,nj->ni", grasps.rotations, -grasps.origins)  # in the grasp frame
+    on_pad = (np.abs(centre[:, 0]) < franka.pad_length / 2 - 0.001) & (
+        np.abs(centre[:, 2]) < franka.pad_width / 2 - 0.001
+    )
+    assert on_pad.sum() > 30 and (~on_pad).sum() > 50
+    tangent = np.stack([-0.03 * closing, 0.03 * closing], axis=1)
+    offset = np.linalg.norm(grasps.contacts - tangent, axis=-1)  # (N, 2)
+    assert offset[on_pad].max() < 0.004
+    np.testing.assert_allclose(grasps.widths[on_pad], 0.06, atol=1e-3)
+    assert np.quantile(grasps.min_friction[on_pad], 0.9) < 0.12
+    # Off the pad the contacts lie on its rim: |x| = L/2 or |z| = H/2 in the grasp frame.
+    local = np.einsum("nji,nkj->nki", grasps.rotations, grasps.contacts - grasps.origins[:, None])
+    half_pad = np.array([franka.pad_length, franka.pad_width]) / 2
+    rim = np.max(np.abs(local[..., [0, 2]]) / half_pad, axis=-1)
+    assert np.median(rim[~on_pad]) > 0.85
+
+
+def test_centre_line_sphere_grasps_are_symmetric_and_near_antipodal_with_a_tight_filter(franka):
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
+    options = SamplingOptions(contact_model="centre-line", normal_radius=0.0)
+    context = SamplerContext(sphere, franka, options, np.random.default_rng(0))
     rng = np.random.default_rng(1)
     result = sample_orientation_grasps(context, 300, rng)
     grasps = result.grasps
@@ -184,7 +258,8 @@ def test_a_finger_that_would_meet_another_part_first_is_rejected(franka):
     other = plate.copy()
     other.apply_translation((0.025, 0, 0))
     pair = trimesh.util.concatenate([plate, other])
-    context = SamplerContext(pair, franka, SamplingOptions(), np.random.default_rng(0))
+    options = SamplingOptions(contact_model="centre-line")  # the test walks the centre line
+    context = SamplerContext(pair, franka, options, np.random.default_rng(0))
     closing = np.array([1.0, 0, 0])
     approach = np.array([0, 0, -1.0])
     rot = np.column_stack([approach, closing, np.cross(approach, closing)])

@@ -65,6 +65,20 @@ def generate(
             "or the value a reconstruction's sidecar recommends)."
         ),
     ] = None,
+    contacts: Annotated[
+        str,
+        typer.Option(
+            help="Contacts where the pads first touch over their whole face (pads), or where "
+            "the closing axis meets the surface (centre-line, as Dex-Net)."
+        ),
+    ] = defaults.CONTACT_MODEL,
+    normal_radius: Annotated[
+        float,
+        typer.Option(
+            help="Contact normals: mean surface normal within this radius, mm (0: the "
+            "contact triangle's own)."
+        ),
+    ] = defaults.NORMAL_RADIUS * 1000.0,
     observed_only: Annotated[
         bool,
         typer.Option(
@@ -105,6 +119,8 @@ def generate(
         dedup_distance=dedup_distance / 1000.0,
         dedup_angle_deg=dedup_angle,
         max_friction=max_friction,
+        contact_model=contacts,
+        normal_radius=normal_radius / 1000.0,
         observed_only=observed_only,
         mass=mass,
     )

@@ -7,7 +7,22 @@ set (grasp count, spacing, region points, ...) are in :mod:`grasptune.defaults`.
 import numpy as np
 
 #: Version of the HDF5 dataset layout written by :mod:`grasptune.io.dataset`.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2: contacts where the pads first touch, normals from the surrounding surface, and the
+contact model's fields (:mod:`grasptune.io.dataset`); 1 (still read): centre-line contacts with
+their triangles' normals."""
+
+#: Contact normals are the mean surface normal within this radius, metres
+#: (:mod:`grasptune.geometry.normals`): about a ninth of an 18 mm pad, wider than the 1-3 mm
+#: triangles of a scan, narrower than the features a pad can feel.
+CONTACT_NORMAL_RADIUS = 0.002
+
+#: Points within this distance of a pad's first contact form its contact patch, metres
+#: (:mod:`grasptune.geometry.pads`): about the give of a rubber pad under the closing force.
+PAD_CONTACT_DEPTH = 0.0005
+
+#: Contact models of ``generate`` (``--contacts``).
+CONTACT_MODELS = ("pads", "centre-line")
 
 #: PointNetGPD's friction sweep (dex-net ``generate-dataset-canny.py``): a grasp's label is the
 #: smallest of these at which it is force-closed; not force-closed at 2.0 means discarded.

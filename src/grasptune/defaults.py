@@ -46,6 +46,13 @@ DEDUP_ANGLE_DEG = 10.0
 MAX_FRICTION = _constants.MAX_LABELLED_FRICTION
 """Largest force-closure μ a kept grasp may need (2.0, the top of PointNetGPD's sweep); a
 reconstruction's sidecar may advise less."""
+NORMAL_RADIUS = _constants.CONTACT_NORMAL_RADIUS
+"""Contact normals are the mean surface normal within this radius, m (CLI: mm; 0: each
+contact triangle's own normal)."""
+CONTACT_MODEL = "pads"
+"""Where ``generate`` puts a grasp's contacts (``--contacts``): where the pads first touch over
+their whole face (``pads``), or where the closing axis through the grasp point meets the surface
+(``centre-line``, Dex-Net's and PointNetGPD's contacts)."""
 OBSERVED_ONLY = True
 """On a reconstruction, keep only grasps whose contacts rest on surface a camera saw."""
 

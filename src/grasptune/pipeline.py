@@ -12,14 +12,11 @@ from typing import Any
 import numpy as np
 
 from grasptune import defaults
-from grasptune.constants import MAX_LABELLED_FRICTION
+from grasptune.constants import CONTACT_MODELS, MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
 from grasptune.io.paths import check_output_path, folder_writable  # noqa: F401 (re-exported)
 
 METHODS = ("orientation", "antipodal")
-
-#: Dense cloud for closing regions: one point per mm² on average.
-REGION_SPACING = 0.001
 
 
 class StepTimer:
@@ -55,6 +52,10 @@ class GenerateConfig:
     max_friction: float = defaults.MAX_FRICTION
     """Keep grasps force-closed at this μ or less (PointNetGPD's sweep tops at 2.0; a
     reconstruction's sidecar recommends 1.6, see :func:`sidecar_max_friction`)."""
+    normal_radius: float = defaults.NORMAL_RADIUS
+    """Contact normals are the mean surface normal within this radius, m (0: the triangle's)."""
+    contact_model: str = defaults.CONTACT_MODEL
+    """``pads`` (where the pads first touch) or ``centre-line`` (Dex-Net's contacts)."""
     mass: float | None = None
     """The object's mass, kg, stored with the dataset (``/object`` attribute ``mass``), where
     ``simulate``, ``finetune`` and ``evaluate`` read it; None: unknown (they fall back to a
@@ -80,6 +81,12 @@ class GenerateConfig:
         _within("--directions", self.num_directions, 1, 65_536)
         _within("--rolls", self.num_rolls, 2, 1024)
         _within("--max-friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
+        _within("--normal-radius", self.normal_radius * 1000, 0.0, 10.0, "mm")
+        if self.contact_model not in CONTACT_MODELS:
+            raise GrasptuneError(
+                f"unknown --contacts '{self.contact_model}'; use one of: "
+                + ", ".join(CONTACT_MODELS)
+            )
         if self.mass is not None:
             _within("--mass", self.mass, 1e-4, 1000.0, "kg")
         if self.num_rolls % 2:
@@ -306,12 +313,10 @@ def sample_grasps(
         GrasptuneError: when no grasp fits the object.
     """
     from grasptune.geometry.closing_region import closing_regions
-    from grasptune.geometry.point_grid import build_grid
-    from grasptune.geometry.surface import sample_dense
     from grasptune.gripper import load_gripper
     from grasptune.io.dataset import GenerationRecord
     from grasptune.samplers.antipodal import AntipodalOptions, sample_antipodal_grasps
-    from grasptune.samplers.candidates import SamplerContext, SamplingOptions
+    from grasptune.samplers.candidates import DENSE_SPACING, SamplerContext, SamplingOptions
     from grasptune.samplers.orientation import OrientationOptions, sample_orientation_grasps
 
     timer = StepTimer() if timer is None else timer
@@ -322,6 +327,8 @@ def sample_grasps(
         max_friction=config.max_friction,
         dedup_distance=config.dedup_distance,
         dedup_angle=float(np.deg2rad(config.dedup_angle_deg)),
+        normal_radius=config.normal_radius,
+        contact_model=config.contact_model,
     )
     orientation = OrientationOptions(
         num_directions=config.num_directions,
@@ -357,10 +364,8 @@ def sample_grasps(
             )
         )
     with timer("closing_regions"):
-        dense = sample_dense(obj.mesh, REGION_SPACING, region_rng)
-        grid = build_grid(dense.points, 0.005)
         regions = closing_regions(
-            grid,
+            context.dense,
             grasps.rotations,
             grasps.origins,
             gripper.boxes().closing_region,
@@ -372,7 +377,7 @@ def sample_grasps(
         "sampling": sampling.to_dict(),
         "orientation": orientation.to_dict() if config.method == "orientation" else None,
         "antipodal": antipodal.to_dict() if config.method == "antipodal" else None,
-        "region_spacing": REGION_SPACING,
+        "region_spacing": DENSE_SPACING,
         "surface_points": len(context.surface.points),
         "observation": observed.to_dict() if observed is not None else None,
     }

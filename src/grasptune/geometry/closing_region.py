@@ -38,10 +38,11 @@ class ClosingRegions(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box, hi_box, out, n0):
+def visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box, hi_box, out, n0):
     """Write the grasp-frame coordinates of the points inside the box into ``out[n0:]``.
 
-    With ``out`` of length 0 only counts. Returns the new count.
+    With ``out`` of length 0 only counts; with a fourth column, the point's index in the grid is
+    written there too. Returns the new count.
     """
     centre_local = (lo_box + hi_box) * 0.5
     half = (hi_box - lo_box) * 0.5
@@ -72,16 +73,18 @@ def _visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box,
                             out[n, 0] = qx
                             out[n, 1] = qy
                             out[n, 2] = qz
+                            if out.shape[1] > 3:
+                                out[n, 3] = k
                         n += 1
     return n
 
 
 @njit(cache=True, parallel=True)
-def _count_regions(points, cell_start, grid_origin, cell, dims, rotations, origins, box):
+def count_in_boxes(points, cell_start, grid_origin, cell, dims, rotations, origins, box):
     counts = np.zeros(rotations.shape[0], np.int64)
     empty = np.empty((0, 3), np.float64)
     for g in prange(rotations.shape[0]):
-        counts[g] = _visit_box(
+        counts[g] = visit_box(
             points, cell_start, grid_origin, cell, dims, rotations[g], origins[g],
             box[0], box[1], empty, 0,
         )  # fmt: skip
@@ -97,7 +100,7 @@ def _fill_regions(points, cell_start, grid_origin, cell, dims, rotations, origin
         if n == 0:
             continue
         buffer = np.empty((n, 3), np.float64)
-        _visit_box(
+        visit_box(
             points, cell_start, grid_origin, cell, dims, rotations[g], origins[g],
             box[0], box[1], buffer, 0,
         )  # fmt: skip
@@ -153,7 +156,7 @@ def closing_regions(
     for start in range(0, m, chunk):
         rot = np.ascontiguousarray(rotations[start : start + chunk], dtype=np.float64)
         org = np.ascontiguousarray(origins[start : start + chunk], dtype=np.float64)
-        n = _count_regions(*args, rot, org, box)
+        n = count_in_boxes(*args, rot, org, box)
         offsets = np.zeros(len(n) + 1, dtype=np.int64)
         np.cumsum(n, out=offsets[1:])
         uniforms = rng.random((len(n), num_points))

@@ -52,8 +52,7 @@ def sample_even(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator)
     each cubic cell of side ``spacing`` (a grid thinning: no two kept points share a cell, and every
     cell the surface crosses keeps one, so no patch larger than a cell is left without a sample).
     """
-    count = max(int(np.ceil(4.0 * mesh.area / spacing**2)), 16)
-    dense = sample_uniform(mesh, count, rng)
+    dense = sample_uniform(mesh, sample_count(mesh.area, spacing, 4.0), rng)
     keys, _, _ = cell_keys(dense.points, spacing)
     _, first = np.unique(keys, return_index=True)
     first.sort()
@@ -62,4 +61,13 @@ def sample_even(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator)
 
 def sample_dense(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator) -> SurfaceSamples:
     """A uniform random cloud with one point per ``spacing``² of area on average."""
-    return sample_uniform(mesh, max(int(np.ceil(mesh.area / spacing**2)), 16), rng)
+    return sample_uniform(mesh, sample_count(mesh.area, spacing), rng)
+
+
+def sample_count(area: float, spacing: float, per_cell: float = 1.0, least: int = 16) -> int:
+    """``per_cell`` samples per ``spacing``² of ``area`` (m², m), at least ``least``.
+
+    Rounded to 6 decimals before the ceiling, so that the same mesh moved elsewhere (whose area
+    differs in the last bits) gets the same count, and so the same samples.
+    """
+    return max(int(np.ceil(round(per_cell * area / spacing**2, 6))), least)

@@ -8,7 +8,8 @@
 /gripper                 attrs: name, spec (JSON of every field)
 /grasps                  poses (N, 4, 4) · widths (N,) · contacts (N, 2, 3) · normals (N, 2, 3)
                          · visit (N,)          attrs: method, seed, config, funnel, timings,
-                                               code_version
+                                               code_version, contact_model, normal_radius,
+                                               pad_depth
 /grasps/closing_region   points (N, P, 3) float32, grasp frame · counts (N,)
 /scores/force_closure    min_friction (N,) · pointnetgpd (N,) · graspnet (N,) · graspnet_score (N,)
                          attrs: pointnetgpd_sweep, graspnet_sweep, code_version
@@ -18,6 +19,14 @@
                          attrs: protocol, failure_reasons, mass, density, friction, com,
                                 inertia, decomposition, engine, timings, held_rate, created
 ```
+
+Schema 2 (this version) stores the contacts where the pads first touch (``contact_model``
+``"pads"``, :mod:`grasptune.geometry.pads`) with normals averaged over ``normal_radius`` metres
+of surface (:mod:`grasptune.geometry.normals`); ``widths`` is then where the fingers stop and
+``min_friction`` is the force closure at those contacts. ``generate --contacts centre-line``
+stores Dex-Net's centre-line contacts instead, and ``--normal-radius 0`` the triangles' normals.
+Schema 1 files hold centre-line contacts with their triangles' normals and lack the three
+attributes; they are read as such (:func:`contact_model`).
 
 ``density`` and ``friction`` of the object are chosen by the simulation stage and recorded in its
 own group (a refinement of ``DESIGN.md``, which lists them under ``/object``: a stage never
@@ -151,8 +160,12 @@ def write_generation(
         _array(g, "contacts", grasps.contacts)
         _array(g, "normals", grasps.normals)
         _array(g, "visit", grasps.visit)
+        sampling = record.config.get("sampling") or {}
         g.attrs.update(
             {
+                "contact_model": sampling.get("contact_model", "pads"),
+                "normal_radius": float(sampling.get("normal_radius", 0.0)),
+                "pad_depth": float(sampling.get("pad_depth", 0.0)),
                 "method": record.method,
                 "seed": record.seed,
                 "config": json.dumps(record.config),
@@ -354,6 +367,29 @@ def read_grasps(path: str | Path) -> tuple[Grasps, ClosingRegions]:
     return grasps, regions
 
 
+#: How schema 1 files placed their contacts (they record no contact model).
+SCHEMA1_CONTACTS = {"contact_model": "centre-line", "normal_radius": 0.0, "pad_depth": 0.0}
+
+
+def contact_model(path: str | Path) -> dict[str, Any]:
+    """How a dataset's contacts were placed: ``contact_model`` (``"pads"`` or
+    ``"centre-line"``), ``normal_radius`` and ``pad_depth`` (metres; 0 for triangle normals /
+    no pads). Schema 1 files give :data:`SCHEMA1_CONTACTS`."""
+    with open_dataset(path) as f:
+        return _contact_attrs(f["grasps"].attrs)
+
+
+def _contact_attrs(attrs) -> dict[str, Any]:
+    """:func:`contact_model` from the ``/grasps`` group's attributes."""
+    if "contact_model" not in attrs:
+        return dict(SCHEMA1_CONTACTS)
+    return {
+        "contact_model": str(attrs["contact_model"]),
+        "normal_radius": float(attrs["normal_radius"]),
+        "pad_depth": float(attrs["pad_depth"]),
+    }
+
+
 def read_gripper(path: str | Path) -> GripperSpec:
     """The gripper spec a dataset was made for."""
     with open_dataset(path) as f:
@@ -399,6 +435,7 @@ def summary(path: str | Path) -> dict[str, Any]:
             "pointnetgpd_labels": {f"{lv:g}": int(c) for lv, c in zip(levels, counts)},
             "asymmetry_weight_mean": float(weight.mean()) if len(weight) else None,
             "width_mean_m": float(g["widths"][()].mean()) if len(mu) else None,
+            "contacts": _contact_attrs(g.attrs),
             "funnel": json.loads(g.attrs["funnel"]),
             "config": json.loads(g.attrs["config"]),
             "timings": {"generate": timings},

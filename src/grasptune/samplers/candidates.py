@@ -1,25 +1,34 @@
 """What both samplers share: the object context and the evaluation of candidate grasps.
 
 A candidate is a first contact c1 (a surface sample, outward normal n1), a closing axis y that
-points from c1 into the object, and one or more approaches about y to try. Evaluation, in order of
-cost:
+points from c1 into the object, and one or more approaches about y to try. Normals are the mean
+surface normal around each point (:mod:`grasptune.geometry.normals`), not one triangle's.
+Evaluation, in order of cost:
 
 1. opposite contact: a ray from c1 along y must leave the object at c2 with
    ``min_width <= |c2 - c1| <= max_opening - 2 * clearance``; the grasp point is the contacts'
-   midpoint, so both contacts sit at the centre of the pads;
+   midpoint;
 2. closing path: along the centre line, nothing may lie between either contact and the outer
    face of its open finger (rays from c2 along +y and from c1 along −y). Otherwise a finger would
-   meet another part of the object first (a mug's far wall, a handle) or would start inside it,
-   and c1, c2 would not be the contacts: Dex-Net closes its jaws along this line from the open
-   width and takes the first surface each meets;
-3. force closure: the smallest μ (:mod:`grasptune.geometry.force_closure`) must be at most
-   ``max_friction`` (cheap, so it runs before the collision test);
+   meet another part of the object first (a mug's far wall, a handle) or would start inside it:
+   Dex-Net closes its jaws along this line from the open width and takes the first surface each
+   meets;
+3. force closure at the centre-line contacts: the smallest μ
+   (:mod:`grasptune.geometry.force_closure`) must be at most ``max_friction``. With pad contacts
+   (the default) this is a cheap pre-filter before the collision test: a grasp whose centre line
+   is not force-closed is not tried further, even where its pads would be;
    on a reconstruction with an observation record, both contacts must then rest on surface a
    camera saw (:meth:`grasptune.reconstruct.observed.ObservedSurface.supports`; counted as
    ``unobserved_contact``, a stage the funnel has only when the check is in play);
 4. collision: no surface sample may lie inside the palm or either open finger. The approaches of
    a candidate are tried in the order given and the first collision-free one is kept, as Dex-Net
-   does with its approach angles; the method gives one approach per candidate.
+   does with its approach angles; the method gives one approach per candidate;
+5. pad contacts (``contact_model="pads"``): each pad closes over its whole face
+   (:mod:`grasptune.geometry.pads`); the grasp's contacts, normals, width and μ become those of
+   the points the pads first touch, and a grasp is kept only if it is force-closed there at
+   ``max_friction`` with the fingers stopping at most ``max_opening - 2 * clearance`` apart
+   (``pads_not_force_closed``). With ``contact_model="centre-line"`` the centre-line contacts of
+   step 3 are stored, as Dex-Net and PointNetGPD do.
 
 Both samplers remove duplicates afterwards with :func:`grasptune.geometry.dedup.deduplicate`.
 """
@@ -32,14 +41,22 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from grasptune.constants import DEXNET_MIN_CONTACT_DISTANCE, MAX_LABELLED_FRICTION
+from grasptune.constants import (
+    CONTACT_MODELS,
+    CONTACT_NORMAL_RADIUS,
+    DEXNET_MIN_CONTACT_DISTANCE,
+    MAX_LABELLED_FRICTION,
+    PAD_CONTACT_DEPTH,
+)
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.collision import collides
 from grasptune.geometry.force_closure import min_friction
+from grasptune.geometry.normals import NormalCloud, neighbourhood_normals, normal_cloud
+from grasptune.geometry.pads import pad_contacts
 from grasptune.geometry.point_grid import PointGrid, build_grid
 from grasptune.geometry.raycast import RayCaster
 from grasptune.geometry.rotations import poses_from
-from grasptune.geometry.surface import SurfaceSamples, sample_even
+from grasptune.geometry.surface import SurfaceSamples, sample_dense, sample_even
 from grasptune.gripper import GripperSpec
 from grasptune.types import Grasps
 
@@ -80,6 +97,7 @@ STAGES = (
     "closing_blocked",
     "not_force_closed",
     "collision",
+    "pads_not_force_closed",
     "duplicates",
 )
 
@@ -130,6 +148,10 @@ class SamplingOptions:
         min_width: smallest distance between the two contacts, metres (Dex-Net's 2.5 mm).
         dedup_distance: origins closer than this may be duplicates, metres.
         dedup_angle: rotations closer than this (modulo the flip) may be duplicates, radians.
+        normal_radius: contact normals are the mean surface normal within this radius, metres;
+            0 takes each contact triangle's own normal.
+        contact_model: ``"pads"`` (contacts where the pads first touch) or ``"centre-line"``.
+        pad_depth: points this close to a pad's first contact form its patch, metres.
     """
 
     spacing: float = 0.003
@@ -138,6 +160,9 @@ class SamplingOptions:
     min_width: float = DEXNET_MIN_CONTACT_DISTANCE
     dedup_distance: float = 0.005
     dedup_angle: float = float(np.deg2rad(10.0))
+    normal_radius: float = CONTACT_NORMAL_RADIUS
+    contact_model: str = "pads"
+    pad_depth: float = PAD_CONTACT_DEPTH
 
     def __post_init__(self) -> None:
         checks = {
@@ -150,15 +175,30 @@ class SamplingOptions:
         for key, value in checks.items():
             if not np.isfinite(value) or value <= 0:
                 raise GrasptuneError(f"{key} must be a positive number, got {value}")
-        if not np.isfinite(self.clearance) or self.clearance < 0:
-            raise GrasptuneError(f"clearance must be >= 0, got {self.clearance}")
+        for key in ("clearance", "normal_radius", "pad_depth"):
+            value = getattr(self, key)
+            if not np.isfinite(value) or value < 0:
+                raise GrasptuneError(f"{key} must be >= 0, got {value}")
+        if self.contact_model not in CONTACT_MODELS:
+            raise GrasptuneError(
+                f"unknown contact model '{self.contact_model}'; use one of: "
+                + ", ".join(CONTACT_MODELS)
+            )
 
     def to_dict(self) -> dict:
-        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
+        return {
+            k: getattr(self, k) if k == "contact_model" else float(getattr(self, k))
+            for k in self.__dataclass_fields__
+        }
+
+
+#: The dense cloud (closing regions, pad contacts): one point per mm² on average, metres.
+DENSE_SPACING = 0.001
 
 
 class SamplerContext:
-    """An object prepared for sampling: surface samples, their grid and a ray caster.
+    """An object prepared for sampling: surface samples, their grid, a ray caster, the normal
+    cloud and the dense cloud the pads close on (also the closing regions' cloud).
 
     ``observed`` (a :class:`grasptune.reconstruct.observed.ObservedSurface`, in the mesh's
     frame), when given, makes the evaluation refuse contacts on surface no camera saw.
@@ -188,7 +228,16 @@ class SamplerContext:
         self.mesh = mesh
         self.gripper = gripper
         self.options = options
-        self.surface: SurfaceSamples = sample_even(mesh, options.spacing, rng)
+        surface = sample_even(mesh, options.spacing, rng)
+        self.normals: NormalCloud | None = None
+        if options.normal_radius > 0:
+            self.normals = normal_cloud(mesh, options.normal_radius, rng)
+            smoothed, _ = neighbourhood_normals(self.normals, surface.points, surface.normals)
+            surface = surface._replace(normals=smoothed)
+        self.surface: SurfaceSamples = surface
+        dense = sample_dense(mesh, DENSE_SPACING, rng)
+        self.dense: PointGrid = build_grid(dense.points, 0.005)
+        self.dense_normals = dense.normals[self.dense.order]  # triangles' normals, grid order
         cell = max(2.0 * options.spacing, 0.004)
         self.grid: PointGrid = build_grid(self.surface.points, cell)
         self.caster = RayCaster(mesh)
@@ -196,7 +245,15 @@ class SamplerContext:
         palm, left, right = gripper.boxes().collision
         self.boxes = np.stack([left, right, palm])
         self.max_width = gripper.max_opening - 2 * options.clearance
+        self.region_box = gripper.boxes().closing_region
         self.observed = observed
+
+    def surface_normals(self, points: np.ndarray, references: np.ndarray) -> np.ndarray:
+        """Normals at (M, 3) surface points: the neighbourhood's, or ``references`` (the
+        triangles' normals, (M, 3)) when ``normal_radius`` is 0."""
+        if self.normals is None:
+            return references
+        return neighbourhood_normals(self.normals, points, references)[0]
 
 
 def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: Funnel) -> Grasps:
@@ -228,7 +285,8 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
     index = index[~blocked]
 
     contacts = np.stack([first_contacts[index], exits.points[index]], axis=1)  # (K, 2, 3)
-    normals = np.stack([first_normals[index], exits.normals[index]], axis=1)
+    exit_normals = context.surface_normals(exits.points[index], exits.normals[index])
+    normals = np.stack([first_normals[index], exit_normals], axis=1)
     mu = min_friction(contacts, normals)
     closed = mu <= options.max_friction
     funnel.removed["not_force_closed"] += int((~closed).sum())
@@ -254,11 +312,44 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
         left = left[hit]
     funnel.removed["collision"] += len(left)
     free = np.flatnonzero(chosen >= 0)
-    return Grasps(
+    grasps = Grasps(
         poses=poses_from(rotations[free, chosen[free]], origins[free]),
         widths=np.linalg.norm(contacts[free, 1] - contacts[free, 0], axis=1),
         contacts=contacts[free],
         normals=normals[free],
         min_friction=mu[free],
         visit=np.asarray(batch.visit)[index[free]].astype(np.int64),
+    )
+    if options.contact_model == "pads":
+        grasps = at_pad_contacts(context, grasps)
+        funnel.removed["pads_not_force_closed"] += len(free) - len(grasps)
+    return grasps
+
+
+def at_pad_contacts(context: SamplerContext, grasps: Grasps) -> Grasps:
+    """``grasps`` with the contacts, normals, widths and μ of where their pads first touch,
+    keeping those force-closed there at ``max_friction`` with the fingers at most
+    ``max_width`` apart (:mod:`grasptune.geometry.pads`)."""
+    options = context.options
+    pads = pad_contacts(
+        context.dense, grasps.rotations, grasps.origins, context.region_box, options.pad_depth
+    )
+    closing = grasps.rotations[:, :, 1]  # (M, 3)
+    if context.normals is None:  # each contact triangle's own normal
+        normals = context.dense_normals[np.maximum(pads.points, 0)]
+    else:
+        # A pad moving along ±y touches surface that faces it: outward normal along ∓y.
+        facing = np.stack([-closing, closing], axis=1)  # (M, 2, 3)
+        normals = neighbourhood_normals(
+            context.normals, np.nan_to_num(pads.contacts).reshape(-1, 3), facing.reshape(-1, 3)
+        )[0].reshape(-1, 2, 3)
+    mu = min_friction(np.nan_to_num(pads.contacts), normals)
+    keep = pads.found & (mu <= options.max_friction) & (pads.widths <= context.max_width)
+    return Grasps(
+        poses=grasps.poses[keep],
+        widths=pads.widths[keep],
+        contacts=pads.contacts[keep],
+        normals=normals[keep],
+        min_friction=mu[keep],
+        visit=grasps.visit[keep],
     )

@@ -1,0 +1,80 @@
+"""Contact normals from the surrounding surface (grasptune.geometry.normals)."""
+
+import math
+
+import numpy as np
+import trimesh
+
+from grasptune.geometry.normals import neighbourhood_normals, normal_cloud
+from grasptune.geometry.surface import sample_uniform
+
+
+def noisy(mesh: trimesh.Trimesh, sigma: float, seed: int = 0) -> trimesh.Trimesh:
+    """``mesh`` with every vertex moved by Gaussian noise of ``sigma`` metres per axis."""
+    rng = np.random.default_rng(seed)
+    return trimesh.Trimesh(mesh.vertices + rng.normal(0, sigma, mesh.vertices.shape), mesh.faces)
+
+
+def angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
+
+
+def test_on_a_noisy_sphere_the_neighbourhood_is_much_closer_to_the_truth_than_a_triangle():
+    """A 4 cm sphere triangulated at about 1.5 mm with 0.15 mm vertex noise (scan-like): the
+    triangles' normals scatter by several degrees about the radial direction; their mean over
+    2 mm is within a fraction of that."""
+    sphere = noisy(trimesh.creation.icosphere(subdivisions=6, radius=0.04), 0.00015)
+    rng = np.random.default_rng(1)
+    cloud = normal_cloud(sphere, 0.002, rng)
+    probe = sample_uniform(sphere, 3000, rng)
+    truth = probe.points / np.linalg.norm(probe.points, axis=1, keepdims=True)
+    smoothed, counts = neighbourhood_normals(cloud, probe.points, probe.normals)
+    triangle_error = angles_deg(probe.normals, truth)
+    smoothed_error = angles_deg(smoothed, truth)
+    assert np.median(triangle_error) > 4.0
+    assert np.median(smoothed_error) < np.median(triangle_error) / 2.5
+    assert np.quantile(smoothed_error, 0.99) < 10.0
+    assert counts.min() > 20  # about 50 samples within 2 mm at 4 per mm²
+    np.testing.assert_allclose(np.linalg.norm(smoothed, axis=1), 1.0)
+
+
+def test_a_thin_wall_keeps_its_two_sides():
+    """A 1 mm wall: both faces lie within the 2 mm radius of a contact on either side, but each
+    side's normal stays its own (averaging across would give a zero or a sideways normal)."""
+    wall = trimesh.creation.box(extents=(0.06, 0.001, 0.06))
+    cloud = normal_cloud(wall, 0.002, np.random.default_rng(0))
+    points = np.array([[0.0, 0.0005, 0.0], [0.0, -0.0005, 0.0], [0.01, 0.0005, -0.02]])
+    references = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    normals, counts = neighbourhood_normals(cloud, points, references)
+    np.testing.assert_allclose(normals, references, atol=1e-12)
+    assert counts.min() > 20
+
+
+def test_a_contact_next_to_an_edge_gets_its_face_normal_not_the_mean_of_both_faces():
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    cloud = normal_cloud(box, 0.002, np.random.default_rng(0))
+    # 1 mm from the edge between the +x and the +z faces, on the +x face.
+    point = np.array([[0.02, 0.0, 0.019]])
+    normals, _ = neighbourhood_normals(cloud, point, np.array([[1.0, 0.0, 0.0]]))
+    assert angles_deg(normals, np.array([[1.0, 0.0, 0.0]]))[0] < 1e-6
+
+
+def test_a_reference_pointing_off_the_surface_side_still_finds_the_surface_normal():
+    """A noisy triangle can be tilted by tens of degrees: any reference on the right side gives
+    the surface's normal (here a flat face, exact)."""
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    cloud = normal_cloud(box, 0.002, np.random.default_rng(0))
+    tilt = math.radians(60)
+    reference = np.array([[math.cos(tilt), math.sin(tilt), 0.0]])
+    normals, _ = neighbourhood_normals(cloud, np.array([[0.02, 0.0, 0.0]]), reference)
+    np.testing.assert_allclose(normals, [[1.0, 0.0, 0.0]], atol=1e-12)
+
+
+def test_points_off_the_surface_or_not_finite_get_their_reference_back():
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    cloud = normal_cloud(box, 0.002, np.random.default_rng(0))
+    points = np.array([[0.1, 0.0, 0.0], [np.nan, 0.0, 0.0]])
+    references = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    normals, counts = neighbourhood_normals(cloud, points, references)
+    np.testing.assert_array_equal(normals, references)
+    np.testing.assert_array_equal(counts, [0, 0])

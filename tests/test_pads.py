@@ -1,0 +1,105 @@
+"""Where the pads of a closing hand first touch (grasptune.geometry.pads)."""
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasptune.geometry.force_closure import min_friction
+from grasptune.geometry.normals import neighbourhood_normals, normal_cloud
+from grasptune.geometry.pads import pad_contacts
+from grasptune.geometry.point_grid import build_grid
+from grasptune.geometry.surface import sample_dense
+
+DEPTH = 0.0005
+
+
+def grasp_frame(approach=(0.0, 0.0, -1.0), closing=(0.0, 1.0, 0.0)) -> np.ndarray:
+    x, y = np.asarray(approach, float), np.asarray(closing, float)
+    return np.column_stack([x, y, np.cross(x, y)])
+
+
+def dense_grid(mesh: trimesh.Trimesh, seed: int = 0):
+    return build_grid(sample_dense(mesh, 0.0005, np.random.default_rng(seed)).points, 0.005)
+
+
+def region_box(franka) -> np.ndarray:
+    return franka.boxes().closing_region
+
+
+def test_a_pad_meeting_a_step_first_touches_the_step(franka):
+    """A 30 mm block with a 4 mm high, 6 mm wide ridge on its −y side: the −y pad (18 mm wide
+    along z, so it spans the ridge) stops on the ridge's top, 4 mm before the block's face;
+    the centre line, which passes beside the ridge, would say the face."""
+    block = trimesh.creation.box(extents=(0.04, 0.03, 0.04))
+    ridge = trimesh.creation.box(extents=(0.04, 0.004, 0.006))
+    ridge.apply_translation((0.0, -0.017, 0.006))  # its top at y = -0.019, centred at z = 6 mm
+    mesh = trimesh.util.concatenate([block, ridge])
+    rotation = grasp_frame()  # approach -z, closing +y, so the grasp frame's z is world -x
+    pads = pad_contacts(
+        dense_grid(mesh), rotation[None], np.zeros((1, 3)), region_box(franka), DEPTH
+    )
+    assert pads.found[0]
+    contact = pads.contacts[0]
+    assert contact[0, 1] == pytest.approx(-0.019, abs=1e-4)  # on the ridge's top ...
+    assert abs(contact[0, 2] - 0.006) <= 0.003 + 1e-9  # ... within its 6 mm width
+    assert contact[1, 1] == pytest.approx(0.015, abs=1e-4)  # the +y pad on the block's face
+    assert pads.widths[0] == pytest.approx(0.034, abs=2e-4)
+
+
+def test_a_tilted_face_is_touched_by_the_pad_edge_and_needs_tan_alpha(franka):
+    """A symmetric wedge (faces tilted ±20° from the pads, wider towards the palm): both pads
+    first touch at their palm-side edge, the contacts' normals are the faces' (20° off the
+    closing axis) and force closure needs μ = tan 20°."""
+    alpha = math.radians(20.0)
+    length, tip = 0.05, 0.004  # along the approach; half-width at the tip (far from the palm)
+    half_base = tip + length * math.tan(alpha)
+    # Wedge in the grasp frame: x (approach) from -length/2 (palm side, wide) to +length/2.
+    section = np.array(
+        [[-length / 2, -half_base], [length / 2, -tip], [length / 2, tip], [-length / 2, half_base]]
+    )
+    corners = [[x, y, z] for x, y in section for z in (-0.02, 0.02)]  # extruded along z
+    wedge = trimesh.Trimesh(np.array(corners)).convex_hull
+    identity = np.eye(3)[None]  # the grasp frame is the mesh frame
+    grid = dense_grid(wedge)
+    pads = pad_contacts(grid, identity, np.zeros((1, 3)), region_box(franka), DEPTH)
+    local = pads.local[0]
+    half_pad = franka.pad_length / 2
+    np.testing.assert_allclose(local[:, 0], -half_pad, atol=DEPTH / math.tan(alpha) + 1e-3)
+    cloud = normal_cloud(wedge, 0.002, np.random.default_rng(1))
+    facing = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    normals, _ = neighbourhood_normals(cloud, pads.contacts[0], facing)
+    # Outward normals of the faces: towards ∓y and towards the narrow end (+x).
+    expected = np.array(
+        [[math.sin(alpha), -math.cos(alpha), 0.0], [math.sin(alpha), math.cos(alpha), 0.0]]
+    )
+    np.testing.assert_allclose(normals, expected, atol=1e-9)
+    mu = min_friction(pads.contacts, normals[None])[0]
+    assert mu == pytest.approx(math.tan(alpha), abs=0.02)
+
+
+def test_a_patch_in_two_pieces_snaps_to_the_surface(franka):
+    """Two 3 mm bars side by side, 10 mm apart, their faces level: the pad touches both, the
+    patch's centroid lies in the gap, so the contact is moved onto one bar."""
+    bars = []
+    for z in (-0.0065, 0.0065):
+        bar = trimesh.creation.box(extents=(0.04, 0.03, 0.003))
+        bar.apply_translation((0.0, 0.0, z))
+        bars.append(bar)
+    mesh = trimesh.util.concatenate(bars)
+    # Grasp frame: approach -x... any approach works as long as the grasp frame's z is world z.
+    rotation = grasp_frame(approach=(1.0, 0.0, 0.0), closing=(0.0, 1.0, 0.0))
+    pads = pad_contacts(
+        dense_grid(mesh), rotation[None], np.zeros((1, 3)), region_box(franka), DEPTH
+    )
+    z = pads.contacts[0, :, 2]
+    assert np.all(np.abs(np.abs(z) - 0.0065) <= 0.0015 + 1e-9)
+    assert np.all(pads.patch_counts[0] > 20)
+
+
+def test_an_empty_region_is_not_found(franka):
+    ball = trimesh.creation.icosphere(radius=0.01)
+    far = np.array([[0.5, 0.0, 0.0]])
+    pads = pad_contacts(dense_grid(ball), np.eye(3)[None], far, region_box(franka), DEPTH)
+    assert not pads.found[0] and np.isnan(pads.contacts).all() and pads.widths[0] == 0
