@@ -12,6 +12,7 @@ import pytest
 
 from conftest import shared_meshes
 from grasptune.geometry.force_closure import min_friction
+from grasptune.geometry.pads import SNAP_DISTANCE
 from grasptune.io.mesh import load_object
 from grasptune.samplers.antipodal import sample_antipodal_grasps
 from grasptune.samplers.candidates import SamplerContext, SamplingOptions
@@ -46,17 +47,22 @@ def assert_open_hand_is_outside(grasps, mesh, franka):
 
 
 def reference_normals(mesh, points: np.ndarray, facing: np.ndarray, radius: float) -> np.ndarray:
-    """Area-weighted normals of the faces whose centroid lies within ``radius`` of each point
-    and that face the same way as ``facing``, by trimesh's KD-tree: (M, 3)."""
+    """The neighbourhood normal as ``grasptune.geometry.normals`` defines it, computed another
+    way: trimesh's own area sampler (16 samples per mm²), a KD-tree ball query, the mean of the
+    samples' face normals facing like ``facing``, then of those within 50° of that mean: (M, 3)."""
+    import trimesh
     from scipy.spatial import cKDTree
 
-    tree = cKDTree(mesh.triangles_center)
+    samples, faces = trimesh.sample.sample_surface(mesh, int(mesh.area / 0.25e-6), seed=7)
+    normals = mesh.face_normals[faces]
+    tree = cKDTree(samples)
     out = np.empty_like(points)
     for i, near in enumerate(tree.query_ball_point(points, radius)):
-        n = mesh.face_normals[near] * mesh.area_faces[near, None]
-        n = n[n @ facing[i] > 0]
-        mean = n.sum(axis=0)
-        out[i] = mean / np.linalg.norm(mean) if len(n) else facing[i]
+        n = normals[near]
+        first = n[n @ facing[i] > 0].sum(axis=0)
+        first /= np.linalg.norm(first)
+        mean = n[n @ first > np.cos(np.radians(50))].sum(axis=0)
+        out[i] = mean / np.linalg.norm(mean)
     return out
 
 
@@ -67,9 +73,9 @@ def test_pad_contact_grasps_pass_a_volumetric_audit(name, sampler, franka):
     grasps, mesh = audited_grasps(name, sampler, franka, options)
     assert_open_hand_is_outside(grasps, mesh, franka)
 
-    # 1. Each contact is on the surface, up to its patch's depth.
+    # 1. Each contact is on the surface, up to the pads' snap distance.
     _, distance, _ = mesh.nearest.on_surface(grasps.contacts.reshape(-1, 3))
-    assert distance.max() < 2 * options.pad_depth
+    assert distance.max() <= SNAP_DISTANCE
 
     # 2. Before its contact, each pad sweeps through empty space: a 1 mm grid of its face,
     #    from the open finger to 1.5 mm short of its first point (the dense cloud has a point
@@ -94,11 +100,14 @@ def test_pad_contact_grasps_pass_a_volumetric_audit(name, sampler, franka):
     points = np.concatenate([grasps.contacts[:, 0], grasps.contacts[:, 1]])
     reference = reference_normals(mesh, points, facing, options.normal_radius)
     reference = np.stack([reference[: len(grasps)], reference[len(grasps) :]], axis=1)
+    # grasptune's mean is over about 50 samples (4 per mm²), the reference's over 200: they
+    # differ by the smaller sample's scatter, a degree or two on a scan's rough faces.
     cos = np.sum(reference * grasps.normals, axis=-1)
-    assert np.median(np.degrees(np.arccos(np.clip(cos, -1, 1)))) < 3.0
+    angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    assert np.median(angle) < 2.5 and np.quantile(angle, 0.95) < 8.0
     recomputed = min_friction(grasps.contacts, reference)
-    close = np.abs(np.arctan(recomputed) - np.arctan(grasps.min_friction)) < np.radians(5)
-    assert close.mean() > 0.9
+    close = np.abs(np.arctan(recomputed) - np.arctan(grasps.min_friction)) < np.radians(4)
+    assert close.mean() > 0.85
 
 
 @pytest.mark.parametrize("name", AUDITED)

@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -11,7 +12,12 @@ import yaml
 
 from conftest import REPO
 from grasptune.cli import main
-from grasptune.constants import POINTNETGPD_FRICTION_SWEEP
+from grasptune.constants import (
+    CONTACT_NORMAL_RADIUS,
+    PAD_CONTACT_DEPTH,
+    POINTNETGPD_FRICTION_SWEEP,
+    SCHEMA_VERSION,
+)
 from grasptune.geometry.force_closure import sweep_labels
 from grasptune.io.dataset import read_grasps
 
@@ -63,7 +69,10 @@ def test_dataset_layout_and_round_trip(box_file, tmp_path, capsys):
                     "--method", "antipodal", "--region-points", 128], capsys)[0] == 0  # fmt: skip
     grasps, regions = read_grasps(out)
     with h5py.File(out) as f:
-        assert f.attrs["schema_version"] == 1
+        assert f.attrs["schema_version"] == SCHEMA_VERSION == 2
+        assert f["grasps"].attrs["contact_model"] == "pads"
+        assert f["grasps"].attrs["normal_radius"] == CONTACT_NORMAL_RADIUS
+        assert f["grasps"].attrs["pad_depth"] == PAD_CONTACT_DEPTH
         for name in ("poses", "widths", "contacts", "normals"):
             assert f[f"grasps/{name}"].shape[0] == 200
         assert f["grasps/closing_region/points"].shape == (200, 128, 3)
@@ -196,6 +205,29 @@ def test_console_script_prints_no_traceback(tmp_path):
     assert result.stderr.strip().splitlines() == [
         f"grasptune: error: object file not found: {tmp_path / 'none.obj'}"
     ]
+
+
+def test_a_schema_1_dataset_is_still_read_simulated_and_exported(tmp_path, capsys):
+    """``tests/data/box_schema1.h5`` was written by grasptune before schema 2 (centre-line
+    contacts, triangle normals, no contact attributes): it loads, reports its contact model,
+    simulates and exports."""
+    from grasptune.api import load_dataset
+    from grasptune.io.dataset import SCHEMA1_CONTACTS, contact_model
+
+    old = tmp_path / "old.h5"
+    shutil.copyfile(REPO / "tests" / "data" / "box_schema1.h5", old)
+    with h5py.File(old) as f:
+        assert f.attrs["schema_version"] == 1 and "contact_model" not in f["grasps"].attrs
+    data = load_dataset(old)
+    assert len(data) == 24 and data.mass == pytest.approx(0.1)
+    assert contact_model(old) == SCHEMA1_CONTACTS
+    info = json.loads(run_cli(["info", old, "--json"], capsys)[1])
+    assert info["schema_version"] == 1 and info["contacts"]["contact_model"] == "centre-line"
+    assert run_cli(["simulate", old, "--friction", "0.8"], capsys)[0] == 0
+    assert len(load_dataset(old).simulations) == 2
+    assert (
+        run_cli(["export", old, "--format", "acronym", "--out", tmp_path / "x.h5"], capsys)[0] == 0
+    )
 
 
 def test_info_rejects_non_datasets(tmp_path, capsys):

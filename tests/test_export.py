@@ -24,13 +24,16 @@ N_GRASPS = 100
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    """100 grasps of a 40 x 60 x 100 mm box, off-centre, Franka hand."""
+    """100 grasps of a 40 x 60 x 100 mm box, off-centre, Franka hand, with centre-line contacts:
+    they lie on the grasp frame's closing axis, at ± width / 2, which makes them an exact oracle
+    of each format's frame (pad contacts lie anywhere on the pads)."""
     folder = tmp_path_factory.mktemp("export")
     box = trimesh.creation.box(extents=(0.04, 0.06, 0.10))
     box.apply_translation((0.3, -0.2, 0.05))
     box.export(folder / "box.obj")
     out = folder / "box.h5"
-    generate(folder / "box.obj", out, GenerateConfig(num_grasps=N_GRASPS, region_points=64))
+    config = GenerateConfig(num_grasps=N_GRASPS, region_points=64, contact_model="centre-line")
+    generate(folder / "box.obj", out, config)
     return out
 
 

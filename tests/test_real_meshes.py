@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, shared_meshes
+from grasptune.geometry.pads import SNAP_DISTANCE
 from grasptune.io.mesh import load_object
 from grasptune.samplers.antipodal import sample_antipodal_grasps
 from grasptune.samplers.candidates import SamplerContext, SamplingOptions
@@ -25,9 +26,10 @@ def test_real_mesh_loads_and_yields_grasps(path, franka):
         assert len(grasps) == 300, (sampler.__name__, result.funnel)
         assert np.all(grasps.min_friction <= 2.0)
         assert np.all(grasps.widths <= franka.max_opening)
-        # The contacts lie on the mesh surface.
+        # The contacts lie on the mesh surface (a pad's patch centroid is kept only within
+        # SNAP_DISTANCE of a patch point).
         _, distance, _ = obj.mesh.nearest.on_surface(grasps.contacts.reshape(-1, 3))
-        assert distance.max() < 1e-4
+        assert distance.max() <= SNAP_DISTANCE
 
 
 def test_shared_objects_are_present():

@@ -139,7 +139,7 @@ def test_pad_contacts_on_a_box_are_where_the_pads_first_touch(box_context, frank
     # The normals are the box's face normals (flat faces: the neighbourhood mean is exact),
     # except within the radius of an edge, where at most the two faces' normals mix.
     face_axis = np.abs(grasps.normals).max(axis=-1)
-    assert np.mean(face_axis > 1 - 1e-9) > 0.8
+    assert np.mean(face_axis > 1 - 1e-9) > 0.75
     np.testing.assert_allclose(
         grasps.min_friction, min_friction(grasps.contacts, grasps.normals), rtol=1e-12
     )

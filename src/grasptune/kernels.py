@@ -1,6 +1,7 @@
 """Compiling the numba kernels ahead of the first real command.
 
-numba compiles each kernel (collision, closing regions, duplicates, the orientation sweep) on
+numba compiles each kernel (collision, closing regions, pad contacts, contact normals,
+duplicates, the orientation sweep) on
 its first call and caches the machine code beside the sources (or in ``NUMBA_CACHE_DIR``), so
 a fresh install's first ``generate`` spends 15–20 s compiling on 2 cores and every later one
 reads the cache. :func:`warm_up` runs the real code paths once on a small box, which compiles and
@@ -15,9 +16,11 @@ import time
 KERNELS = (
     "grasptune.geometry.collision:_any_point_in_boxes",
     "grasptune.geometry.collision:_box_holds_a_point",
-    "grasptune.geometry.closing_region:_count_regions",
+    "grasptune.geometry.closing_region:count_in_boxes",
     "grasptune.geometry.closing_region:_fill_regions",
     "grasptune.geometry.dedup:_greedy_suppress",
+    "grasptune.geometry.normals:_neighbourhood_normals",
+    "grasptune.geometry.pads:_fill_pads",
     "grasptune.samplers.orientation:_visit_and_filter",
 )
 """Every top-level numba kernel, ``module:function``."""

@@ -28,8 +28,9 @@ from grasptune.geometry.closing_region import count_in_boxes, visit_box
 from grasptune.geometry.point_grid import PointGrid
 
 #: A patch's centroid farther than this from every patch point is replaced by the nearest
-#: one, metres: 1.5 times the dense cloud's spacing, so a connected patch keeps its centroid.
-SNAP_DISTANCE = 0.0015
+#: one, metres: the dense cloud's spacing, so a connected patch keeps its centroid and no
+#: contact lies farther than this from the surface.
+SNAP_DISTANCE = 0.001
 
 
 class PadContacts(NamedTuple):
@@ -140,9 +141,8 @@ def pad_contacts(
         n = count_in_boxes(*args, rotations, origins, box)
         offsets = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(n, out=offsets[1:])
-        _fill_pads(
-            *args, rotations, origins, box, offsets, float(depth), local, counts, points, widths
-        )
+        _fill_pads(*args, rotations, origins, box, offsets, float(depth), local, counts, points,
+                   widths)  # fmt: skip
     found = counts.min(axis=1) > 0 if m else np.zeros(0, dtype=bool)
     contacts = np.einsum("mij,mkj->mki", rotations, local) + origins[:, None, :]
     return PadContacts(contacts, local, counts, points, widths, found)

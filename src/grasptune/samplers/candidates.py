@@ -15,20 +15,23 @@ Evaluation, in order of cost:
    meets;
 3. force closure at the centre-line contacts: the smallest μ
    (:mod:`grasptune.geometry.force_closure`) must be at most ``max_friction``. With pad contacts
-   (the default) this is a cheap pre-filter before the collision test: a grasp whose centre line
-   is not force-closed is not tried further, even where its pads would be;
-   on a reconstruction with an observation record, both contacts must then rest on surface a
+   (the default) this is a cheap pre-filter before the collision test, with the exit triangle's
+   own normal: a grasp whose centre line is not force-closed is not tried further, even where
+   its pads would be;
+   on a reconstruction with an observation record, both contacts must rest on surface a
    camera saw (:meth:`grasptune.reconstruct.observed.ObservedSurface.supports`; counted as
-   ``unobserved_contact``, a stage the funnel has only when the check is in play);
+   ``unobserved_contact``, a stage the funnel has only when the check is in play): here for
+   centre-line contacts, after step 5 for pad contacts;
 4. collision: no surface sample may lie inside the palm or either open finger. The approaches of
    a candidate are tried in the order given and the first collision-free one is kept, as Dex-Net
    does with its approach angles; the method gives one approach per candidate;
 5. pad contacts (``contact_model="pads"``): each pad closes over its whole face
-   (:mod:`grasptune.geometry.pads`); the grasp's contacts, normals, width and μ become those of
-   the points the pads first touch, and a grasp is kept only if it is force-closed there at
-   ``max_friction`` with the fingers stopping at most ``max_opening - 2 * clearance`` apart
-   (``pads_not_force_closed``). With ``contact_model="centre-line"`` the centre-line contacts of
-   step 3 are stored, as Dex-Net and PointNetGPD do.
+   (:mod:`grasptune.geometry.pads`); the grasp's contacts, width and μ become those of the
+   points the pads first touch (with the surface normals there), and a grasp is kept only if
+   it is force-closed there at ``max_friction`` with the fingers stopping at most
+   ``max_opening - 2 * clearance`` apart (``pads_not_force_closed``). With
+   ``contact_model="centre-line"`` the centre-line contacts of step 3 are stored, as Dex-Net
+   and PointNetGPD do.
 
 Both samplers remove duplicates afterwards with :func:`grasptune.geometry.dedup.deduplicate`.
 """
@@ -232,7 +235,7 @@ class SamplerContext:
         self.normals: NormalCloud | None = None
         if options.normal_radius > 0:
             self.normals = normal_cloud(mesh, options.normal_radius, rng)
-            smoothed, _ = neighbourhood_normals(self.normals, surface.points, surface.normals)
+            smoothed = neighbourhood_normals(self.normals, surface.points, surface.normals)[0]
             surface = surface._replace(normals=smoothed)
         self.surface: SurfaceSamples = surface
         dense = sample_dense(mesh, DENSE_SPACING, rng)
@@ -285,13 +288,15 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
     index = index[~blocked]
 
     contacts = np.stack([first_contacts[index], exits.points[index]], axis=1)  # (K, 2, 3)
-    exit_normals = context.surface_normals(exits.points[index], exits.normals[index])
+    exit_normals = exits.normals[index]  # the triangles': a pre-filter before the pads' test
+    if options.contact_model == "centre-line":
+        exit_normals = context.surface_normals(exits.points[index], exit_normals)
     normals = np.stack([first_normals[index], exit_normals], axis=1)
     mu = min_friction(contacts, normals)
     closed = mu <= options.max_friction
     funnel.removed["not_force_closed"] += int((~closed).sum())
     index, contacts, normals, mu = index[closed], contacts[closed], normals[closed], mu[closed]
-    if context.observed is not None and len(index):
+    if context.observed is not None and options.contact_model == "centre-line" and len(index):
         seen = context.observed.supports(contacts.reshape(-1, 3), normals.reshape(-1, 3))
         seen = seen.reshape(-1, 2).all(axis=1)
         funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int(
@@ -321,30 +326,42 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
         visit=np.asarray(batch.visit)[index[free]].astype(np.int64),
     )
     if options.contact_model == "pads":
-        grasps = at_pad_contacts(context, grasps)
-        funnel.removed["pads_not_force_closed"] += len(free) - len(grasps)
+        grasps = at_pad_contacts(context, grasps, funnel)
     return grasps
 
 
-def at_pad_contacts(context: SamplerContext, grasps: Grasps) -> Grasps:
+def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> Grasps:
     """``grasps`` with the contacts, normals, widths and μ of where their pads first touch,
     keeping those force-closed there at ``max_friction`` with the fingers at most
-    ``max_width`` apart (:mod:`grasptune.geometry.pads`)."""
+    ``max_width`` apart (:mod:`grasptune.geometry.pads`) and, on a reconstruction with an
+    observation record, with both pad contacts on observed surface; ``funnel`` counts the
+    removals."""
     options = context.options
     pads = pad_contacts(
         context.dense, grasps.rotations, grasps.origins, context.region_box, options.pad_depth
     )
     closing = grasps.rotations[:, :, 1]  # (M, 3)
+    # A pad moving along ±y touches surface that faces it: outward normal along ∓y.
+    facing = np.stack([-closing, closing], axis=1)  # (M, 2, 3)
     if context.normals is None:  # each contact triangle's own normal
         normals = context.dense_normals[np.maximum(pads.points, 0)]
     else:
-        # A pad moving along ±y touches surface that faces it: outward normal along ∓y.
-        facing = np.stack([-closing, closing], axis=1)  # (M, 2, 3)
         normals = neighbourhood_normals(
             context.normals, np.nan_to_num(pads.contacts).reshape(-1, 3), facing.reshape(-1, 3)
         )[0].reshape(-1, 2, 3)
     mu = min_friction(np.nan_to_num(pads.contacts), normals)
     keep = pads.found & (mu <= options.max_friction) & (pads.widths <= context.max_width)
+    funnel.removed["pads_not_force_closed"] += int((~keep).sum())
+    if context.observed is not None and keep.any():
+        index = np.flatnonzero(keep)
+        seen = context.observed.supports(
+            pads.contacts[index].reshape(-1, 3), normals[index].reshape(-1, 3)
+        )
+        seen = seen.reshape(-1, 2).all(axis=1)
+        funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int(
+            (~seen).sum()
+        )
+        keep[index[~seen]] = False
     return Grasps(
         poses=grasps.poses[keep],
         widths=pads.widths[keep],

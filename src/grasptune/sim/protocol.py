@@ -17,7 +17,7 @@ A trial (one grasp) runs in two phases, in the object's frame at the start (worl
    object is still between the fingers and how far it moved relative to the hand (``slip``).
 
 The settings follow MuJoCo's advice for preventing slip (``REFERENCES.md``, "MuJoCo grasping
-practice"): elliptic friction cones with ``impratio`` 10, condim 4 (torsional friction, which
+practice"): elliptic friction cones with ``impratio`` 100, condim 4 (torsional friction, which
 resists the object turning about the closing axis), the Newton solver with a small tolerance,
 2 ms steps (5 ms made grasps slip that hold at 2 ms), multi-point convex collisions so that a
 pad resting on a face gets a contact patch rather than a single point.
@@ -71,7 +71,14 @@ class SimProtocol:
     timestep: float = 0.002
     solver_iterations: int = 50
     solver_tolerance: float = 1e-8
-    impratio: float = 10.0
+    impratio: float = 100.0
+    """Ratio of the friction to the normal constraint's impedance (elliptic cones). MuJoCo's
+    soft friction lets a contact under a sideways load creep well inside its friction cone; at
+    10 (Menagerie's and DexGraspBench's value) a wedge whose faces lean 28° or more from the
+    pads creeps at 2 mm/s or faster at 25 N and μ = 1 and the fingers never stall, although
+    Coulomb's law holds it (μ > tan 28° = 0.53). At 100 the wedges of
+    ``tests/test_contact_physics.py`` hold when μ > 1.1 tan α and squeeze out when μ <
+    0.9 tan α, and trials on scans end sooner (fewer creeping closes run to the timeout)."""
     noslip_iterations: int = 0
     """MuJoCo's post-solve slip correction; 0 keeps the model MJX/Warp-compatible."""
     finger_speed: float | None = None
