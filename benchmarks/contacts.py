@@ -13,8 +13,10 @@ Each grasp's label is checked against two truths, both with the exact shape's an
 ``same contacts``, force closure at the contacts the label was computed at (how right the label
 is about the contacts it names: the normals' error alone), and ``exact pads``, force closure
 where rigid pads first touch the exact shape (a dense sample of it, 16 points per mm², through
-the same pad sweep: what real pads meet). On an edge the analytic normal is that of the
-face the contact is nearest to. Reported: the share of "good" labels (μ ≤ 0.5) that
+the same pad sweep: what real pads meet). Where the pads meet the exact shape inside their rims
+(a tangent point, an edge across the pad) the true contact normal is the pad's own; where a
+pad's rim touches, the analytic surface normal (of the face nearest to the contact, on an
+edge). Reported: the share of "good" labels (μ ≤ 0.5) that
 are not good in truth, the share of grasps whose PointNetGPD sweep bucket equals the truth's, and
 the median error of the worst contact angle.
 
@@ -105,22 +107,34 @@ def noisy(mesh: trimesh.Trimesh, sigma: float, rng: np.random.Generator) -> trim
     return trimesh.Trimesh(mesh.vertices + rng.normal(0, sigma, mesh.vertices.shape), mesh.faces)
 
 
+def _facing(grasps) -> np.ndarray:
+    """(N, 2, 3) the outward normal each pad presses against: ∓ the closing axis."""
+    closing = grasps.rotations[:, :, 1]
+    return np.stack([-closing, closing], axis=1)
+
+
 def truth_at_contacts(name, grasps) -> np.ndarray:
-    """μ at each grasp's stored contacts with the exact shape's analytic normals there: (N,)."""
+    """μ at each grasp's stored contacts with the exact shape's analytic normals there, except
+    at pad contacts whose label took the pad's own normal (the object met the pad's face inside
+    its rim), which keep it: (N,)."""
     from grasptune.geometry.force_closure import min_friction
 
     normals = analytic_normals(name, grasps.contacts.reshape(-1, 3)).reshape(-1, 2, 3)
-    return min_friction(grasps.contacts, normals)
+    facing = _facing(grasps)
+    pad_normal = np.all(np.isclose(grasps.normals, facing, atol=1e-12), axis=-1, keepdims=True)
+    return min_friction(grasps.contacts, np.where(pad_normal, facing, normals))
 
 
 def truth_pads(name, exact_grid, grasps, region_box, depth) -> np.ndarray:
-    """μ where rigid pads first touch the exact shape, with its analytic normals there: (N,)."""
+    """μ where rigid pads first touch the exact shape: the analytic normal where a pad's rim
+    touches, the pad's own where the shape meets the pad's face (geometry/pads.py): (N,)."""
     from grasptune.geometry.force_closure import min_friction
     from grasptune.geometry.pads import pad_contacts
 
     pads = pad_contacts(exact_grid, grasps.rotations, grasps.origins, region_box, depth)
     contacts = np.nan_to_num(pads.contacts)
     normals = analytic_normals(name, contacts.reshape(-1, 3)).reshape(-1, 2, 3)
+    normals = np.where(pads.on_rim[..., None], normals, _facing(grasps))
     return np.where(pads.found, min_friction(contacts, normals), np.inf)
 
 

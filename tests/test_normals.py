@@ -33,7 +33,7 @@ def test_on_a_noisy_sphere_the_neighbourhood_is_much_closer_to_the_truth_than_a_
     smoothed_error = angles_deg(smoothed, truth)
     assert np.median(triangle_error) > 4.0
     assert np.median(smoothed_error) < np.median(triangle_error) / 2.5
-    assert np.quantile(smoothed_error, 0.99) < 10.0
+    assert np.quantile(smoothed_error, 0.99) < 12.0
     assert counts.min() > 20  # about 50 samples within 2 mm at 4 per mm²
     np.testing.assert_allclose(np.linalg.norm(smoothed, axis=1), 1.0)
 

@@ -122,7 +122,10 @@ def test_grasps_with_the_check_never_touch_unobserved_surface(made, tmp_path):
     assert len(grasps) == 300 and on.funnel["removed"]["unobserved_contact"] > 0
     assert "unobserved_contact" not in off.funnel["removed"]
     contacts = grasps.contacts.reshape(-1, 3)
-    assert observed.supports(contacts, grasps.normals.reshape(-1, 3)).all()
+    # Every contact is within the check's radius of an observation. (The stored normals are the
+    # contacts' force directions, the pad's own where the object meets the pad's face; the
+    # plane test, which the sampler ran with the surface's normals, is not repeated here.)
+    assert (observed.tree.query(contacts)[0] <= observed.radius).all()
     assert not off_observed(contacts, object_to_world).any()
     # Without the check, grasps do rest on the base and the filled wall (the test can fail).
     assert off_observed(everywhere.contacts.reshape(-1, 3), object_to_world).any()

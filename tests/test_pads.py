@@ -65,6 +65,7 @@ def test_a_tilted_face_is_touched_by_the_pad_edge_and_needs_tan_alpha(franka):
     grid = dense_grid(wedge)
     pads = pad_contacts(grid, identity, np.zeros((1, 3)), region_box(franka), DEPTH)
     local = pads.local[0]
+    assert pads.on_rim[0].all()  # the pads' edges touch: the faces' normals push
     half_pad = franka.pad_length / 2
     np.testing.assert_allclose(local[:, 0], -half_pad, atol=DEPTH / math.tan(alpha) + 1e-3)
     cloud = normal_cloud(wedge, 0.002, np.random.default_rng(1))
@@ -96,6 +97,26 @@ def test_a_patch_in_two_pieces_snaps_to_the_surface(franka):
     z = pads.contacts[0, :, 2]
     assert np.all(np.abs(np.abs(z) - 0.0065) <= 0.0015 + 1e-9)
     assert np.all(pads.patch_counts[0] > 20)
+
+
+def test_a_tangent_point_or_an_edge_across_the_pad_is_not_a_rim_contact(franka):
+    """A sphere centred between the pads touches each at its tangent point, in the pad's middle;
+    a box turned 45° about the pads' width axis presses an edge across each whole pad: neither is
+    the pad's rim pressing on a face, so the pad's own normal pushes."""
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=0.02)
+    pads = pad_contacts(
+        dense_grid(ball), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+    )
+    assert not pads.on_rim[0].any()
+    np.testing.assert_allclose(pads.contacts[0], [[0, -0.02, 0], [0, 0.02, 0]], atol=1e-3)
+    box = trimesh.creation.box(extents=(0.03, 0.03, 0.04))  # edges along z, the pads' width
+    box.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 4, [0, 0, 1]))
+    pads = pad_contacts(
+        dense_grid(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+    )
+    assert not pads.on_rim[0].any()
+    np.testing.assert_allclose(pads.widths[0], 0.03 * np.sqrt(2), atol=2e-4)
+    np.testing.assert_allclose(pads.local[0, :, 0], 0.0, atol=1e-3)  # on the edges, x = 0
 
 
 def test_an_empty_region_is_not_found(franka):

@@ -136,10 +136,14 @@ def test_pad_contacts_on_a_box_are_where_the_pads_first_touch(box_context, frank
     behind = grasps.widths - (local[:, 1, 1] - local[:, 0, 1])
     assert behind.min() >= -1e-9 and behind.max() <= 2 * box_context.options.pad_depth + 1e-9
     assert grasps.widths.max() <= franka.max_opening - 2 * box_context.options.clearance
-    # The normals are the box's face normals (flat faces: the neighbourhood mean is exact),
-    # except within the radius of an edge, where at most the two faces' normals mix.
-    face_axis = np.abs(grasps.normals).max(axis=-1)
-    assert np.mean(face_axis > 1 - 1e-9) > 0.75
+    # Where a pad's rim presses on a face the normal is the face's (flat: the neighbourhood mean
+    # is exact); where a face or an edge meets the pad's face inside its rim, the pad's own.
+    closing = grasps.rotations[:, :, 1]
+    facing = np.stack([-closing, closing], axis=1)
+    face_normal = np.abs(grasps.normals).max(axis=-1) > 1 - 1e-9
+    pad_normal = np.all(np.isclose(grasps.normals, facing, atol=1e-12), axis=-1)
+    assert np.mean(face_normal | pad_normal) > 0.7  # the rest: rims within 2 mm of an edge
+    assert face_normal.mean() > 0.3 and pad_normal.mean() > 0.1
     np.testing.assert_allclose(
         grasps.min_friction, min_friction(grasps.contacts, grasps.normals), rtol=1e-12
     )

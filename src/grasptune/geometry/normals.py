@@ -13,9 +13,12 @@ Two passes keep the mean to one side of the surface:
 1. the samples whose normal points the same way as a *reference* normal (dot product > 0): the
    triangle's own normal, or the direction a pad comes from. The far side of a thin wall (a mug's
    wall, a box's lid) lies within the radius but faces the other way, so it is never averaged in;
-2. the samples within :data:`KEEP_ANGLE` of the first mean: this drops the other face of an edge
-   or a rim that the first pass still let in, so a contact 1 mm from a box's edge gets the face's
-   normal, not the mean of the two faces.
+2. the same samples weighted by ``cos(θ)^KEEP_POWER``, θ their angle to the first mean
+   (:data:`KEEP_POWER`: a sample 30° off counts a third, 45° off a sixteenth): this leans the mean
+   towards the face that holds most of the neighbourhood, so a contact 1 mm from a box's edge
+   gets close to its face's normal, not the mean of the two faces, while the result changes
+   smoothly with the contact's place (a hard cut would flip between the faces from one sample
+   to the next).
 
 Where no sample passes, the reference is returned (count 0).
 """
@@ -34,8 +37,8 @@ from grasptune.geometry.surface import sample_count, sample_uniform
 if TYPE_CHECKING:
     import trimesh
 
-#: Samples farther than this from the first pass's mean are left out of the second, radians.
-KEEP_ANGLE = math.radians(50.0)
+#: The second pass weighs each sample by the cosine of its angle to the first mean to this power.
+KEEP_POWER = 8
 
 #: Spacing of the normal cloud's samples, metres: four per mm², about 50 within a 2 mm radius.
 NORMAL_SAMPLE_SPACING = 0.0005
@@ -84,9 +87,9 @@ def normal_cloud(
 
 
 @njit(cache=True, inline="always")
-def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, cos_min):
-    """Sum of the unit normals within ``radius`` of ``q`` whose dot with ``ref`` exceeds
-    ``cos_min``: (sx, sy, sz, count)."""
+def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, power):
+    """Sum of the unit normals within ``radius`` of ``q`` that face like ``ref`` (positive dot
+    product), each weighted by that dot product to ``power``: (sx, sy, sz, count)."""
     r2 = radius * radius
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
@@ -106,18 +109,19 @@ def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, r
                     if dx * dx + dy * dy + dz * dz > r2:
                         continue
                     dot = normals[k, 0] * ref[0] + normals[k, 1] * ref[1] + normals[k, 2] * ref[2]
-                    if dot <= cos_min:
+                    if dot <= 0.0:
                         continue
-                    sx += normals[k, 0]
-                    sy += normals[k, 1]
-                    sz += normals[k, 2]
+                    w = dot**power
+                    sx += w * normals[k, 0]
+                    sy += w * normals[k, 1]
+                    sz += w * normals[k, 2]
                     n += 1
     return sx, sy, sz, n
 
 
 @njit(cache=True, parallel=True)
 def _neighbourhood_normals(
-    points, normals, cell_start, grid_origin, cell, dims, queries, references, radius, cos_keep,
+    points, normals, cell_start, grid_origin, cell, dims, queries, references, radius, power,
     out, counts,
 ):  # fmt: skip
     for i in prange(queries.shape[0]):
@@ -128,14 +132,14 @@ def _neighbourhood_normals(
         if not (np.isfinite(q[0]) and np.isfinite(q[1]) and np.isfinite(q[2])):
             continue
         sx, sy, sz, n = _mean_normal(
-            points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, 0.0
+            points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, 0
         )
         length = math.sqrt(sx * sx + sy * sy + sz * sz)
         if n == 0 or length == 0.0:
             continue
         first = np.array([sx / length, sy / length, sz / length])
         sx, sy, sz, n = _mean_normal(
-            points, normals, cell_start, grid_origin, cell, dims, q, first, radius, cos_keep
+            points, normals, cell_start, grid_origin, cell, dims, q, first, radius, power
         )
         length = math.sqrt(sx * sx + sy * sy + sz * sz)
         if n == 0 or length == 0.0:
@@ -171,6 +175,6 @@ def neighbourhood_normals(
         grid = cloud.grid
         _neighbourhood_normals(
             grid.points, cloud.normals, grid.cell_start, grid.origin, grid.cell_size, grid.dims,
-            points, np.nan_to_num(references), cloud.radius, math.cos(KEEP_ANGLE), out, counts,
+            points, np.nan_to_num(references), cloud.radius, KEEP_POWER, out, counts,
         )  # fmt: skip
     return out, counts

@@ -9,6 +9,16 @@ region's extreme y: the smallest for the −y pad, the largest for the +y pad. T
 give) are the pad's *contact patch*: a flat face pressed flat gives a large patch, a curved face a
 small one, a face tilted against the pad a strip along the pad's edge.
 
+Which way a contact pushes follows from where the first point lies. Inside the pad's face, the
+first point is a local extreme of the object along y: a smooth surface's tangent point (normal
+along ∓y) or an edge, a corner or a bump pressing on the flat pad (whose normal cone holds ∓y),
+so the contact normal is the pad's own. Only where the pad's rim meets the object first, its
+edge pressing on a face that leans against it (a wedge), is the contact normal the surface's.
+``on_rim`` tells the two apart: the pad's extreme over its face is more than
+:data:`RIM_LEAD` ahead of its extreme over the face less a :data:`RIM_WIDTH` border (a face
+leaning by α leads by RIM_WIDTH · tan α; an edge across the pad, or a tangent point, leads by
+nothing).
+
 The contact of a pad is its patch's centroid (the centre of the pad's pressure), or, where no
 patch point lies within :data:`SNAP_DISTANCE` of it (a patch made of separate pieces, a handle and
 a body side by side, whose centroid is in the air between them), the patch point nearest it, so
@@ -33,6 +43,15 @@ from grasptune.geometry.point_grid import PointGrid
 SNAP_DISTANCE = 0.001
 
 
+#: Width of the pad's border for :data:`RIM_LEAD`, metres: the dense cloud's spacing.
+RIM_WIDTH = 0.001
+
+#: The pad's rim touches first when its extreme leads the inner face's by more than this,
+#: metres: a face leaning more than atan(0.1) ≈ 5.7° against the pad (less presses flat within
+#: the pad's give, so the pad's normal is right to within that angle).
+RIM_LEAD = 0.0001
+
+
 class PadContacts(NamedTuple):
     """The pads' first contacts of M grasps.
 
@@ -44,6 +63,8 @@ class PadContacts(NamedTuple):
         points: (M, 2) int, index of each contact in the grid's sorted points (-1: none).
         widths: (M,) metres, ``y_max − y_min`` of the region's points (0 where not found).
         found: (M,) bool, the closing region holds at least one point.
+        on_rim: (M, 2) bool, the pad's rim touches first (the contact normal is the surface's,
+            not the pad's).
     """
 
     contacts: np.ndarray
@@ -52,6 +73,7 @@ class PadContacts(NamedTuple):
     points: np.ndarray
     widths: np.ndarray
     found: np.ndarray
+    on_rim: np.ndarray
 
 
 @njit(cache=True, inline="always")
@@ -89,7 +111,8 @@ def _patch_contact(buffer, n, extreme, side, depth, snap, out):
 
 @njit(cache=True, parallel=True)
 def _fill_pads(points, cell_start, grid_origin, cell, dims, rotations, origins, box, offsets, depth,
-               out_local, out_counts, out_points, out_width):  # fmt: skip
+               inner_lo, inner_hi, out_local, out_counts, out_points, out_width,
+               out_rim):  # fmt: skip
     for g in prange(rotations.shape[0]):
         n = offsets[g + 1] - offsets[g]
         if n == 0:
@@ -100,10 +123,20 @@ def _fill_pads(points, cell_start, grid_origin, cell, dims, rotations, origins, 
             box[0], box[1], buffer, 0,
         )  # fmt: skip
         y_min, y_max = buffer[0, 1], buffer[0, 1]
-        for k in range(1, n):
-            y_min = min(y_min, buffer[k, 1])
-            y_max = max(y_max, buffer[k, 1])
+        in_min, in_max = np.inf, -np.inf  # the extremes over the face less its border
+        for k in range(n):
+            y = buffer[k, 1]
+            y_min = min(y_min, y)
+            y_max = max(y_max, y)
+            if (
+                inner_lo[0] <= buffer[k, 0] <= inner_hi[0]
+                and inner_lo[1] <= buffer[k, 2] <= inner_hi[1]
+            ):
+                in_min = min(in_min, y)
+                in_max = max(in_max, y)
         out_width[g] = y_max - y_min
+        out_rim[g, 0] = in_min - y_min > RIM_LEAD
+        out_rim[g, 1] = y_max - in_max > RIM_LEAD
         out_counts[g, 0], out_points[g, 0] = _patch_contact(
             buffer, n, y_min, -1.0, depth, SNAP_DISTANCE, out_local[g, 0]
         )
@@ -136,13 +169,16 @@ def pad_contacts(
     counts = np.zeros((m, 2), dtype=np.int64)
     points = np.full((m, 2), -1, dtype=np.int64)
     widths = np.zeros(m)
+    on_rim = np.zeros((m, 2), dtype=np.bool_)
     if m:
         args = (grid.points, grid.cell_start, grid.origin, grid.cell_size, grid.dims)
         n = count_in_boxes(*args, rotations, origins, box)
         offsets = np.zeros(m + 1, dtype=np.int64)
         np.cumsum(n, out=offsets[1:])
-        _fill_pads(*args, rotations, origins, box, offsets, float(depth), local, counts, points,
-                   widths)  # fmt: skip
+        inner_lo = box[0, [0, 2]] + RIM_WIDTH
+        inner_hi = box[1, [0, 2]] - RIM_WIDTH
+        _fill_pads(*args, rotations, origins, box, offsets, float(depth), inner_lo, inner_hi,
+                   local, counts, points, widths, on_rim)  # fmt: skip
     found = counts.min(axis=1) > 0 if m else np.zeros(0, dtype=bool)
     contacts = np.einsum("mij,mkj->mki", rotations, local) + origins[:, None, :]
-    return PadContacts(contacts, local, counts, points, widths, found)
+    return PadContacts(contacts, local, counts, points, widths, found, on_rim)

@@ -27,9 +27,11 @@ Evaluation, in order of cost:
    does with its approach angles; the method gives one approach per candidate;
 5. pad contacts (``contact_model="pads"``): each pad closes over its whole face
    (:mod:`grasptune.geometry.pads`); the grasp's contacts, width and μ become those of the
-   points the pads first touch (with the surface normals there), and a grasp is kept only if
-   it is force-closed there at ``max_friction`` with the fingers stopping at most
-   ``max_opening - 2 * clearance`` apart (``pads_not_force_closed``). With
+   points the pads first touch, with each contact's normal the pad's own where the object meets
+   the pad's face and the surface's where the pad's rim meets a face leaning against it (these
+   are the stored normals), and a grasp is kept only if it is force-closed there at
+   ``max_friction`` with the fingers stopping at most ``max_opening - 2 * clearance`` apart
+   (``pads_not_force_closed``). With
    ``contact_model="centre-line"`` the centre-line contacts of step 3 are stored, as Dex-Net
    and PointNetGPD do.
 
@@ -344,18 +346,22 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
     # A pad moving along ±y touches surface that faces it: outward normal along ∓y.
     facing = np.stack([-closing, closing], axis=1)  # (M, 2, 3)
     if context.normals is None:  # each contact triangle's own normal
-        normals = context.dense_normals[np.maximum(pads.points, 0)]
+        surface = context.dense_normals[np.maximum(pads.points, 0)]
     else:
-        normals = neighbourhood_normals(
+        surface = neighbourhood_normals(
             context.normals, np.nan_to_num(pads.contacts).reshape(-1, 3), facing.reshape(-1, 3)
         )[0].reshape(-1, 2, 3)
+    # Inside the pad's face the first point is a tangent point, an edge or a bump pressing on
+    # the flat pad: the pad's normal is the contact's; where the pad's rim touches, the
+    # surface's (geometry/pads.py).
+    normals = np.where(pads.on_rim[..., None], surface, facing)
     mu = min_friction(np.nan_to_num(pads.contacts), normals)
     keep = pads.found & (mu <= options.max_friction) & (pads.widths <= context.max_width)
     funnel.removed["pads_not_force_closed"] += int((~keep).sum())
     if context.observed is not None and keep.any():
         index = np.flatnonzero(keep)
         seen = context.observed.supports(
-            pads.contacts[index].reshape(-1, 3), normals[index].reshape(-1, 3)
+            pads.contacts[index].reshape(-1, 3), surface[index].reshape(-1, 3)
         )
         seen = seen.reshape(-1, 2).all(axis=1)
         funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int(
