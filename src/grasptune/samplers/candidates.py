@@ -345,15 +345,17 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
     closing = grasps.rotations[:, :, 1]  # (M, 3)
     # A pad moving along ±y touches surface that faces it: outward normal along ∓y.
     facing = np.stack([-closing, closing], axis=1)  # (M, 2, 3)
-    if context.normals is None:  # each contact triangle's own normal
-        surface = context.dense_normals[np.maximum(pads.points, 0)]
-    else:
-        surface = neighbourhood_normals(
-            context.normals, np.nan_to_num(pads.contacts).reshape(-1, 3), facing.reshape(-1, 3)
-        )[0].reshape(-1, 2, 3)
     # Inside the pad's face the first point is a tangent point, an edge or a bump pressing on
     # the flat pad: the pad's normal is the contact's; where the pad's rim touches, the
-    # surface's (geometry/pads.py).
+    # surface's (geometry/pads.py). The observed-surface check needs the surface's everywhere.
+    wanted = pads.on_rim if context.observed is None else np.ones_like(pads.on_rim)
+    surface = facing.copy()
+    if context.normals is None:  # each contact triangle's own normal
+        surface[wanted] = context.dense_normals[pads.points[wanted]]
+    else:
+        surface[wanted] = neighbourhood_normals(
+            context.normals, np.nan_to_num(pads.contacts[wanted]), facing[wanted]
+        )[0]
     normals = np.where(pads.on_rim[..., None], surface, facing)
     mu = min_friction(np.nan_to_num(pads.contacts), normals)
     keep = pads.found & (mu <= options.max_friction) & (pads.widths <= context.max_width)
