@@ -22,9 +22,9 @@ nothing).
 The contact of a pad is its patch's centroid (the centre of the pad's pressure), or, where no
 patch point lies within :data:`SNAP_DISTANCE` of it (a patch made of separate pieces, a handle and
 a body side by side, whose centroid is in the air between them), the patch point nearest it, so
-that the contact is always on the surface. The width
-where the fingers stop is ``y_max − y_min``, which is at least the distance between the two
-centre-line hits and larger on a curved or tilted surface.
+that the contact is always within that distance of the surface. The width where the fingers
+stop is ``y_max − y_min``, which is at least the distance between the two centre-line hits and
+larger on a curved or tilted surface.
 """
 
 from __future__ import annotations
@@ -41,7 +41,6 @@ from grasptune.geometry.point_grid import PointGrid
 #: one, metres: the dense cloud's spacing, so a connected patch keeps its centroid and no
 #: contact lies farther than this from the surface.
 SNAP_DISTANCE = 0.001
-
 
 #: Width of the pad's border for :data:`RIM_LEAD`, metres: the dense cloud's spacing.
 RIM_WIDTH = 0.001
