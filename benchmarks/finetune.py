@@ -116,7 +116,7 @@ def main() -> int:
     parser.add_argument("--tag", default="finetune", help="name of the results files")
     add_record_options(parser, "finetune")
     args = parser.parse_args()
-    started = snapshot()
+    code = snapshot()  # the code this run measures, taken before it starts
     sys.path.insert(0, str(Path(__file__).parent))
 
     from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
@@ -239,7 +239,7 @@ def main() -> int:
     write(args.out, args.tag, results)
     print(markdown(results))
     if not args.no_record:
-        record_section(args.record_as, markdown(results), command_line(__file__), snapshot=started)
+        record_section(args.record_as, markdown(results), command_line(__file__), snapshot=code)
     return 0
 
 
