@@ -43,6 +43,9 @@ def evaluate_one(context, first_contact, rotation):
     return evaluate_candidates(context, batch, funnel), funnel
 
 
+SAMPLERS = {"orientation": sample_orientation_grasps, "antipodal": sample_antipodal_grasps}
+
+
 @pytest.fixture(scope="module")
 def box_context(franka):
     box = trimesh.creation.box(extents=EXTENTS)
@@ -84,11 +87,7 @@ def test_axis_aligned_box_grasp_width_equals_extent(box_context):
 
 @pytest.mark.parametrize("method", ["orientation", "antipodal"])
 def test_centre_line_box_grasps_span_the_box_and_are_valid(box_line_context, franka, method):
-    rng = np.random.default_rng(5)
-    if method == "orientation":
-        result = sample_orientation_grasps(box_line_context, 800, rng)
-    else:
-        result = sample_antipodal_grasps(box_line_context, 800, rng)
+    result = SAMPLERS[method](box_line_context, 800, np.random.default_rng(5))
     grasps = result.grasps
     assert len(grasps) == 800 and not result.exhausted
     assert grasps.widths.max() <= franka.max_opening
@@ -118,11 +117,7 @@ def test_pad_contacts_on_a_box_are_where_the_pads_first_touch(box_context, frank
     """Each pad closes over its whole face: its contact lies on the box within the pad's
     footprint, the width is where the fingers stop (the region's extreme points), and μ is the
     force closure of those contacts with the faces' normals."""
-    rng = np.random.default_rng(5)
-    if method == "orientation":
-        result = sample_orientation_grasps(box_context, 600, rng)
-    else:
-        result = sample_antipodal_grasps(box_context, 600, rng)
+    result = SAMPLERS[method](box_context, 600, np.random.default_rng(5))
     grasps = result.grasps
     assert len(grasps) == 600
     centre = np.array([0.1, 0.2, 0.3])

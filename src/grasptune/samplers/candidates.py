@@ -299,11 +299,7 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
     funnel.removed["not_force_closed"] += int((~closed).sum())
     index, contacts, normals, mu = index[closed], contacts[closed], normals[closed], mu[closed]
     if context.observed is not None and options.contact_model == "centre-line" and len(index):
-        seen = context.observed.supports(contacts.reshape(-1, 3), normals.reshape(-1, 3))
-        seen = seen.reshape(-1, 2).all(axis=1)
-        funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int(
-            (~seen).sum()
-        )
+        seen = on_observed_surface(context, contacts, normals, funnel)
         index, contacts, normals, mu = index[seen], contacts[seen], normals[seen], mu[seen]
     origins = contacts.mean(axis=1)
 
@@ -330,6 +326,17 @@ def evaluate_candidates(context: SamplerContext, batch: CandidateBatch, funnel: 
     if options.contact_model == "pads":
         grasps = at_pad_contacts(context, grasps, funnel)
     return grasps
+
+
+def on_observed_surface(
+    context: SamplerContext, contacts: np.ndarray, normals: np.ndarray, funnel: Funnel
+) -> np.ndarray:
+    """(K,) bool: both of each grasp's contacts (K, 2, 3), with their surface normals (K, 2, 3),
+    rest on surface a camera saw; ``funnel`` counts the others as ``unobserved_contact``."""
+    seen = context.observed.supports(contacts.reshape(-1, 3), normals.reshape(-1, 3))
+    seen = seen.reshape(-1, 2).all(axis=1)
+    funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int((~seen).sum())
+    return seen
 
 
 def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> Grasps:
@@ -362,13 +369,7 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
     funnel.removed["pads_not_force_closed"] += int((~keep).sum())
     if context.observed is not None and keep.any():
         index = np.flatnonzero(keep)
-        seen = context.observed.supports(
-            pads.contacts[index].reshape(-1, 3), surface[index].reshape(-1, 3)
-        )
-        seen = seen.reshape(-1, 2).all(axis=1)
-        funnel.removed[UNOBSERVED_STAGE] = funnel.removed.get(UNOBSERVED_STAGE, 0) + int(
-            (~seen).sum()
-        )
+        seen = on_observed_surface(context, pads.contacts[index], surface[index], funnel)
         keep[index[~seen]] = False
     return Grasps(
         poses=grasps.poses[keep],
