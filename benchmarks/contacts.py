@@ -103,6 +103,66 @@ def analytic_normals(name: str, points: np.ndarray) -> np.ndarray:
     return out
 
 
+#: A truth contact within this of two of the exact shape's faces lies on their edge, metres
+#: (half the pads' snap distance).
+EDGE_TOLERANCE = 0.0005
+
+
+def _edge_normals(name: str, points: np.ndarray) -> np.ndarray:
+    """(M, 3) the exact shape's outward normal of the second face whose surface passes within
+    EDGE_TOLERANCE of each point (on an edge of the box or a rim of the cylinder's caps),
+    zero where there is none (a face, the sphere)."""
+    out = np.zeros_like(points)
+    if name == "box":
+        half = np.array([0.03, 0.02, 0.04])
+        gap = half - np.abs(points)  # (M, 3) distance to each axis' face
+        order = np.argsort(gap, axis=1)
+        rows = np.arange(len(points))
+        second = order[:, 1]
+        edge = gap[rows, second] <= EDGE_TOLERANCE
+        out[rows[edge], second[edge]] = np.sign(points[rows[edge], second[edge]])
+    elif name == "cylinder":
+        radial = points.copy()
+        radial[:, 2] = 0.0
+        r = np.linalg.norm(radial, axis=-1)
+        edge = (np.abs(0.03 - r) <= EDGE_TOLERANCE) & (
+            np.abs(0.045 - np.abs(points[:, 2])) <= EDGE_TOLERANCE
+        )
+        cap = np.abs(points[:, 2]) / 0.045 > r / 0.03  # the nearest is the cap: the other is radial
+        other = np.where(
+            cap[:, None],
+            radial / np.maximum(r, 1e-12)[:, None],
+            np.array([0.0, 0.0, 1.0]) * np.sign(points[:, 2])[:, None],
+        )
+        out[edge] = other[edge]
+    return out
+
+
+def rim_truth_normals(name: str, points: np.ndarray, rims: np.ndarray) -> np.ndarray:
+    """(M, 3) the exact contact normal where a pad's straight rim, direction ``rims`` (M, 3;
+    zero: a corner of the pad), presses on the exact shape at ``points``: on a face its normal;
+    on an edge whose two faces lean opposite ways along the rim, the combination of their
+    normals perpendicular to it (perpendicular to both the edge and the rim); otherwise the
+    nearest face's normal."""
+    first = analytic_normals(name, points)
+    second = _edge_normals(name, points)
+    lean_a = np.sum(first * rims, axis=-1)
+    lean_b = np.sum(second * rims, axis=-1)
+    crossing = np.any(second != 0, axis=-1) & (lean_a * lean_b < 0)
+    combined = np.abs(lean_b)[:, None] * first + np.abs(lean_a)[:, None] * second
+    combined /= np.maximum(np.linalg.norm(combined, axis=-1, keepdims=True), 1e-12)
+    return np.where(crossing[:, None], combined, first)
+
+
+def rim_directions(grasps, pads) -> np.ndarray:
+    """(N, 2, 3) the object-frame direction of the rim each pad touches first (zero where it
+    does not, or in a corner)."""
+    axes = np.where(pads.on_rim, pads.rim_axes, -1)
+    frame_axes = grasps.rotations.transpose(0, 2, 1)
+    rows = np.arange(len(axes))[:, None]
+    return frame_axes[rows, np.maximum(axes, 0)] * (axes >= 0)[..., None]
+
+
 def noisy(mesh: trimesh.Trimesh, sigma: float, rng: np.random.Generator) -> trimesh.Trimesh:
     return trimesh.Trimesh(mesh.vertices + rng.normal(0, sigma, mesh.vertices.shape), mesh.faces)
 
@@ -113,13 +173,18 @@ def _facing(grasps) -> np.ndarray:
     return np.stack([-closing, closing], axis=1)
 
 
-def truth_at_contacts(name, grasps) -> np.ndarray:
-    """μ at each grasp's stored contacts with the exact shape's analytic normals there, except
-    at pad contacts whose label took the pad's own normal (the object met the pad's face inside
-    its rim), which keep it: (N,)."""
+def truth_at_contacts(name, grasps, rims=None) -> np.ndarray:
+    """μ at each grasp's stored contacts with the exact shape's analytic normals there (where
+    a pad's straight rim touched, ``rims`` (N, 2, 3), the exact normal perpendicular to it),
+    except at pad contacts whose label took the pad's own normal (the object met the pad's face
+    inside its rim), which keep it: (N,)."""
     from grasptune.geometry.force_closure import min_friction
 
-    normals = analytic_normals(name, grasps.contacts.reshape(-1, 3)).reshape(-1, 2, 3)
+    points = grasps.contacts.reshape(-1, 3)
+    if rims is None:
+        normals = analytic_normals(name, points).reshape(-1, 2, 3)
+    else:
+        normals = rim_truth_normals(name, points, rims.reshape(-1, 3)).reshape(-1, 2, 3)
     facing = _facing(grasps)
     pad_normal = np.all(np.isclose(grasps.normals, facing, atol=1e-12), axis=-1, keepdims=True)
     return min_friction(grasps.contacts, np.where(pad_normal, facing, normals))
@@ -133,7 +198,8 @@ def truth_pads(name, exact_grid, grasps, region_box, depth) -> np.ndarray:
 
     pads = pad_contacts(exact_grid, grasps.rotations, grasps.origins, region_box, depth)
     contacts = np.nan_to_num(pads.contacts)
-    normals = analytic_normals(name, contacts.reshape(-1, 3)).reshape(-1, 2, 3)
+    rims = rim_directions(grasps, pads).reshape(-1, 3)
+    normals = rim_truth_normals(name, contacts.reshape(-1, 3), rims).reshape(-1, 2, 3)
     normals = np.where(pads.on_rim[..., None], normals, _facing(grasps))
     return np.where(pads.found, min_friction(contacts, normals), np.inf)
 
@@ -157,6 +223,7 @@ def label_quality(mu: np.ndarray, truth: np.ndarray) -> dict:
 
 
 def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[dict]:
+    from grasptune.geometry.pads import pad_contacts
     from grasptune.geometry.point_grid import build_grid
     from grasptune.geometry.surface import sample_dense
     from grasptune.gripper import load_gripper
@@ -187,8 +254,13 @@ def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[d
                     "edge_mm": [float(np.quantile(edges, q) * 1000) for q in (0.1, 0.9)],
                     "model": model,
                 }
+                rims = None
+                if sampling.contact_model == "pads":  # the rims the label's pads touched
+                    pads = pad_contacts(context.dense, grasps.rotations, grasps.origins,
+                                        region_box, sampling.pad_depth)  # fmt: skip
+                    rims = rim_directions(grasps, pads)
                 truths = {
-                    "same contacts": truth_at_contacts(name, grasps),
+                    "same contacts": truth_at_contacts(name, grasps, rims),
                     "exact pads": truth_pads(
                         name, exact_grid, grasps, region_box, sampling.pad_depth
                     ),

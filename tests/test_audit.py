@@ -51,17 +51,25 @@ def assert_open_hand_is_outside(grasps, mesh, franka):
     assert not (depth > 0.0005).any(), f"{inside.any(axis=1).sum()} of {len(grasps)} penetrate"
 
 
-def reference_normals(mesh, points: np.ndarray, facing: np.ndarray, radius: float) -> np.ndarray:
-    """The neighbourhood normal as ``grasptune.geometry.normals`` defines it, computed another
-    way: trimesh's own area sampler (16 samples per mm²), a KD-tree ball query, the mean of the
-    samples' face normals facing like ``facing``, then their mean weighted by cos⁸ of their angle
-    to that first mean: (M, 3)."""
+def mesh_samples(mesh):
+    """trimesh's own area sampler, 16 samples per mm²: (S, 3) points and (S, 3) face normals."""
     import trimesh
+
+    samples, faces = trimesh.sample.sample_surface(mesh, int(mesh.area / 0.0625e-6), seed=7)
+    return samples, mesh.face_normals[faces]
+
+
+def reference_normals(samples, points, facing, radius, rims=None) -> np.ndarray:
+    """The contact normal as ``grasptune.geometry.normals`` defines it, computed another way: a
+    KD-tree ball query of trimesh's samples, the mean of the samples' face normals facing like
+    ``facing``, then their mean weighted by cos⁸ of their angle to that first mean; where a rim
+    direction is given (``rims``, non-zero rows), the combination of the facing normals with no
+    component along it, pairing the normals that lean one way along the rim with those leaning
+    the other: (M, 3)."""
     from scipy.spatial import cKDTree
 
-    samples, faces = trimesh.sample.sample_surface(mesh, int(mesh.area / 0.25e-6), seed=7)
-    normals = mesh.face_normals[faces]
-    tree = cKDTree(samples)
+    points_, normals = samples
+    tree = cKDTree(points_)
     out = np.empty_like(points)
     for i, near in enumerate(tree.query_ball_point(points, radius)):
         n = normals[near]
@@ -69,7 +77,39 @@ def reference_normals(mesh, points: np.ndarray, facing: np.ndarray, radius: floa
         first = n.sum(axis=0) / np.linalg.norm(n.sum(axis=0))
         mean = (np.clip(n @ first, 0, None)[:, None] ** 8 * n).sum(axis=0)
         out[i] = mean / np.linalg.norm(mean)
+        if rims is not None and np.any(rims[i]):
+            lean = n @ rims[i]
+            plus, minus = lean > 1e-9, lean < -1e-9
+            if plus.any() and minus.any():
+                pair = -lean[minus].sum() * n[plus].sum(axis=0) + lean[plus].sum() * n[
+                    minus
+                ].sum(axis=0)
+                pair += (lean[plus].sum() - lean[minus].sum()) * n[~plus & ~minus].sum(axis=0)
+                out[i] = pair / np.linalg.norm(pair)
     return out
+
+
+def reference_rims(samples, grasps, franka, border=0.001) -> np.ndarray:
+    """(N, 2, 3) the direction of the rim each pad touches first, found from trimesh's samples
+    in the pads' footprint: its first sample (the extreme along ∓y) in the border along a z side
+    of the pad gives the grasp's x axis, along an x side its z axis; zero in a corner or inside
+    the border."""
+    points, _ = samples
+    lo, hi = franka.boxes().closing_region
+    rims = np.zeros((len(grasps), 2, 3))
+    for g in range(len(grasps)):
+        rotation = grasps.rotations[g]
+        local = (points - grasps.origins[g]) @ rotation
+        local = local[np.all((local >= lo) & (local <= hi), axis=1)]
+        for side, first in ((0, np.argmin(local[:, 1])), (1, np.argmax(local[:, 1]))):
+            x, z = local[first, 0], local[first, 2]
+            beyond_x = x < lo[0] + border or x > hi[0] - border
+            beyond_z = z < lo[2] + border or z > hi[2] - border
+            if beyond_z and not beyond_x:
+                rims[g, side] = rotation[:, 0]
+            elif beyond_x and not beyond_z:
+                rims[g, side] = rotation[:, 2]
+    return rims
 
 
 @pytest.mark.parametrize("name", AUDITED)
@@ -102,14 +142,19 @@ def test_pad_contact_grasps_pass_a_volumetric_audit(name, sampler, franka):
         assert inside.mean() < 1e-3, f"pad {side}: {inside.any(axis=1).sum()} sweeps hit the object"
 
     # 3. Where a pad's rim touched (the stored normal is not the pad's own), the normal agrees
-    #    with trimesh's own neighbourhood query; and so does μ, with the pad's normal elsewhere.
-    #    grasptune's mean is over about 50 samples (4 per mm²), the reference's over 200: they
-    #    differ by the smaller sample's scatter, a degree or two on a scan's faces, and by more
-    #    than 10° at up to a fifth of the rim contacts on the rough rims of a cup or a clamp.
+    #    with trimesh's own neighbourhood query, perpendicular to the rim found from trimesh's
+    #    samples; and so does μ, with the pad's normal elsewhere. grasptune's mean is over about
+    #    50 samples (4 per mm²), the reference's over 200: they differ by the smaller sample's
+    #    scatter, a degree or two on a scan's faces, and by more than 10° at up to a fifth of
+    #    the rim contacts on the rough rims of a cup or a clamp.
     facing = np.stack([-grasps.rotations[:, :, 1], grasps.rotations[:, :, 1]], axis=1)
     rim = ~np.all(np.isclose(grasps.normals, facing, atol=1e-12), axis=-1)  # (N, 2)
     assert rim.any()
-    reference = reference_normals(mesh, grasps.contacts[rim], facing[rim], options.normal_radius)
+    samples = mesh_samples(mesh)
+    rims = reference_rims(samples, grasps, franka)
+    reference = reference_normals(
+        samples, grasps.contacts[rim], facing[rim], options.normal_radius, rims[rim]
+    )
     angle = np.degrees(np.arccos(np.clip(np.sum(reference * grasps.normals[rim], axis=-1), -1, 1)))
     assert np.median(angle) < 2.5 and np.mean(angle < 10.0) > 0.8
     expected = facing.copy()

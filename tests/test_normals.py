@@ -3,9 +3,10 @@
 import math
 
 import numpy as np
+import pytest
 import trimesh
 
-from grasptune.geometry.normals import neighbourhood_normals, normal_cloud
+from grasptune.geometry.normals import neighbourhood_normals, normal_cloud, rim_normals
 from grasptune.geometry.surface import sample_uniform
 
 
@@ -78,3 +79,20 @@ def test_points_off_the_surface_or_not_finite_get_their_reference_back():
     normals, counts = neighbourhood_normals(cloud, points, references)
     np.testing.assert_array_equal(normals, references)
     np.testing.assert_array_equal(counts, [0, 0])
+
+
+def test_rim_normals_change_only_where_an_edge_crosses_the_rim():
+    """On a smooth sphere a rim leaves the neighbourhood normal as it is (it is already
+    perpendicular to a rim that touches inside its length); a zero rim is no rim; the shapes
+    must agree."""
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=0.03)
+    cloud = normal_cloud(ball, 0.002, np.random.default_rng(0))
+    points = np.array([[0.0, -0.03, 0.0], [0.03, 0.0, 0.0]])
+    references = points / 0.03
+    plain, _ = neighbourhood_normals(cloud, points, references)
+    rims = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    with_rims, counts = rim_normals(cloud, points, references, rims)
+    np.testing.assert_allclose(with_rims, plain)
+    assert np.all(counts > 0)
+    with pytest.raises(ValueError):
+        rim_normals(cloud, points, references, rims[:1])

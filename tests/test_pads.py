@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from grasptune.geometry.force_closure import min_friction
-from grasptune.geometry.normals import neighbourhood_normals, normal_cloud
+from grasptune.geometry.normals import neighbourhood_normals, normal_cloud, rim_normals
 from grasptune.geometry.pads import pad_contacts
 from grasptune.geometry.point_grid import build_grid
 from grasptune.geometry.surface import sample_dense
@@ -78,6 +78,44 @@ def test_a_tilted_face_is_touched_by_the_pad_edge_and_needs_tan_alpha(franka):
     np.testing.assert_allclose(normals, expected, atol=1e-9)
     mu = min_friction(pads.contacts, normals[None])[0]
     assert mu == pytest.approx(math.tan(alpha), abs=0.02)
+    # The touching rims run along z (the palm-side x border), and the faces lean about them:
+    # the rim-aware normal is the faces' too.
+    assert (pads.rim_axes[0] == 2).all()
+    along_z = np.array([[0.0, 0.0, 1.0]] * 2)
+    np.testing.assert_allclose(
+        rim_normals(cloud, pads.contacts[0], facing, along_z)[0], expected, atol=1e-9
+    )
+
+
+def test_a_box_edge_tilted_across_the_rim_pushes_perpendicular_to_both_edges(franka):
+    """A box turned 30° about the pads' width axis (z) presses an edge across each pad, whose
+    valid normal is the pad's own (it lies between the edge's two faces). Tilted 15° more about
+    the approach axis (x), the edge crosses the pad's border along z and the rim there touches
+    first: the contact is an edge against an edge, so its normal is perpendicular to both, the
+    untilted normal turned with the box, 15° off the closing axis. Neither face's normal (45°
+    and more away) nor their mean (15° away from it in the other direction) is right."""
+    beta = math.radians(15.0)
+    turn = trimesh.transformations.rotation_matrix(math.radians(30.0), [0, 0, 1])
+    tilt = trimesh.transformations.rotation_matrix(beta, [1, 0, 0])
+    box = trimesh.creation.box(extents=(0.03, 0.03, 0.04))  # edges along z
+    box.apply_transform(tilt @ turn)
+    pads = pad_contacts(
+        dense_grid(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+    )
+    assert pads.on_rim[0].all()
+    assert (pads.rim_axes[0] == 0).all()  # the rims along x, at the z borders
+    cloud = normal_cloud(box, 0.002, np.random.default_rng(1))
+    facing = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    along_x = np.array([[1.0, 0.0, 0.0]] * 2)
+    normals, counts = rim_normals(cloud, pads.contacts[0], facing, along_x)
+    expected = facing @ tilt[:3, :3].T  # ∓y turned by the tilt
+    angles = np.degrees(np.arccos(np.clip(np.sum(normals * expected, axis=1), -1, 1)))
+    assert np.all(angles < 2.0), angles
+    assert np.all(counts > 20)
+    # The neighbourhood normal alone is a face's or their mean: far from it.
+    plain, _ = neighbourhood_normals(cloud, pads.contacts[0], facing)
+    plain_angles = np.degrees(np.arccos(np.clip(np.sum(plain * expected, axis=1), -1, 1)))
+    assert np.all(plain_angles > 8.0), plain_angles
 
 
 def test_a_patch_in_two_pieces_snaps_to_the_surface(franka):

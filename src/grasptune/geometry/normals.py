@@ -21,6 +21,16 @@ Two passes keep the mean to one side of the surface:
    to the next).
 
 Where no sample passes, the reference is returned (count 0).
+
+Where a straight rim presses on the surface (a pad's edge, :func:`rim_normals`), the contact
+normal must also be perpendicular to the rim: across a face leaning about the rim that is the
+face's normal, but where an edge of the object crosses the rim at an angle (a box edge tilted
+across the pad's border) the normal is the direction perpendicular to both edges, which lies
+between the two faces' normals and is neither of them. It is found as the positive combination
+of the neighbourhood's normals that has no component along the rim: the samples leaning one way
+along the rim are paired with those leaning the other way, each pair's combination weighted by
+their lean. This is done only where the neighbourhood leans both ways by more than 10°: a
+smooth surface touched inside the rim's length already has a normal perpendicular to it.
 """
 
 from __future__ import annotations
@@ -177,4 +187,118 @@ def neighbourhood_normals(
             grid.points, cloud.normals, grid.cell_start, grid.origin, grid.cell_size, grid.dims,
             points, np.nan_to_num(references), cloud.radius, KEEP_POWER, out, counts,
         )  # fmt: skip
+    return out, counts
+
+
+#: Samples leaning less than this along a rim count as perpendicular to it (cosine).
+RIM_PERPENDICULAR = 1e-9
+
+#: The rim crosses an edge of the object only where samples lean both ways along it by more
+#: than this (the sine of 10°); a smooth surface's neighbourhood leans a few degrees either way,
+#: and its normal is already perpendicular to a rim that touches it inside the rim's length.
+RIM_EDGE_LEAN = math.sin(math.radians(10.0))
+
+
+@njit(cache=True, parallel=True)
+def _rim_normals(
+    points, normals, cell_start, grid_origin, cell, dims, queries, references, rims, radius,
+    out, counts,
+):  # fmt: skip
+    """``out[i]``: the positive combination of the samples within ``radius`` of query i that face
+    like its reference and has no component along ``rims[i]`` (zero where there is none)."""
+    r2 = radius * radius
+    for i in prange(queries.shape[0]):
+        q, ref, rim = queries[i], references[i], rims[i]
+        out[i, 0], out[i, 1], out[i, 2] = 0.0, 0.0, 0.0
+        counts[i] = 0
+        if not (np.isfinite(q[0]) and np.isfinite(q[1]) and np.isfinite(q[2])):
+            continue
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        for a in range(3):
+            lo[a] = max(int(np.floor((q[a] - radius - grid_origin[a]) / cell)), 0)
+            hi[a] = min(int(np.floor((q[a] + radius - grid_origin[a]) / cell)), dims[a] - 1)
+        # Sums of the normals leaning +, - and not at all along the rim, and of their leans.
+        plus = np.zeros(3)
+        minus = np.zeros(3)
+        zero = np.zeros(3)
+        lean_plus, lean_minus = 0.0, 0.0
+        steepest_plus, steepest_minus = 0.0, 0.0
+        n = 0
+        for ix in range(lo[0], hi[0] + 1):
+            for iy in range(lo[1], hi[1] + 1):
+                for iz in range(lo[2], hi[2] + 1):
+                    c = (ix * dims[1] + iy) * dims[2] + iz
+                    for k in range(cell_start[c], cell_start[c + 1]):
+                        dx = points[k, 0] - q[0]
+                        dy = points[k, 1] - q[1]
+                        dz = points[k, 2] - q[2]
+                        if dx * dx + dy * dy + dz * dz > r2:
+                            continue
+                        nk = normals[k]
+                        if nk[0] * ref[0] + nk[1] * ref[1] + nk[2] * ref[2] <= 0.0:
+                            continue
+                        lean = nk[0] * rim[0] + nk[1] * rim[1] + nk[2] * rim[2]
+                        if lean > RIM_PERPENDICULAR:
+                            plus += nk
+                            lean_plus += lean
+                            steepest_plus = max(steepest_plus, lean)
+                        elif lean < -RIM_PERPENDICULAR:
+                            minus += nk
+                            lean_minus -= lean
+                            steepest_minus = max(steepest_minus, -lean)
+                        else:
+                            zero += nk
+                        n += 1
+        if steepest_plus <= RIM_EDGE_LEAN or steepest_minus <= RIM_EDGE_LEAN:
+            continue  # no edge crosses the rim here
+        # Each (+, -) pair (a, b) contributes |lean b| a + |lean a| b, which is perpendicular
+        # to the rim; a sample already perpendicular counts as paired with every leaning one.
+        total = lean_minus * plus + lean_plus * minus + (lean_plus + lean_minus) * zero
+        length = math.sqrt(total[0] ** 2 + total[1] ** 2 + total[2] ** 2)
+        if length == 0.0:
+            continue
+        out[i, 0], out[i, 1], out[i, 2] = total[0] / length, total[1] / length, total[2] / length
+        counts[i] = n
+
+
+def rim_normals(
+    cloud: NormalCloud, points: np.ndarray, references: np.ndarray, rims: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The contact normal where a straight rim presses on the surface at each point (see the
+    module docstring): perpendicular to the rim and between the neighbourhood's normals.
+
+    Args:
+        cloud: the object's :class:`NormalCloud`.
+        points: (M, 3) contact points, metres, object frame.
+        references: (M, 3) unit vectors on the side the normal must face (minus the direction
+            the rim moves in).
+        rims: (M, 3) unit directions of the rims, object frame; a zero row (no straight rim:
+            a corner) gets :func:`neighbourhood_normals`' answer.
+
+    Returns:
+        normals (M, 3) unit, outward; counts (M,) int, samples used. Where no edge crosses the
+        rim (the neighbourhood does not lean both ways along it by more than
+        :data:`RIM_EDGE_LEAN`: a face, a smooth surface, or a face touched by the rim's end),
+        the neighbourhood normal is returned.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    references = np.ascontiguousarray(np.nan_to_num(references), dtype=np.float64).reshape(-1, 3)
+    rims = np.ascontiguousarray(rims, dtype=np.float64).reshape(-1, 3)
+    if not (points.shape == references.shape == rims.shape):
+        raise ValueError(f"points {points.shape}, references and rims must have one shape")
+    out, counts = neighbourhood_normals(cloud, points, references)
+    with_rim = np.flatnonzero(np.linalg.norm(rims, axis=1) > 0.5)
+    if len(with_rim):
+        grid = cloud.grid
+        found = np.zeros((len(with_rim), 3))
+        found_counts = np.zeros(len(with_rim), dtype=np.int64)
+        _rim_normals(
+            grid.points, cloud.normals, grid.cell_start, grid.origin, grid.cell_size, grid.dims,
+            points[with_rim], references[with_rim], rims[with_rim], cloud.radius, found,
+            found_counts,
+        )  # fmt: skip
+        ok = found_counts > 0
+        out[with_rim[ok]] = found[ok]
+        counts[with_rim[ok]] = found_counts[ok]
     return out, counts

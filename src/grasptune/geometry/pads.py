@@ -64,6 +64,9 @@ class PadContacts(NamedTuple):
         found: (M,) bool, the closing region holds at least one point.
         on_rim: (M, 2) bool, the pad's rim touches first (the contact normal is the surface's,
             not the pad's).
+        rim_axes: (M, 2) int, the grasp-frame axis along which the touching rim runs: 0 (x) when
+            the first point lies in the border along a z side of the pad, 2 (z) along an x
+            side, -1 in a corner of the border or where the rim does not touch.
     """
 
     contacts: np.ndarray
@@ -73,6 +76,7 @@ class PadContacts(NamedTuple):
     widths: np.ndarray
     found: np.ndarray
     on_rim: np.ndarray
+    rim_axes: np.ndarray
 
 
 @njit(cache=True, inline="always")
@@ -108,10 +112,23 @@ def _patch_contact(buffer, n, extreme, side, depth, snap, out):
     return count, int(buffer[index, 3])
 
 
+@njit(cache=True, inline="always")
+def _rim_axis(x, z, inner_lo, inner_hi):
+    """The grasp-frame axis of the rim beside a border point at (x, z): 0 beyond a z side, 2
+    beyond an x side, -1 in a corner (both) or inside."""
+    beyond_x = x < inner_lo[0] or x > inner_hi[0]
+    beyond_z = z < inner_lo[1] or z > inner_hi[1]
+    if beyond_x and not beyond_z:
+        return 2
+    if beyond_z and not beyond_x:
+        return 0
+    return -1
+
+
 @njit(cache=True, parallel=True)
 def _fill_pads(points, cell_start, grid_origin, cell, dims, rotations, origins, box, offsets, depth,
                inner_lo, inner_hi, out_local, out_counts, out_points, out_width,
-               out_rim):  # fmt: skip
+               out_rim, out_axes):  # fmt: skip
     for g in prange(rotations.shape[0]):
         n = offsets[g + 1] - offsets[g]
         if n == 0:
@@ -122,11 +139,14 @@ def _fill_pads(points, cell_start, grid_origin, cell, dims, rotations, origins, 
             box[0], box[1], buffer, 0,
         )  # fmt: skip
         y_min, y_max = buffer[0, 1], buffer[0, 1]
+        k_min, k_max = 0, 0
         in_min, in_max = np.inf, -np.inf  # the extremes over the face less its border
         for k in range(n):
             y = buffer[k, 1]
-            y_min = min(y_min, y)
-            y_max = max(y_max, y)
+            if y < y_min:
+                y_min, k_min = y, k
+            if y > y_max:
+                y_max, k_max = y, k
             if (
                 inner_lo[0] <= buffer[k, 0] <= inner_hi[0]
                 and inner_lo[1] <= buffer[k, 2] <= inner_hi[1]
@@ -136,6 +156,10 @@ def _fill_pads(points, cell_start, grid_origin, cell, dims, rotations, origins, 
         out_width[g] = y_max - y_min
         out_rim[g, 0] = in_min - y_min > RIM_LEAD
         out_rim[g, 1] = y_max - in_max > RIM_LEAD
+        if out_rim[g, 0]:
+            out_axes[g, 0] = _rim_axis(buffer[k_min, 0], buffer[k_min, 2], inner_lo, inner_hi)
+        if out_rim[g, 1]:
+            out_axes[g, 1] = _rim_axis(buffer[k_max, 0], buffer[k_max, 2], inner_lo, inner_hi)
         out_counts[g, 0], out_points[g, 0] = _patch_contact(
             buffer, n, y_min, -1.0, depth, SNAP_DISTANCE, out_local[g, 0]
         )
@@ -169,6 +193,7 @@ def pad_contacts(
     points = np.full((m, 2), -1, dtype=np.int64)
     widths = np.zeros(m)
     on_rim = np.zeros((m, 2), dtype=np.bool_)
+    rim_axes = np.full((m, 2), -1, dtype=np.int64)
     if m:
         args = (grid.points, grid.cell_start, grid.origin, grid.cell_size, grid.dims)
         n = count_in_boxes(*args, rotations, origins, box)
@@ -177,7 +202,7 @@ def pad_contacts(
         inner_lo = box[0, [0, 2]] + RIM_WIDTH
         inner_hi = box[1, [0, 2]] - RIM_WIDTH
         _fill_pads(*args, rotations, origins, box, offsets, float(depth), inner_lo, inner_hi,
-                   local, counts, points, widths, on_rim)  # fmt: skip
+                   local, counts, points, widths, on_rim, rim_axes)  # fmt: skip
     found = counts.min(axis=1) > 0 if m else np.zeros(0, dtype=bool)
     contacts = np.einsum("mij,mkj->mki", rotations, local) + origins[:, None, :]
-    return PadContacts(contacts, local, counts, points, widths, found, on_rim)
+    return PadContacts(contacts, local, counts, points, widths, found, on_rim, rim_axes)

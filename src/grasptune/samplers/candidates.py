@@ -56,7 +56,12 @@ from grasptune.constants import (
 from grasptune.errors import GrasptuneError
 from grasptune.geometry.collision import collides
 from grasptune.geometry.force_closure import min_friction
-from grasptune.geometry.normals import NormalCloud, neighbourhood_normals, normal_cloud
+from grasptune.geometry.normals import (
+    NormalCloud,
+    neighbourhood_normals,
+    normal_cloud,
+    rim_normals,
+)
 from grasptune.geometry.pads import pad_contacts
 from grasptune.geometry.point_grid import PointGrid, build_grid
 from grasptune.geometry.raycast import RayCaster
@@ -360,8 +365,13 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
     if context.normals is None:  # each contact triangle's own normal
         surface[wanted] = context.dense_normals[pads.points[wanted]]
     else:
-        surface[wanted] = neighbourhood_normals(
-            context.normals, np.nan_to_num(pads.contacts[wanted]), facing[wanted]
+        # Where a straight side of the rim touches, the normal is also perpendicular to it.
+        axes = np.where(pads.on_rim, pads.rim_axes, -1)
+        frame_axes = grasps.rotations.transpose(0, 2, 1)  # (M, 3 axes, 3)
+        rows = np.arange(len(axes))[:, None]
+        rims = frame_axes[rows, np.maximum(axes, 0)] * (axes >= 0)[..., None]  # (M, 2, 3)
+        surface[wanted] = rim_normals(
+            context.normals, np.nan_to_num(pads.contacts[wanted]), facing[wanted], rims[wanted]
         )[0]
     normals = np.where(pads.on_rim[..., None], surface, facing)
     mu = min_friction(np.nan_to_num(pads.contacts), normals)
