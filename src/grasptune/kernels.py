@@ -20,6 +20,7 @@ KERNELS = (
     "grasptune.geometry.closing_region:_fill_regions",
     "grasptune.geometry.dedup:_greedy_suppress",
     "grasptune.geometry.normals:_neighbourhood_normals",
+    "grasptune.geometry.normals:_rim_normals",
     "grasptune.geometry.pads:_fill_pads",
     "grasptune.samplers.orientation:_visit_and_filter",
 )
@@ -41,8 +42,11 @@ def warm_up() -> float:
     """Compile (or load from the cache) every kernel through the commands' own code paths:
     the orientation method and the antipodal baseline on a small box, their closing regions
     and duplicates. Returns the seconds it took."""
+    import numpy as np
     import trimesh
 
+    from grasptune.constants import CONTACT_NORMAL_RADIUS
+    from grasptune.geometry.normals import normal_cloud, rim_normals
     from grasptune.io.mesh import object_from_mesh
     from grasptune.pipeline import GenerateConfig, sample_grasps
 
@@ -51,4 +55,8 @@ def warm_up() -> float:
     for method in ("orientation", "antipodal"):
         config = GenerateConfig(method=method, num_grasps=20, num_directions=64, num_rolls=8)
         sample_grasps(box, config)
+    # A box's few grasps may not press a rim across an edge: call that kernel directly.
+    cloud = normal_cloud(box.mesh, CONTACT_NORMAL_RADIUS, np.random.default_rng(0))
+    corner = np.array([[0.025, 0.03, 0.0]])
+    rim_normals(cloud, corner, np.array([[0.0, 1.0, 0.0]]), np.array([[0.0, 0.0, 1.0]]))
     return time.perf_counter() - started
