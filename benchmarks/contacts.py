@@ -154,15 +154,6 @@ def rim_truth_normals(name: str, points: np.ndarray, rims: np.ndarray) -> np.nda
     return np.where(crossing[:, None], combined, first)
 
 
-def rim_directions(grasps, pads) -> np.ndarray:
-    """(N, 2, 3) the object-frame direction of the rim each pad touches first (zero where it
-    does not, or in a corner)."""
-    axes = np.where(pads.on_rim, pads.rim_axes, -1)
-    frame_axes = grasps.rotations.transpose(0, 2, 1)
-    rows = np.arange(len(axes))[:, None]
-    return frame_axes[rows, np.maximum(axes, 0)] * (axes >= 0)[..., None]
-
-
 def noisy(mesh: trimesh.Trimesh, sigma: float, rng: np.random.Generator) -> trimesh.Trimesh:
     return trimesh.Trimesh(mesh.vertices + rng.normal(0, sigma, mesh.vertices.shape), mesh.faces)
 
@@ -194,11 +185,11 @@ def truth_pads(name, exact_grid, grasps, region_box, depth) -> np.ndarray:
     """μ where rigid pads first touch the exact shape: the analytic normal where a pad's rim
     touches, the pad's own where the shape meets the pad's face (geometry/pads.py): (N,)."""
     from grasptune.geometry.force_closure import min_friction
-    from grasptune.geometry.pads import pad_contacts
+    from grasptune.geometry.pads import pad_contacts, rim_directions
 
     pads = pad_contacts(exact_grid, grasps.rotations, grasps.origins, region_box, depth)
     contacts = np.nan_to_num(pads.contacts)
-    rims = rim_directions(grasps, pads).reshape(-1, 3)
+    rims = rim_directions(grasps.rotations, pads).reshape(-1, 3)
     normals = rim_truth_normals(name, contacts.reshape(-1, 3), rims).reshape(-1, 2, 3)
     normals = np.where(pads.on_rim[..., None], normals, _facing(grasps))
     return np.where(pads.found, min_friction(contacts, normals), np.inf)
@@ -223,7 +214,7 @@ def label_quality(mu: np.ndarray, truth: np.ndarray) -> dict:
 
 
 def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[dict]:
-    from grasptune.geometry.pads import pad_contacts
+    from grasptune.geometry.pads import pad_contacts, rim_directions
     from grasptune.geometry.point_grid import build_grid
     from grasptune.geometry.surface import sample_dense
     from grasptune.gripper import load_gripper
@@ -258,7 +249,7 @@ def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[d
                 if sampling.contact_model == "pads":  # the rims the label's pads touched
                     pads = pad_contacts(context.dense, grasps.rotations, grasps.origins,
                                         region_box, sampling.pad_depth)  # fmt: skip
-                    rims = rim_directions(grasps, pads)
+                    rims = rim_directions(grasps.rotations, pads)
                 truths = {
                     "same contacts": truth_at_contacts(name, grasps, rims),
                     "exact pads": truth_pads(

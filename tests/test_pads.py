@@ -8,7 +8,7 @@ import trimesh
 
 from grasptune.geometry.force_closure import min_friction
 from grasptune.geometry.normals import neighbourhood_normals, normal_cloud, rim_normals
-from grasptune.geometry.pads import pad_contacts
+from grasptune.geometry.pads import pad_contacts, rim_directions
 from grasptune.geometry.point_grid import build_grid
 from grasptune.geometry.surface import sample_dense
 
@@ -107,6 +107,7 @@ def test_a_box_edge_tilted_across_the_rim_pushes_perpendicular_to_both_edges(fra
     cloud = normal_cloud(box, 0.002, np.random.default_rng(1))
     facing = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
     along_x = np.array([[1.0, 0.0, 0.0]] * 2)
+    np.testing.assert_array_equal(rim_directions(np.eye(3)[None], pads)[0], along_x)
     normals, counts = rim_normals(cloud, pads.contacts[0], facing, along_x)
     expected = facing @ tilt[:3, :3].T  # ∓y turned by the tilt
     angles = np.degrees(np.arccos(np.clip(np.sum(normals * expected, axis=1), -1, 1)))

@@ -206,3 +206,18 @@ def pad_contacts(
     found = counts.min(axis=1) > 0 if m else np.zeros(0, dtype=bool)
     contacts = np.einsum("mij,mkj->mki", rotations, local) + origins[:, None, :]
     return PadContacts(contacts, local, counts, points, widths, found, on_rim, rim_axes)
+
+
+def rim_directions(rotations: np.ndarray, pads: PadContacts) -> np.ndarray:
+    """(M, 2, 3) unit object-frame direction of the straight rim side each pad touches first
+    (the grasp frame's x or z axis, :attr:`PadContacts.rim_axes`), zero where no rim side
+    touches (inside the pad's face, or in a corner of its border).
+
+    Args:
+        rotations: (M, 3, 3) the grasps' rotations in the object frame.
+        pads: their :func:`pad_contacts`.
+    """
+    axes = np.where(pads.on_rim, pads.rim_axes, -1)  # (M, 2)
+    frame_axes = np.asarray(rotations, dtype=np.float64).transpose(0, 2, 1)  # (M, axis, 3)
+    rows = np.arange(len(axes))[:, None]
+    return frame_axes[rows, np.maximum(axes, 0)] * (axes >= 0)[..., None]

@@ -62,7 +62,7 @@ from grasptune.geometry.normals import (
     normal_cloud,
     rim_normals,
 )
-from grasptune.geometry.pads import pad_contacts
+from grasptune.geometry.pads import pad_contacts, rim_directions
 from grasptune.geometry.point_grid import PointGrid, build_grid
 from grasptune.geometry.raycast import RayCaster
 from grasptune.geometry.rotations import poses_from
@@ -366,10 +366,7 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
         surface[wanted] = context.dense_normals[pads.points[wanted]]
     else:
         # Where a straight side of the rim touches, the normal is also perpendicular to it.
-        axes = np.where(pads.on_rim, pads.rim_axes, -1)
-        frame_axes = grasps.rotations.transpose(0, 2, 1)  # (M, 3 axes, 3)
-        rows = np.arange(len(axes))[:, None]
-        rims = frame_axes[rows, np.maximum(axes, 0)] * (axes >= 0)[..., None]  # (M, 2, 3)
+        rims = rim_directions(grasps.rotations, pads)  # (M, 2, 3)
         surface[wanted] = rim_normals(
             context.normals, np.nan_to_num(pads.contacts[wanted]), facing[wanted], rims[wanted]
         )[0]
