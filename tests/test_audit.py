@@ -62,10 +62,11 @@ def mesh_samples(mesh):
 def reference_normals(samples, points, facing, radius, rims=None) -> np.ndarray:
     """The contact normal as ``grasptune.geometry.normals`` defines it, computed another way: a
     KD-tree ball query of trimesh's samples, the mean of the samples' face normals facing like
-    ``facing``, then their mean weighted by cos⁸ of their angle to that first mean; where a rim
-    direction is given (``rims``, non-zero rows), the combination of the facing normals with no
-    component along it, pairing the normals that lean one way along the rim with those leaning
-    the other: (M, 3)."""
+    ``facing``, then their mean weighted by cos⁸ of their angle to that first mean. Where a rim
+    direction is given (``rims``, non-zero rows) and the facing normals leaning each way along
+    it lean by more than 10° on average (an edge crosses the rim), their combination with no
+    component along it, pairing the normals that lean one way with those leaning the other:
+    (M, 3)."""
     from scipy.spatial import cKDTree
 
     points_, normals = samples
@@ -79,12 +80,12 @@ def reference_normals(samples, points, facing, radius, rims=None) -> np.ndarray:
         out[i] = mean / np.linalg.norm(mean)
         if rims is not None and np.any(rims[i]):
             lean = n @ rims[i]
-            plus, minus = lean > 1e-9, lean < -1e-9
-            if plus.any() and minus.any():
-                pair = -lean[minus].sum() * n[plus].sum(axis=0) + lean[plus].sum() * n[
-                    minus
-                ].sum(axis=0)
-                pair += (lean[plus].sum() - lean[minus].sum()) * n[~plus & ~minus].sum(axis=0)
+            plus, minus, level = lean > 1e-9, lean < -1e-9, np.abs(lean) <= 1e-9
+            edge = np.sin(np.radians(10.0))  # an edge crosses: each side leans > 10° on average
+            if plus.any() and minus.any() and min(lean[plus].mean(), -lean[minus].mean()) > edge:
+                a, b = lean[plus].sum(), -lean[minus].sum()
+                pair = b * n[plus].sum(axis=0) + a * n[minus].sum(axis=0)
+                pair += (a + b) * n[level].sum(axis=0)
                 out[i] = pair / np.linalg.norm(pair)
     return out
 

@@ -29,7 +29,7 @@ across the pad's border) the normal is the direction perpendicular to both edges
 between the two faces' normals and is neither of them. It is found as the positive combination
 of the neighbourhood's normals that has no component along the rim: the samples leaning one way
 along the rim are paired with those leaning the other way, each pair's combination weighted by
-their lean. This is done only where the neighbourhood leans both ways by more than 10°: a
+their lean. This is done only where the samples leaning each way lean by more than 10° on average: a
 smooth surface touched inside the rim's length already has a normal perpendicular to it.
 """
 
@@ -193,9 +193,10 @@ def neighbourhood_normals(
 #: Samples leaning less than this along a rim count as perpendicular to it (cosine).
 RIM_PERPENDICULAR = 1e-9
 
-#: The rim crosses an edge of the object only where samples lean both ways along it by more
-#: than this (the sine of 10°); a smooth surface's neighbourhood leans a few degrees either way,
-#: and its normal is already perpendicular to a rim that touches it inside the rim's length.
+#: The rim crosses an edge of the object only where the samples leaning each way along it lean
+#: by more than this on average (the sine of 10°); a smooth surface's neighbourhood leans a few
+#: degrees either way, and its normal is already perpendicular to a rim that touches it inside
+#: the rim's length.
 RIM_EDGE_LEAN = math.sin(math.radians(10.0))
 
 
@@ -223,7 +224,7 @@ def _rim_normals(
         minus = np.zeros(3)
         zero = np.zeros(3)
         lean_plus, lean_minus = 0.0, 0.0
-        steepest_plus, steepest_minus = 0.0, 0.0
+        count_plus, count_minus = 0, 0
         n = 0
         for ix in range(lo[0], hi[0] + 1):
             for iy in range(lo[1], hi[1] + 1):
@@ -242,15 +243,17 @@ def _rim_normals(
                         if lean > RIM_PERPENDICULAR:
                             plus += nk
                             lean_plus += lean
-                            steepest_plus = max(steepest_plus, lean)
+                            count_plus += 1
                         elif lean < -RIM_PERPENDICULAR:
                             minus += nk
                             lean_minus -= lean
-                            steepest_minus = max(steepest_minus, -lean)
+                            count_minus += 1
                         else:
                             zero += nk
                         n += 1
-        if steepest_plus <= RIM_EDGE_LEAN or steepest_minus <= RIM_EDGE_LEAN:
+        if count_plus == 0 or count_minus == 0:
+            continue
+        if lean_plus <= RIM_EDGE_LEAN * count_plus or lean_minus <= RIM_EDGE_LEAN * count_minus:
             continue  # no edge crosses the rim here
         # Each (+, -) pair (a, b) contributes |lean b| a + |lean a| b, which is perpendicular
         # to the rim; a sample already perpendicular counts as paired with every leaning one.
@@ -278,9 +281,9 @@ def rim_normals(
 
     Returns:
         normals (M, 3) unit, outward; counts (M,) int, samples used. Where no edge crosses the
-        rim (the neighbourhood does not lean both ways along it by more than
-        :data:`RIM_EDGE_LEAN`: a face, a smooth surface, or a face touched by the rim's end),
-        the neighbourhood normal is returned.
+        rim (the samples leaning each way along it do not lean by more than
+        :data:`RIM_EDGE_LEAN` on average: a face, a smooth surface, or a face touched by the
+        rim's end), the neighbourhood normal is returned.
     """
     points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     references = np.ascontiguousarray(np.nan_to_num(references), dtype=np.float64).reshape(-1, 3)
