@@ -6,8 +6,8 @@ default trial protocol, ``RolloutEngine`` on 2 threads):
 1. **Throughput and steps**: trials/s, simulated seconds per trial (all, and held ones: a held
    trial runs its whole close and move), so steps per trial at the 2 ms timestep.
 2. **Step cost**: MuJoCo's own timers over 40 trials stepped one at a time with ``mj_step``
-   (microseconds per step: the whole step, collision, the constraint solver), with the mean
-   contact count and solver iterations, and the ceiling these imply on 2 cores:
+   (microseconds per step: the whole step, collision, the constraint solver), and the ceiling
+   these imply on 2 cores:
    2 / (seconds per step × steps per trial).
 3. **Fewer steps**: the same trials at a 3 ms and a 4 ms timestep (contacts stay at two
    timesteps' stiffness), against a noise floor, the same trials with the pads' friction changed
@@ -48,43 +48,14 @@ PROFILED_TRIALS = 40
 
 
 def step_costs(scene, setup) -> dict:
-    """MuJoCo's timers over the first trials, stepped one at a time under the engine's rules."""
+    """MuJoCo's timers over the first trials, stepped one at a time under the engine's rules
+    (:func:`grasptune.sim.engine.run_trial_loop`)."""
     import mujoco
 
-    from grasptune.sim import trial as tr
-    from grasptune.sim.engine import check_start, chunk_steps
+    from grasptune.sim.engine import run_trial_loop
 
-    model = scene.model
-    layout = tr.Layout.of(model)
-    setup, blocked = check_start(scene, layout, setup.take(slice(0, PROFILED_TRIALS)))
-    data = mujoco.MjData(model)
-    steps = chunk_steps(scene)
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    contacts, iterations = [], []
-    for i in np.flatnonzero(blocked < 0):
-        one = setup.take(np.array([i]))
-        phase, start = np.array([tr.CLOSE]), np.zeros(1)
-        rel_pos, rel_quat = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0, 0.0]])
-        mujoco.mj_setState(model, data, tr.initial_states(scene, layout, one)[0], full)
-        for _ in range(200):
-            ctrl = tr.controls(scene, layout, phase, np.array([data.time]) - start,
-                               one.start_travel, one.hand_pos, one.hand_quat, steps)  # fmt: skip
-            data.qacc_warmstart[:] = 0.0
-            states = np.zeros((1, steps, layout.nstate))
-            touch = np.zeros((1, steps, 2))
-            for k in range(steps):
-                mujoco.mj_setState(model, data, ctrl[0, k], layout.control_spec)
-                mujoco.mj_step(model, data)
-                contacts.append(data.ncon)
-                iterations.append(int(data.solver_niter[0]))
-                mujoco.mj_getState(model, data, states[0, k], full)
-                touch[0, k] = data.sensordata[:2]
-            decision = tr.decide(scene, layout, phase, start, rel_pos, rel_quat, states, touch,
-                                 ctrl[..., layout.ctrl])  # fmt: skip
-            if decision.failure[0] >= 0:
-                break
-            phase, start = decision.phase, decision.phase_start
-            rel_pos, rel_quat = decision.rel_pos, decision.rel_quat
+    data = mujoco.MjData(scene.model)
+    run_trial_loop(scene, setup.take(slice(0, PROFILED_TRIALS)), data=data)
     timer = mujoco.mjtTimer
 
     def micro(which) -> float:
@@ -95,9 +66,7 @@ def step_costs(scene, setup) -> dict:
         "us_step": micro(timer.mjTIMER_STEP),
         "us_collision": micro(timer.mjTIMER_POS_COLLISION),
         "us_solver": micro(timer.mjTIMER_CONSTRAINT),
-        "contacts": float(np.mean(contacts)),
-        "solver_iterations": float(np.mean(iterations)),
-        "profiled_steps": len(contacts),
+        "profiled_steps": int(data.timer[timer.mjTIMER_STEP].number),
     }
 
 
@@ -154,9 +123,8 @@ def render(rows: list[dict]) -> str:
         "step × steps per trial)):",
         "",
         "| object (mass) | trials/s | held | sim s per trial / held | steps per trial "
-        "| µs per step: all / collision / solver | contacts | solver iterations "
-        "| ceiling trials/s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| µs per step: all / collision / solver | ceiling trials/s |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         v, c = r["variants"]["protocol"], r["step_costs"]
@@ -164,8 +132,7 @@ def render(rows: list[dict]) -> str:
             f"| {r['object']} ({r['mass'] * 1000:.0f} g) | {v['trials_per_s']:.0f} | "
             f"{v['held']:.1%} | {v['sim_s_per_trial']:.2f} / {v['sim_s_per_held']:.2f} | "
             f"{v['steps_per_trial']:.0f} | {c['us_step']:.1f} / {c['us_collision']:.1f} / "
-            f"{c['us_solver']:.1f} | {c['contacts']:.1f} | {c['solver_iterations']:.1f} | "
-            f"{r['ceiling_trials_per_s']:.0f} |"
+            f"{c['us_solver']:.1f} | {r['ceiling_trials_per_s']:.0f} |"
         )
     names = [v for v in VARIANTS if v != "protocol"]
     lines += [

@@ -300,14 +300,18 @@ def _warnings(datas) -> int:
     return int(sum(w.number for d in datas for w in d.warning))
 
 
-def run_trial_loop(scene: Scene, setup: tr.TrialSetup) -> TrialOutcomes:
-    """Run trials one at a time with ``mj_step`` in a Python loop (the reference for tests)."""
+def run_trial_loop(scene: Scene, setup: tr.TrialSetup, data=None) -> TrialOutcomes:
+    """Run trials one at a time with ``mj_step`` in a Python loop (the reference for tests).
+
+    ``data``: the ``mujoco.MjData`` to step (its timers then hold the run's step costs), or
+    None for a new one.
+    """
     import mujoco
 
     model = scene.model
     layout = tr.Layout.of(model)
     setup, blocked = check_start(scene, layout, setup)
-    data = mujoco.MjData(model)
+    data = mujoco.MjData(model) if data is None else data
     steps = chunk_steps(scene)
     results = _Results(len(setup))
     results.failure[blocked >= 0] = blocked[blocked >= 0]
