@@ -39,12 +39,14 @@ test: lint
 test-fast: lint
 	$(BIN)/python -m pytest -m "not slow"
 
-# Prints each benchmark's tables and writes them to benchmarks/results/ (git-ignored); the
-# committed figures are in benchmarks/RESULTS.md, updated by hand from these runs.
+# Prints each benchmark's tables, writes them to benchmarks/results/ (git-ignored) and rewrites
+# its own block of benchmarks/RESULTS.md (benchmarks/record.py); the commentary stays as it is.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/generation.py
 	$(BIN)/python benchmarks/first_run.py
 	$(BIN)/python benchmarks/simulation.py
+	$(BIN)/python benchmarks/sim_speed.py
+	$(BIN)/python benchmarks/contacts.py
 	$(BIN)/python benchmarks/learning.py
 	$(BIN)/python benchmarks/tabletop.py
 	$(BIN)/python benchmarks/plan.py

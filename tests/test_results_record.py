@@ -31,6 +31,8 @@ BLOCKS = {
     "reconstruction": ("reconstruction",),
     "first_run": ("first_run",),
     "batch": ("batch",),
+    "sim_speed": ("sim_speed",),
+    "contacts": ("contacts",),
 }
 
 
