@@ -17,7 +17,9 @@ edge pressing on a face that leans against it (a wedge), is the contact normal t
 ``on_rim`` tells the two apart: the pad's extreme over its face is more than
 :data:`RIM_LEAD` ahead of its extreme over the face less a :data:`RIM_WIDTH` border (a face
 leaning by α leads by RIM_WIDTH · tan α; an edge across the pad, or a tangent point, leads by
-nothing).
+nothing). ``rim_axes`` says which side of the rim it is (the first point's place in the border),
+so that where that side crosses an edge of the object the normal can be taken perpendicular to
+both (:func:`grasptune.geometry.normals.rim_normals`).
 
 The contact of a pad is its patch's centroid (the centre of the pad's pressure), or, where no
 patch point lies within :data:`SNAP_DISTANCE` of it (a patch made of separate pieces, a handle and
