@@ -97,16 +97,22 @@ def normal_cloud(
 
 
 @njit(cache=True, inline="always")
-def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, power):
-    """Sum of the unit normals within ``radius`` of ``q`` that face like ``ref`` (positive dot
-    product), each weighted by that dot product to ``power``: (sx, sy, sz, count)."""
+def _facing_near(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius):
+    """Indices (grid order) of the samples within ``radius`` of ``q`` whose normal faces like
+    ``ref`` (positive dot product), in the grid's cell order."""
     r2 = radius * radius
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
     for a in range(3):
         lo[a] = max(int(np.floor((q[a] - radius - grid_origin[a]) / cell)), 0)
         hi[a] = min(int(np.floor((q[a] + radius - grid_origin[a]) / cell)), dims[a] - 1)
-    sx, sy, sz = 0.0, 0.0, 0.0
+    size = 0
+    for ix in range(lo[0], hi[0] + 1):
+        for iy in range(lo[1], hi[1] + 1):
+            for iz in range(lo[2], hi[2] + 1):
+                c = (ix * dims[1] + iy) * dims[2] + iz
+                size += cell_start[c + 1] - cell_start[c]
+    found = np.empty(size, np.int64)
     n = 0
     for ix in range(lo[0], hi[0] + 1):
         for iy in range(lo[1], hi[1] + 1):
@@ -121,12 +127,24 @@ def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, r
                     dot = normals[k, 0] * ref[0] + normals[k, 1] * ref[1] + normals[k, 2] * ref[2]
                     if dot <= 0.0:
                         continue
-                    w = dot**power
-                    sx += w * normals[k, 0]
-                    sy += w * normals[k, 1]
-                    sz += w * normals[k, 2]
+                    found[n] = k
                     n += 1
-    return sx, sy, sz, n
+    return found[:n]
+
+
+@njit(cache=True, inline="always")
+def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, power):
+    """Sum of the unit normals within ``radius`` of ``q`` that face like ``ref`` (positive dot
+    product), each weighted by that dot product to ``power``: (sx, sy, sz, count)."""
+    sx, sy, sz = 0.0, 0.0, 0.0
+    near = _facing_near(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius)
+    for k in near:
+        dot = normals[k, 0] * ref[0] + normals[k, 1] * ref[1] + normals[k, 2] * ref[2]
+        w = dot**power
+        sx += w * normals[k, 0]
+        sy += w * normals[k, 1]
+        sz += w * normals[k, 2]
+    return sx, sy, sz, len(near)
 
 
 @njit(cache=True, parallel=True)
@@ -207,50 +225,33 @@ def _rim_normals(
 ):  # fmt: skip
     """``out[i]``: the positive combination of the samples within ``radius`` of query i that face
     like its reference and has no component along ``rims[i]`` (zero where there is none)."""
-    r2 = radius * radius
     for i in prange(queries.shape[0]):
         q, ref, rim = queries[i], references[i], rims[i]
         out[i, 0], out[i, 1], out[i, 2] = 0.0, 0.0, 0.0
         counts[i] = 0
         if not (np.isfinite(q[0]) and np.isfinite(q[1]) and np.isfinite(q[2])):
             continue
-        lo = np.empty(3, np.int64)
-        hi = np.empty(3, np.int64)
-        for a in range(3):
-            lo[a] = max(int(np.floor((q[a] - radius - grid_origin[a]) / cell)), 0)
-            hi[a] = min(int(np.floor((q[a] + radius - grid_origin[a]) / cell)), dims[a] - 1)
         # Sums of the normals leaning +, - and not at all along the rim, and of their leans.
         plus = np.zeros(3)
         minus = np.zeros(3)
         zero = np.zeros(3)
         lean_plus, lean_minus = 0.0, 0.0
         count_plus, count_minus = 0, 0
-        n = 0
-        for ix in range(lo[0], hi[0] + 1):
-            for iy in range(lo[1], hi[1] + 1):
-                for iz in range(lo[2], hi[2] + 1):
-                    c = (ix * dims[1] + iy) * dims[2] + iz
-                    for k in range(cell_start[c], cell_start[c + 1]):
-                        dx = points[k, 0] - q[0]
-                        dy = points[k, 1] - q[1]
-                        dz = points[k, 2] - q[2]
-                        if dx * dx + dy * dy + dz * dz > r2:
-                            continue
-                        nk = normals[k]
-                        if nk[0] * ref[0] + nk[1] * ref[1] + nk[2] * ref[2] <= 0.0:
-                            continue
-                        lean = nk[0] * rim[0] + nk[1] * rim[1] + nk[2] * rim[2]
-                        if lean > RIM_PERPENDICULAR:
-                            plus += nk
-                            lean_plus += lean
-                            count_plus += 1
-                        elif lean < -RIM_PERPENDICULAR:
-                            minus += nk
-                            lean_minus -= lean
-                            count_minus += 1
-                        else:
-                            zero += nk
-                        n += 1
+        near = _facing_near(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius)
+        for k in near:
+            nk = normals[k]
+            lean = nk[0] * rim[0] + nk[1] * rim[1] + nk[2] * rim[2]
+            if lean > RIM_PERPENDICULAR:
+                plus += nk
+                lean_plus += lean
+                count_plus += 1
+            elif lean < -RIM_PERPENDICULAR:
+                minus += nk
+                lean_minus -= lean
+                count_minus += 1
+            else:
+                zero += nk
+        n = len(near)
         if count_plus == 0 or count_minus == 0:
             continue
         if lean_plus <= RIM_EDGE_LEAN * count_plus or lean_minus <= RIM_EDGE_LEAN * count_minus:
