@@ -13,14 +13,16 @@ URDF's for pybullet objects):
   - ``views_exec``: + executed under physics drawn per view (the default of ``finetune``);
   - ``views_exec_96``, ``views_exec_192``: the same with twice and four times the table views;
   - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
+  - ``views_exec_96_distill``: ``views_exec_96`` with the replay's targets the base model's own
+    predictions (``replay_distill`` 1);
 
 * evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
   same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
   friction, mass, force cap, camera and depth noise drawn per trial from ranges wider than the
   training's), executing ``--ceiling`` further candidates per trial for the ceiling and the
   ranking gap (:mod:`grasptune.evaluation.trials`); McNemar's exact test per object and pooled;
-* evaluates the base model and each object's ``views_exec`` model on objects of the base set
-  (the replay must hold them).
+* evaluates the base model and each object's ``--headline`` models (``views_exec`` by default)
+  on objects of the base set (the replay must hold them).
 
 Training scenes use the generators ``default_rng(seed + i)`` of ``finetune``; the evaluation uses
 ``default_rng([eval_seed, trial])`` with ``--eval-seed`` (default 1000) so no evaluation trial
@@ -68,6 +70,12 @@ VARIANTS = {
         "scene_physics": "training",
         "train": {"rank_weight": 1.0},
     },
+    "views_exec_96_distill": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 96,
+        "train": {"replay_distill": 1.0},
+    },
 }
 HEADLINE = "views_exec"
 
@@ -109,9 +117,10 @@ def main() -> int:
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
     parser.add_argument(
         "--headline",
-        default=HEADLINE,
+        nargs="+",
+        default=[HEADLINE],
         choices=list(VARIANTS),
-        help=f"the variant whose models are checked on the base set (default {HEADLINE})",
+        help=f"the variants whose models are checked on the base set (default {HEADLINE})",
     )
     parser.add_argument("--tag", default="finetune", help="name of the results files")
     add_record_options(parser, "finetune")
@@ -125,6 +134,7 @@ def main() -> int:
     from grasptune.learn.stages import DataOptions, finetune_model
     from grasptune.learn.train import FINETUNE_DEFAULTS
     from grasptune.plan.scoring import NetworkScorer
+    from novel_objects import object_file
 
     work = args.out / "finetune_work"
     work.mkdir(parents=True, exist_ok=True)
@@ -177,8 +187,9 @@ def main() -> int:
             }
             print(f"  fine-tune {variant}: {time.perf_counter() - started:.0f} s", flush=True)
             scorers[variant] = NetworkScorer(loaded.model)
-            if variant == args.headline:
-                headline[name] = loaded.model
+            if variant in args.headline:
+                key = name if len(args.headline) == 1 else f"{name}:{variant}"
+                headline[key] = loaded.model
         config = EvaluateConfig(
             trials=args.trials,
             seed=args.eval_seed,
@@ -209,7 +220,7 @@ def main() -> int:
         scorers.update({f"tuned_{n}": NetworkScorer(m) for n, m in headline.items()})
         for name in args.regression:
             print(f"regression {name}", flush=True)
-            mesh_path, _, mass = dataset(work, name)
+            mesh_path, mass = object_file(name, work)
             config = EvaluateConfig(
                 trials=args.trials, seed=args.eval_seed, physics=args.physics, mass=mass
             )
@@ -300,8 +311,8 @@ def markdown(results: dict) -> str:
         lines += [
             "",
             "Objects of the base set: the base model against each object's "
-            f"{results.get('headline', HEADLINE)} model (⚠: a paired loss with p < 0.05 or more "
-            "than 5 points).",
+            f"{' and '.join(results.get('headline', [HEADLINE]))} model (⚠: a paired loss with "
+            "p < 0.05 or more than 5 points).",
             "",
             "| object | base | " + " | ".join(t.removeprefix("tuned_") for t in tuned) + " |",
             "|---|---|" + "---|" * len(tuned),

@@ -576,3 +576,46 @@ def test_ranking_steps_raise_the_better_candidates_of_a_view():
     losses = [_ranking_pass(model, views, 1.0, optimiser, rng) for _ in range(40)]
     assert losses[-1] < losses[0]
     assert gap() > max(before, 0.0)
+
+
+def test_replay_distillation_keeps_the_starting_models_predictions(tmp_path):
+    """Replayed regions whose stored labels are noise, and new data that contradicts what the
+    model knew: trained on the replay's labels the model forgets the old task; with
+    ``replay_distill`` 1 the targets are its own starting predictions, so it keeps most of it
+    (and the labels do not enter at all)."""
+    import copy
+
+    from grasptune.learn.model import predict_probabilities
+
+    rng = np.random.default_rng(11)
+    torch.manual_seed(0)
+    parent = build_model(ModelConfig(num_points=64))
+    known = toy_examples(512, rng)
+    fit(parent, known, {}, TrainConfig(epochs=3, learning_rate=3e-3, train_points=64,
+        threads=1), out=tmp_path / "p.pt", key="p")  # fmt: skip
+    replay = toy_examples(256, rng)
+    noisy = GraspExamples(replay.points, replay.centroids, rng.permutation(replay.labels),
+                          replay.source, replay.names)  # fmt: skip
+    new = centred_examples(256, rng)
+    before = predict_probabilities(parent, replay.points, replay.centroids)
+
+    def tuned(distill: float, replay_set: GraspExamples, name: str):
+        model = copy.deepcopy(parent)
+        config = TrainConfig(epochs=2, learning_rate=3e-3, train_points=64, threads=1,
+                             replay_distill=distill)  # fmt: skip
+        fit(model, new, {}, config, out=tmp_path / f"{name}.pt", key=name, replay=replay_set)
+        return model, predict_probabilities(model, replay.points, replay.centroids)
+
+    def drift(after: np.ndarray) -> float:
+        return float(np.mean(np.sum(before * np.log(before / np.maximum(after, 1e-9)), axis=1)))
+
+    labelled_model, labelled = tuned(0.0, noisy, "labels")
+    distilled_model, distilled = tuned(1.0, noisy, "distil")
+    _, clean_labels = tuned(1.0, replay, "clean")
+    assert drift(distilled) < 0.5 * drift(labelled)
+    np.testing.assert_allclose(distilled, clean_labels, atol=1e-5)  # labels unused at 1
+    val = toy_examples(256, rng)
+    kept = evaluate_examples(distilled_model, val)["accuracy"]  # measured 0.82 (parent: 1.0)
+    assert kept > evaluate_examples(labelled_model, val)["accuracy"] + 0.2  # 0.52: forgotten
+    with pytest.raises(GrasptuneError, match="replay_distill"):
+        TrainConfig(replay_distill=1.5)

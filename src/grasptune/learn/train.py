@@ -71,6 +71,7 @@ class TrainConfig:
     train_points: int = 256
     threads: int | None = None
     rank_weight: float = 0.0
+    replay_distill: float = 0.0
 
     def __post_init__(self) -> None:
         check_seed(self.seed)
@@ -86,6 +87,10 @@ class TrainConfig:
             raise GrasptuneError(f"decay_every must be at least 1, got {self.decay_every}")
         if not (self.rank_weight >= 0 and np.isfinite(self.rank_weight)):
             raise GrasptuneError(f"rank_weight must be 0 or more, got {self.rank_weight}")
+        if not 0.0 <= self.replay_distill <= 1.0:
+            raise GrasptuneError(
+                f"replay_distill must be between 0 and 1, got {self.replay_distill}"
+            )
 
 
 MAX_SEED = 2**32 - 1
@@ -232,6 +237,14 @@ def fit(
         num_classes,
     )
     loss_fn = torch.nn.CrossEntropyLoss(weight=torch.tensor(weights, dtype=torch.float32))
+    replay_targets = None
+    if replay is not None and len(replay) and config.replay_distill > 0:
+        # the starting model's view of the replay, before any update (and before a checkpoint)
+        teacher = predict_probabilities(model, replay.points, replay.centroids)
+        replay_targets = (
+            config.replay_distill * teacher
+            + (1.0 - config.replay_distill) * np.eye(num_classes)[replay.labels]
+        ).astype(np.float32)
     optimiser = torch.optim.Adam(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
@@ -253,11 +266,16 @@ def fit(
         rng = np.random.default_rng([config.seed, epoch])
         torch.manual_seed(config.seed * 1000 + epoch)
         points, centroids, labels = train.points, train.centroids, train.labels
+        targets = None
         if replay is not None and len(replay):
             take = rng.choice(len(replay), size=len(train), replace=len(replay) < len(train))
             points = np.concatenate([points, replay.points[take]])
             centroids = np.concatenate([centroids, replay.centroids[take]])
             labels = np.concatenate([labels, replay.labels[take]])
+            if replay_targets is not None:
+                targets = np.concatenate(
+                    [np.eye(num_classes, dtype=np.float32)[train.labels], replay_targets[take]]
+                )
         order = rng.permutation(len(labels))
         num_batches = len(order) // config.batch_size  # drop the ragged last batch (batch norm)
         num_batches = max(num_batches, 1)
@@ -266,7 +284,7 @@ def fit(
         for b in range(num_batches):
             index = order[b * config.batch_size : (b + 1) * config.batch_size]
             x = torch.from_numpy(np.ascontiguousarray(points[index], np.float32))
-            y = torch.from_numpy(labels[index])
+            y = torch.from_numpy(labels[index] if targets is None else targets[index])
             loss = loss_fn(model(x, centroid_tensor(model, centroids, index)), y)
             if not torch.isfinite(loss):
                 raise GrasptuneError(
