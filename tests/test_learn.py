@@ -229,6 +229,27 @@ def test_replay_set_is_compact_and_close_to_the_original():
     assert np.all(np.abs(back - expected) <= half_step + 1e-7)
 
 
+def test_replay_keeps_table_views_at_their_share_per_object():
+    rng = np.random.default_rng(4)
+    examples = toy_examples(600, rng)
+    source = np.repeat([0, 1], 300)
+    view = np.where(np.arange(600) % 3 == 0, np.arange(600) // 10, -1)  # a third are views'
+    view[300:] = -1  # the second object has no table views
+    examples = GraspExamples(examples.points, examples.centroids, examples.labels, source,
+                             ["a", "b"], view=view)  # fmt: skip
+    replay = make_replay(examples, 120, BOX, rng, view_share=0.5)
+    first = replay["source"] == 0
+    assert first.sum() == 120 and (~first).sum() == 120
+    # a replayed example is found again by its centroid (all distinct)
+    index = [np.flatnonzero((examples.centroids == c).all(axis=1))[0] for c in replay["centroids"]]
+    from_views = examples.is_table_view()[index]
+    assert from_views[first].sum() == 60 and from_views[~first].sum() == 0
+    # fewer views than the share asks for: all of them, the rest from the others
+    few = make_replay(examples, 290, BOX, rng, view_share=0.9)
+    index = [np.flatnonzero((examples.centroids == c).all(axis=1))[0] for c in few["centroids"]]
+    assert examples.is_table_view()[index][few["source"] == 0].sum() == 100
+
+
 def test_resample_points_keeps_every_point_when_upsampling():
     rng = np.random.default_rng(3)
     points = rng.normal(size=(2, 10, 3))
@@ -619,3 +640,24 @@ def test_replay_distillation_keeps_the_starting_models_predictions(tmp_path):
     assert kept > evaluate_examples(labelled_model, val)["accuracy"] + 0.2  # 0.52: forgotten
     with pytest.raises(GrasptuneError, match="replay_distill"):
         TrainConfig(replay_distill=1.5)
+
+
+@pytest.mark.slow
+def test_remake_replay_keeps_the_weights_and_draws_views_and_grasps(datasets, tmp_path):
+    from grasptune.learn.stages import DataOptions, remake_replay
+
+    box, can = datasets
+    base = tmp_path / "base.pt"
+    assert main(["train", str(can), "--out", str(base), "--epochs", "1", "--scene-views", "0"]) == 0
+    before = load_model(base)
+    data = DataOptions(labels="friction", scene_views=2, scene_labels="force-closure")
+    out = tmp_path / "remade.pt"
+    result = remake_replay(base, [can], out, data, per_object=60)
+    after = load_model(out)
+    for name, tensor in before.model.state_dict().items():
+        assert torch.equal(tensor, after.model.state_dict()[name])
+    replay = after.extra["replay"]
+    assert len(replay["labels"]) == 60 and replay["names"] == ["can"]
+    assert result.meta["replay"]["per_object"] == 60
+    with pytest.raises(GrasptuneError, match="not trained on box"):
+        remake_replay(base, [box], tmp_path / "other.pt", data)

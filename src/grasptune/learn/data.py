@@ -324,18 +324,30 @@ def split_validation(
 
 
 def make_replay(
-    examples: GraspExamples, per_object: int, region_box: np.ndarray, rng: np.random.Generator
+    examples: GraspExamples,
+    per_object: int,
+    region_box: np.ndarray,
+    rng: np.random.Generator,
+    view_share: float = 0.5,
 ) -> dict:
     """A compact sample of ``examples`` to replay while fine-tuning (kept in the model file).
 
-    Points are quantised to 8 bits per coordinate over the closing-region box (0.33 mm steps over
-    an 85 mm opening, well under the 1 mm sensor noise) and cut to :data:`REPLAY_POINTS` points.
+    Per object, ``per_object`` examples: up to ``view_share`` of them simulated table views'
+    candidates (the regions the network meets at grasp time), the rest its other examples (all
+    of one kind when the other is missing). Points are quantised to 8 bits per coordinate over
+    the closing-region box (0.33 mm steps over an 85 mm opening, well under the 1 mm sensor
+    noise) and cut to :data:`REPLAY_POINTS` points.
     """
+    view = examples.is_table_view()
     chosen = []
     for s in np.unique(examples.source):
-        mine = np.flatnonzero(examples.source == s)
-        chosen.append(rng.choice(mine, size=min(per_object, len(mine)), replace=False))
-    index = np.sort(np.concatenate(chosen))
+        views = np.flatnonzero((examples.source == s) & view)
+        others = np.flatnonzero((examples.source == s) & ~view)
+        count = min(per_object, len(views) + len(others))
+        from_views = min(len(views), max(round(view_share * count), count - len(others)))
+        chosen.append(rng.choice(views, size=from_views, replace=False))
+        chosen.append(rng.choice(others, size=count - from_views, replace=False))
+    index = np.sort(np.concatenate(chosen)).astype(np.int64)
     points = resample_points(examples.points[index], REPLAY_POINTS, rng)
     lo, hi = region_box[0].astype(np.float32), region_box[1].astype(np.float32)
     quantised = np.clip(np.round((points - lo) / (hi - lo) * 255.0), 0, 255).astype(np.uint8)

@@ -21,6 +21,7 @@ from grasptune import defaults
 from grasptune.errors import GrasptuneError
 from grasptune.io.hashing import code_version, file_sha256
 from grasptune.learn.data import (
+    REPLAY_POINTS,
     GraspExamples,
     load_examples,
     make_replay,
@@ -55,8 +56,9 @@ to :data:`TABLE_VIEW_MAX_REPEAT` times, :func:`grasptune.learn.data.weight_table
 replay then joins one to one, so an epoch is about 1/4 dataset grasps, 1/4 executed table-view
 candidates and 1/2 replay of the base model's objects."""
 TABLE_VIEW_MAX_REPEAT = 4
-REPLAY_PER_OBJECT = 100
-"""Grasps per object kept in a model file for replay."""
+REPLAY_PER_OBJECT = 400
+"""Examples per object kept in a model file for replay, half of them table-view candidates
+(:func:`grasptune.learn.data.make_replay`)."""
 VALIDATION_FRACTION = 0.1
 """Share of each object's grasps held out for the per-epoch validation metrics."""
 
@@ -388,6 +390,49 @@ def finetune_model(
             replay,
             started,
         )
+
+
+def remake_replay(
+    model: str | Path,
+    paths: Sequence[str | Path],
+    out: str | Path,
+    data: DataOptions,
+    *,
+    per_object: int = REPLAY_PER_OBJECT,
+    overwrite: bool = False,
+) -> StageResult:
+    """Write ``model`` again with a replay set drawn anew from its objects' datasets ``paths``.
+
+    The weights are unchanged; the examples are made with ``data`` (the options the model was
+    trained with) and ``per_object`` of them are kept per object
+    (:func:`grasptune.learn.data.make_replay`). ``meta["replay"]`` records how.
+    """
+    out = Path(out)
+    _check_out(out, overwrite)
+    parent = load_default_or(model)
+    names = set(parent.meta.get("objects", []))
+    gripper = _gripper_of(paths)
+    examples = _load_all(paths, data, REPLAY_POINTS, Callbacks())
+    unknown = sorted(set(examples.names) - names)
+    if unknown:
+        raise GrasptuneError(
+            f"{parent.path} was not trained on {', '.join(unknown)}: a replay set holds the "
+            "model's own objects"
+        )
+    rng = np.random.default_rng(data.seed)
+    replay = make_replay(examples, per_object, gripper.boxes().closing_region, rng)
+    meta = {
+        **parent.meta,
+        "replay": {
+            "per_object": per_object,
+            "data": asdict(data),
+            "sources": examples.sources,
+            "code": code_version(),
+        },
+    }
+    with exclusive(out, "grasptune remake-replay"):
+        save_model(out, parent.model, meta, {**parent.extra, "replay": replay})
+    return StageResult(out, meta)
 
 
 def _write_stage(
