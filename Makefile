@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 # e.g. TORCH='torch --index-url https://download.pytorch.org/whl/cpu', or a CUDA index.
 TORCH ?= 'torch==2.13.0'
 
-.PHONY: demo test test-fast lint bench base-model clean
+.PHONY: demo test test-fast lint bench base-model base-replay clean
 
 # open3d-cpu (RGB-D reconstruction) needs Debian's libusb-1.0-0 at import time.
 $(STAMP): pyproject.toml
@@ -69,6 +69,16 @@ base-model: | $(STAMP)
 	$(BIN)/grasptune train $(BASE_DATA) --labels friction --max-grasps 3000 --epochs 5 --seed 0 \
 		--scene-views 12 --scene-candidates 0 --scene-labels force-closure \
 		--out src/grasptune/models/base.pt --overwrite
+
+# The shipped model's replay set drawn anew from the base datasets, its weights unchanged
+# (grasptune.learn.stages.remake_replay; the data options are the `train` line's above).
+base-replay: | $(STAMP)
+	$(BIN)/grasptune batch $(BASE_OBJECTS:%=$(SHARED)/%.obj) --method antipodal --num-grasps 6500 \
+		--seed 0 --no-simulate --out build/base
+	$(BIN)/python -c "import sys; from grasptune.learn.stages import DataOptions, remake_replay; \
+		remake_replay(sys.argv[1], sys.argv[2:], sys.argv[1], DataOptions(labels='friction', \
+		max_grasps=3000, scene_views=12, scene_candidates=0, scene_labels='force-closure', \
+		seed=0), overwrite=True)" src/grasptune/models/base.pt $(BASE_DATA)
 
 clean:
 	rm -rf $(VENV) out runs build *.egg-info src/*.egg-info
