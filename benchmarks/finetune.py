@@ -8,10 +8,11 @@ URDF's for pybullet objects):
 * fine-tunes the base model on them, once per variant of the fine-tuning data (the ablation):
 
   - ``dataset``: the dataset's grasps with their simulation labels, no table views;
-  - ``views_fc``: + the table-view candidates labelled by force closure on the true mesh;
+  - ``views_fc``: + 48 table views' candidates labelled by force closure on the true mesh;
   - ``views_exec_nominal``: + the same candidates executed in MuJoCo at nominal physics;
-  - ``views_exec``: + executed under physics drawn per view (the default of ``finetune``);
-  - ``views_exec_96``, ``views_exec_192``: the same with twice and four times the table views;
+  - ``views_exec``: + executed under physics drawn per view;
+  - ``views_exec_96`` (the default of ``finetune``), ``views_exec_192``: the same with twice
+    and four times the table views;
   - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
   - ``views_exec_96_distill``: ``views_exec_96`` with the replay's targets the base model's own
     predictions (``replay_distill`` 1);
@@ -21,7 +22,7 @@ URDF's for pybullet objects):
   friction, mass, force cap, camera and depth noise drawn per trial from ranges wider than the
   training's), executing ``--ceiling`` further candidates per trial for the ceiling and the
   ranking gap (:mod:`grasptune.evaluation.trials`); McNemar's exact test per object and pooled;
-* evaluates the base model and each object's ``--headline`` models (``views_exec`` by default)
+* evaluates the base model and each object's ``--headline`` models (``views_exec_96`` by default)
   on objects of the base set (the replay must hold them).
 
 Training scenes use the generators ``default_rng(seed + i)`` of ``finetune``; the evaluation uses
@@ -60,14 +61,19 @@ NOVEL = (
 REGRESSION = ("005_tomato_soup_can", "009_gelatin_box", "013_apple", "037_scissors")
 VARIANTS = {
     "dataset": {"scene_views": 0},
-    "views_fc": {"scene_labels": "force-closure"},
-    "views_exec_nominal": {"scene_labels": "executed", "scene_physics": "nominal"},
-    "views_exec": {"scene_labels": "executed", "scene_physics": "training"},
+    "views_fc": {"scene_labels": "force-closure", "scene_views": 48},
+    "views_exec_nominal": {
+        "scene_labels": "executed",
+        "scene_physics": "nominal",
+        "scene_views": 48,
+    },
+    "views_exec": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 48},
     "views_exec_96": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 96},
     "views_exec_192": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 192},
     "views_exec_rank": {
         "scene_labels": "executed",
         "scene_physics": "training",
+        "scene_views": 48,
         "train": {"rank_weight": 1.0},
     },
     "views_exec_96_distill": {
@@ -77,7 +83,7 @@ VARIANTS = {
         "train": {"replay_distill": 1.0},
     },
 }
-HEADLINE = "views_exec"
+HEADLINE = "views_exec_96"
 
 
 def dataset(work: Path, name: str) -> tuple[Path, Path, float | None]:

@@ -90,10 +90,11 @@ FINETUNE_LEARNING_RATE = 5e-4
 """Adam's initial step size of ``finetune`` (``--learning-rate``): half of training's."""
 BATCH_SIZE = 64
 """Examples per optimiser step (``train --batch-size``; ``finetune`` uses it too)."""
-SCENE_VIEWS = 48
+SCENE_VIEWS = 96
 """Simulated table views per object added to the training data (``--scene-views``;
-:mod:`grasptune.learn.scenes`): :data:`SCENE_CANDIDATES` labelled in each, about 2,700 per
-object."""
+:mod:`grasptune.learn.scenes`): :data:`SCENE_CANDIDATES` labelled in each, about 5,400 per
+object. 96 rather than 48: as good or better on every novel object, with fewer paired losses
+(``benchmarks/RESULTS.md``, "48 against 96 table views")."""
 SCENE_CANDIDATES = 56
 """Candidates labelled per table view (``--scene-candidates``): the model's top 16 and a uniform
 random draw of the others (a view holds ~500)."""
