@@ -16,6 +16,10 @@ URDF's for pybullet objects):
   - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
   - ``views_exec_96_distill``: ``views_exec_96`` with the replay's targets the base model's own
     predictions (``replay_distill`` 1);
+  - ``views_exec_2x48``: two chained fine-tunes of 48 new views each, the second starting from
+    the first's model, whose picks choose its views' top candidates (the same 96 views'
+    executions as ``views_exec_96``, labelling the picks the fine-tuned model makes);
+  - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
 * evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
   same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
@@ -81,6 +85,18 @@ VARIANTS = {
         "scene_physics": "training",
         "scene_views": 96,
         "train": {"replay_distill": 1.0},
+    },
+    "views_exec_2x48": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 48,
+        "rounds": 2,
+    },
+    "views_exec_96_6ep": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 96,
+        "train": {"epochs": 6},
     },
 }
 HEADLINE = "views_exec_96"
@@ -175,15 +191,27 @@ def main() -> int:
             out = work / f"{name}_{variant}_s{args.seed}.pt"
             started = time.perf_counter()
             if not out.exists():
-                options = {k: v for k, v in VARIANTS[variant].items() if k != "train"}
-                finetune_model(
-                    [path],
-                    out,
-                    base=base.path,
-                    train_config=replace(FINETUNE_DEFAULTS, **VARIANTS[variant].get("train", {})),
-                    data=DataOptions(seed=args.seed, **options),
-                    overwrite=True,
-                )
+                spec = VARIANTS[variant]
+                options = {k: v for k, v in spec.items() if k not in ("train", "rounds")}
+                rounds = spec.get("rounds", 1)
+                parent = base.path
+                for round_number in range(rounds):
+                    # Each round: new views (its own data seed), top candidates chosen by the
+                    # previous round's model, which it starts from.
+                    step = (
+                        out
+                        if round_number == rounds - 1
+                        else out.with_suffix(f".r{round_number}.pt")
+                    )
+                    finetune_model(
+                        [path],
+                        step,
+                        base=parent,
+                        train_config=replace(FINETUNE_DEFAULTS, **spec.get("train", {})),
+                        data=DataOptions(seed=args.seed + 7919 * round_number, **options),
+                        overwrite=True,
+                    )
+                    parent = step
             loaded = load_default_or(out)
             source = loaded.meta["sources"][0]
             entry["finetune"][variant] = {

@@ -213,6 +213,25 @@ def machine() -> str:
     )
 
 
+LIBRARIES = ("mujoco", "torch", "trimesh", "numpy", "coacd", "numba")
+"""The libraries whose versions a block records: a new MuJoCo or torch can move a figure with
+the code unchanged."""
+
+
+def library_versions(names: tuple[str, ...] = LIBRARIES) -> str:
+    """``name version`` of each installed library of ``names``, comma-separated (missing ones
+    left out)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = []
+    for name in names:
+        try:
+            found.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            continue
+    return ", ".join(found)
+
+
 def _duration(seconds: float) -> str:
     if seconds < 120:
         return f"{seconds:.0f} s"
@@ -241,12 +260,13 @@ def render_block(
     changes = " (+ uncommitted changes)" if source.dirty else ""
     when = time.strftime("%Y-%m-%d %H:%M %z", time.localtime(finished))
     load = "" if source.load is None else f", load {source.load:.2f} at the start"
+    libraries = library_versions()
+    libraries = f" Libraries: {libraries}." if libraries else ""
     return (
         f"**Command** `{command}`, **commit** `{source.commit}`{changes}\n\n"
         f"Recorded {when} by `benchmarks/record.py`, after "
-        f"{_duration(max(0.0, finished - source.started))} on {host or machine()}{load}.\n\n"
-        + body.strip("\n")
-        + "\n"
+        f"{_duration(max(0.0, finished - source.started))} on {host or machine()}{load}."
+        f"{libraries}\n\n" + body.strip("\n") + "\n"
     )
 
 

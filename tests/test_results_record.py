@@ -178,6 +178,9 @@ def test_record_section_writes_the_block_with_its_provenance(tmp_path, capsys):
     )
     assert f"{record.os.cpu_count()} CPUs" in inside and "Python " in inside
     assert "load 0.50 at the start" in inside
+    from importlib.metadata import version
+
+    assert f"Libraries: mujoco {version('mujoco')}, torch {version('torch')}" in inside
     assert inside.endswith("\n| x | y |\n|---|---|\n| 1 | 2 |\n\n")
     assert text.startswith(HAND_BEFORE) and HAND_BETWEEN in text and text.endswith(HAND_AFTER)
     assert "<!-- generated: b -->\nold B\n<!-- /generated: b -->" in text
