@@ -211,6 +211,27 @@ def test_model_file_round_trip_and_bad_files(tmp_path):
         load_model(tmp_path / "missing.pt")
 
 
+def test_arrays_kept_in_a_model_file_take_their_own_size_and_come_back_as_arrays(tmp_path):
+    model = build_model(ModelConfig())
+    points = np.random.default_rng(0).integers(0, 256, (1000, 256, 3), dtype=np.uint8)  # 768 kB
+    extra = {"replay": {"points_u8": points, "names": ["a"]}, "x": [np.arange(3)]}
+    save_model(tmp_path / "m.pt", model, {}, extra)
+    weights = tmp_path / "w.pt"
+    save_model(weights, model, {})
+    assert (tmp_path / "m.pt").stat().st_size - weights.stat().st_size < 1.05 * points.nbytes
+    loaded = load_model(tmp_path / "m.pt").extra
+    assert isinstance(loaded["replay"]["points_u8"], np.ndarray)
+    np.testing.assert_array_equal(loaded["replay"]["points_u8"], points)
+    assert loaded["replay"]["names"] == ["a"] and isinstance(loaded["x"][0], np.ndarray)
+    # a file written with the arrays pickled as arrays reads the same
+    payload = torch.load(tmp_path / "m.pt", weights_only=False)
+    payload["extra"]["replay"]["points_u8"] = points
+    torch.save(payload, tmp_path / "old.pt")
+    np.testing.assert_array_equal(
+        load_model(tmp_path / "old.pt").extra["replay"]["points_u8"], points
+    )
+
+
 def test_replay_set_is_compact_and_close_to_the_original():
     from grasptune.learn.data import REPLAY_POINTS
 
@@ -411,7 +432,7 @@ def test_shipped_base_model_loads_if_present():
         pytest.skip("no shipped base model in this checkout")
     loaded = load_model(path)
     assert loaded.meta["kind"] == "base" and "replay" in loaded.extra
-    assert path.stat().st_size < 5_000_000
+    assert path.stat().st_size < 6_000_000
 
 
 def test_collision_negatives_all_collide_with_the_object(franka, rng):

@@ -168,7 +168,8 @@ def save_model(path: str | Path, model, meta: dict[str, Any], extra: dict | None
         path: the ``.pt`` file.
         model: a :class:`GraspPointNet`.
         meta: JSON-like description (labels, training data, history, versions).
-        extra: further tensors/arrays to keep in the file (e.g. the replay set).
+        extra: further arrays to keep in the file (e.g. the replay set): numpy arrays, in
+            nested dicts and lists, are written as tensors and read back as arrays.
     """
     import torch
 
@@ -185,7 +186,7 @@ def save_model(path: str | Path, model, meta: dict[str, Any], extra: dict | None
         "config": asdict(model.config),
         "state_dict": state,
         "meta": meta,
-        "extra": extra or {},
+        "extra": _arrays_as_tensors(extra or {}),
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
@@ -282,7 +283,39 @@ def load_model(path: str | Path) -> LoadedModel:
     if not _finite(payload["state_dict"]):
         raise GrasptuneError(f"{path} holds non-finite weights (NaN or infinity); retrain it")
     model.eval()
-    return LoadedModel(model, payload.get("meta", {}), payload.get("extra", {}), path)
+    extra = _tensors_as_arrays(payload.get("extra", {}))
+    return LoadedModel(model, payload.get("meta", {}), extra, path)
+
+
+def _arrays_as_tensors(value: Any) -> Any:
+    """``value`` with every numpy array (in nested dicts and lists) as a CPU tensor.
+
+    torch writes a tensor's bytes as they are, but pickles an array's bytes with protocol 2,
+    which stores each byte above 127 in two: an 8-bit replay set took 1.7× its size on disk.
+    """
+    import torch
+
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, dict):
+        return {k: _arrays_as_tensors(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_arrays_as_tensors(v) for v in value]
+    return value
+
+
+def _tensors_as_arrays(value: Any) -> Any:
+    """The inverse of :func:`_arrays_as_tensors`: a model file's extras hold numpy arrays (files
+    written with arrays read the same)."""
+    import torch
+
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {k: _tensors_as_arrays(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_tensors_as_arrays(v) for v in value]
+    return value
 
 
 def _finite(state_dict: dict) -> bool:
