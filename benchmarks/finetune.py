@@ -21,6 +21,10 @@ URDF's for pybullet objects):
     executions as ``views_exec_96``, labelling the picks the fine-tuned model makes);
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
+  with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
+  shuffling and dropout), and every model meets the same evaluation trials: a fine-tune's
+  result varies from seed to seed by several points, which one seed cannot tell from a change;
+
 * evaluates the base model and every fine-tuned one on the same ``--trials`` trials (paired:
   same poses, views, candidates and physics), under ``--physics`` (``perturbed`` by default:
   friction, mass, force cap, camera and depth noise drawn per trial from ranges wider than the
@@ -135,6 +139,14 @@ def main() -> int:
     parser.add_argument("--ceiling", type=int, default=6)
     parser.add_argument("--physics", default="perturbed")
     parser.add_argument("--seed", type=int, default=0, help="fine-tuning seed")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="several fine-tuning seeds: one model per variant and seed, each evaluated on the "
+        "same trials (columns VARIANT@SEED); overrides --seed",
+    )
     parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
     parser.add_argument(
@@ -148,6 +160,14 @@ def main() -> int:
     add_record_options(parser, "finetune")
     args = parser.parse_args()
     code = snapshot()  # the code this run measures, taken before it starts
+    seeds = args.seeds or [args.seed]
+    # one model per variant and seed; a single seed keeps the variant's name as its key
+    model_of = {
+        (v if len(seeds) == 1 else f"{v}@{seed}"): (v, seed)
+        for v in args.variants
+        for seed in seeds
+    }
+    keys = list(model_of)
     sys.path.insert(0, str(Path(__file__).parent))
 
     from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
@@ -172,9 +192,9 @@ def main() -> int:
         "trials": args.trials,
         "ceiling_k": args.ceiling,
         "physics": args.physics,
-        "seed": args.seed,
+        "seed": seeds if len(seeds) > 1 else seeds[0],
         "eval_seed": args.eval_seed,
-        "variants": args.variants,
+        "variants": keys,
         "headline": args.headline,
         "novel": {},
         "regression": {},
@@ -187,8 +207,9 @@ def main() -> int:
         mesh_path, path, mass = dataset(work, name)
         entry: dict = {"mass": mass, "finetune": {}}
         scorers = {"base": NetworkScorer(base.model)}
-        for variant in args.variants:
-            out = work / f"{name}_{variant}_s{args.seed}.pt"
+        for key in keys:
+            variant, seed = model_of[key]
+            out = work / f"{name}_{variant}_s{seed}.pt"
             started = time.perf_counter()
             if not out.exists():
                 spec = VARIANTS[variant]
@@ -207,23 +228,23 @@ def main() -> int:
                         [path],
                         step,
                         base=parent,
-                        train_config=replace(FINETUNE_DEFAULTS, **spec.get("train", {})),
-                        data=DataOptions(seed=args.seed + 7919 * round_number, **options),
+                        train_config=replace(FINETUNE_DEFAULTS, seed=seed, **spec.get("train", {})),
+                        data=DataOptions(seed=seed + 7919 * round_number, **options),
                         overwrite=True,
                     )
                     parent = step
             loaded = load_default_or(out)
             source = loaded.meta["sources"][0]
-            entry["finetune"][variant] = {
+            entry["finetune"][key] = {
                 "wall_s": time.perf_counter() - started,
                 "classes": source["classes"],
                 "scene_outcomes": source.get("scene_outcomes"),
             }
-            print(f"  fine-tune {variant}: {time.perf_counter() - started:.0f} s", flush=True)
-            scorers[variant] = NetworkScorer(loaded.model)
+            print(f"  fine-tune {key}: {time.perf_counter() - started:.0f} s", flush=True)
+            scorers[key] = NetworkScorer(loaded.model)
             if variant in args.headline:
-                key = name if len(args.headline) == 1 else f"{name}:{variant}"
-                headline[key] = loaded.model
+                single = len(args.headline) == 1 and len(seeds) == 1
+                headline[name if single else f"{name}:{key}"] = loaded.model
         config = EvaluateConfig(
             trials=args.trials,
             seed=args.eval_seed,
@@ -235,8 +256,7 @@ def main() -> int:
         summary = evaluate_object(load_evaluation_object(mesh_path), scorers, config, name=name)
         entry["evaluate_wall_s"] = time.perf_counter() - started
         entry["paired"] = {
-            v: paired_comparison(summary["base"]["records"], summary[v]["records"])
-            for v in args.variants
+            v: paired_comparison(summary["base"]["records"], summary[v]["records"]) for v in keys
         }
         entry["records"] = {k: s.pop("records") for k, s in summary.items()}
         entry["success"] = summary
@@ -275,7 +295,7 @@ def main() -> int:
             write(args.out, args.tag, results)
 
     pooled = {}
-    for variant in args.variants:
+    for variant in keys:
         gains = sum(e["paired"][variant]["gains"] for e in results["novel"].values())
         losses = sum(e["paired"][variant]["losses"] for e in results["novel"].values())
         p_value = mcnemar_exact(gains, losses)
@@ -306,7 +326,7 @@ def markdown(results: dict) -> str:
     lines = [
         f"`{results['command']}` at commit {results['commit']}: {results['trials']} paired trials "
         f"per object, {results['physics']} physics, ceiling K = {results['ceiling_k']}, "
-        f"evaluation seed {results['eval_seed']}, fine-tuning seed {results['seed']}.",
+        f"evaluation seed {results['eval_seed']}, fine-tuning seed(s) {results['seed']}.",
         "",
         "Success (95 % CI), ceiling and ranking gap (trials where an executed candidate held "
         "but the pick failed), base model against each fine-tuned variant; p: McNemar exact, "
