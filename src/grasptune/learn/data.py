@@ -291,9 +291,10 @@ def weight_table_views(
 ) -> GraspExamples:
     """Repeat the table-view examples so that they make up about ``share`` of each object's.
 
-    The executed table views are few (about 2,700 per object, against about 6,000 dataset
-    grasps) and they are the only examples labelled by what happens at grasp time, so they are
-    weighted up by repetition, at most ``max_repeat`` times each; the order is shuffled.
+    The executed table views are the only examples labelled by what happens at grasp time, and
+    fewer than the dataset's (about 5,300 per object with 96 views, against about 6,000 dataset
+    grasps and their hidden-collision negatives), so they are weighted up by repetition, at most
+    ``max_repeat`` times each; the order is shuffled.
     """
     view = examples.is_table_view()
     chosen = [np.arange(len(examples))]
