@@ -104,6 +104,9 @@ VARIANTS = {
     },
 }
 HEADLINE = "views_exec_96"
+ROUND_SEED_STEP = 7919
+"""Round r of a chained variant fine-tunes with data seed ``seed + r * ROUND_SEED_STEP``: views
+that no other round or seed draws."""
 
 
 def dataset(work: Path, name: str) -> tuple[Path, Path, float | None]:
@@ -229,7 +232,7 @@ def main() -> int:
                         step,
                         base=parent,
                         train_config=replace(FINETUNE_DEFAULTS, seed=seed, **spec.get("train", {})),
-                        data=DataOptions(seed=seed + 7919 * round_number, **options),
+                        data=DataOptions(seed=seed + ROUND_SEED_STEP * round_number, **options),
                         overwrite=True,
                     )
                     parent = step

@@ -35,6 +35,7 @@ from __future__ import annotations
 import io
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -287,6 +288,15 @@ def load_model(path: str | Path) -> LoadedModel:
     return LoadedModel(model, payload.get("meta", {}), extra, path)
 
 
+def _map_leaves(value: Any, leaf: Callable[[Any], Any]) -> Any:
+    """``value`` with ``leaf`` applied to everything that is not a dict or a list in it."""
+    if isinstance(value, dict):
+        return {k: _map_leaves(v, leaf) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_map_leaves(v, leaf) for v in value]
+    return leaf(value)
+
+
 def _arrays_as_tensors(value: Any) -> Any:
     """``value`` with every numpy array (in nested dicts and lists) as a CPU tensor.
 
@@ -295,13 +305,10 @@ def _arrays_as_tensors(value: Any) -> Any:
     """
     import torch
 
-    if isinstance(value, np.ndarray):
-        return torch.from_numpy(np.ascontiguousarray(value))
-    if isinstance(value, dict):
-        return {k: _arrays_as_tensors(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_arrays_as_tensors(v) for v in value]
-    return value
+    return _map_leaves(
+        value,
+        lambda v: torch.from_numpy(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v,
+    )
 
 
 def _tensors_as_arrays(value: Any) -> Any:
@@ -309,13 +316,7 @@ def _tensors_as_arrays(value: Any) -> Any:
     written with arrays read the same)."""
     import torch
 
-    if isinstance(value, torch.Tensor):
-        return value.numpy()
-    if isinstance(value, dict):
-        return {k: _tensors_as_arrays(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_tensors_as_arrays(v) for v in value]
-    return value
+    return _map_leaves(value, lambda v: v.numpy() if isinstance(v, torch.Tensor) else v)
 
 
 def _finite(state_dict: dict) -> bool:

@@ -3,9 +3,9 @@
 A model file (:func:`grasptune.learn.model.save_model`) holds the weights, a description
 (``meta``: kind, objects and label sources, per-epoch history, settings, versions, timings) and a
 replay set of its training data (``extra["replay"]``: :data:`REPLAY_PER_OBJECT` examples per
-object, 8-bit points), which
-``finetune`` mixes into the new object's data. The base model shipped with the package is
-``grasptune/models/base.pt`` (:func:`default_model_path`; how it is made: README, "Base model").
+object, 8-bit points), which ``finetune`` mixes into the new object's data. The base model
+shipped with the package is ``grasptune/models/base.pt`` (:func:`default_model_path`; how it is
+made: README, "Base model").
 """
 
 from __future__ import annotations
