@@ -16,9 +16,9 @@ URDF's for pybullet objects):
   - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
   - ``views_exec_96_distill``: ``views_exec_96`` with the replay's targets the base model's own
     predictions (``replay_distill`` 1);
-  - ``views_exec_2x48``: two chained fine-tunes of 48 new views each, the second starting from
-    the first's model, whose picks choose its views' top candidates (the same 96 views'
-    executions as ``views_exec_96``, labelling the picks the fine-tuned model makes);
+  - ``views_exec_2x48``: ``finetune --rounds 2``: two chained fine-tunes of 48 new views each,
+    the second starting from the first's model, whose picks choose its views' top candidates
+    (as many executions as ``views_exec_96``, labelling the picks the fine-tuned model makes);
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
@@ -93,7 +93,7 @@ VARIANTS = {
     "views_exec_2x48": {
         "scene_labels": "executed",
         "scene_physics": "training",
-        "scene_views": 48,
+        "scene_views": 96,
         "rounds": 2,
     },
     "views_exec_96_6ep": {
@@ -104,9 +104,6 @@ VARIANTS = {
     },
 }
 HEADLINE = "views_exec_96"
-ROUND_SEED_STEP = 7919
-"""Round r of a chained variant fine-tunes with data seed ``seed + r * ROUND_SEED_STEP``: views
-that no other round or seed draws."""
 
 
 def dataset(work: Path, name: str) -> tuple[Path, Path, float | None]:
@@ -216,26 +213,17 @@ def main() -> int:
             started = time.perf_counter()
             if not out.exists():
                 spec = VARIANTS[variant]
-                options = {k: v for k, v in spec.items() if k not in ("train", "rounds")}
-                rounds = spec.get("rounds", 1)
-                parent = base.path
-                for round_number in range(rounds):
-                    # Each round: new views (its own data seed), top candidates chosen by the
-                    # previous round's model, which it starts from.
-                    step = (
-                        out
-                        if round_number == rounds - 1
-                        else out.with_suffix(f".r{round_number}.pt")
-                    )
-                    finetune_model(
-                        [path],
-                        step,
-                        base=parent,
-                        train_config=replace(FINETUNE_DEFAULTS, seed=seed, **spec.get("train", {})),
-                        data=DataOptions(seed=seed + ROUND_SEED_STEP * round_number, **options),
-                        overwrite=True,
-                    )
-                    parent = step
+                finetune_model(
+                    [path],
+                    out,
+                    base=base.path,
+                    train_config=replace(FINETUNE_DEFAULTS, seed=seed, **spec.get("train", {})),
+                    data=DataOptions(
+                        seed=seed, **{k: v for k, v in spec.items() if k not in ("train", "rounds")}
+                    ),
+                    rounds=spec.get("rounds", 1),
+                    overwrite=True,
+                )
             loaded = load_default_or(out)
             source = loaded.meta["sources"][0]
             entry["finetune"][key] = {

@@ -40,7 +40,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
     from grasptune.evaluation.trials import EvaluateConfig
     from grasptune.export.exporter import export_dataset
     from grasptune.learn.model import ModelConfig
-    from grasptune.learn.stages import DataOptions
+    from grasptune.learn.stages import DataOptions, finetune_model
     from grasptune.learn.train import FINETUNE_DEFAULTS, TrainConfig
     from grasptune.pipeline import GenerateConfig
     from grasptune.plan.planner import GraspPlanner
@@ -102,6 +102,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "scene_views": (field(DataOptions, "scene_views"), None),
             "scene_labels": (field(DataOptions, "scene_labels"), None),
             "scene_physics": (field(DataOptions, "scene_physics"), None),
+            "rounds": (param(finetune_model, "rounds"), None),
             "seed": (field(DataOptions, "seed"), None),
         },
         "evaluate": {
@@ -136,6 +137,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
                 "baseline",
                 "workers",
                 "scene_views",
+                "rounds",
                 "trials",
                 "ceiling",
                 "physics",

@@ -95,6 +95,10 @@ SCENE_VIEWS = 96
 :mod:`grasptune.learn.scenes`): :data:`SCENE_CANDIDATES` labelled in each, about 5,400 per
 object. 96 rather than 48: as good or better on every novel object, with fewer paired losses
 (``benchmarks/RESULTS.md``, "48 against 96 table views")."""
+FINETUNE_ROUNDS = 1
+"""Chained fine-tunes that share the table views (``finetune --rounds``;
+:func:`grasptune.learn.stages.finetune_model`): each next round's views label the picks of the
+previous round's model."""
 SCENE_CANDIDATES = 56
 """Candidates labelled per table view (``--scene-candidates``): the model's top 16 and a uniform
 random draw of the others (a view holds ~500)."""

@@ -47,6 +47,13 @@ SceneCandidatesOption = Annotated[
         help=f"Candidates labelled per table view (default {defaults.SCENE_CANDIDATES}; 0: all)."
     ),
 ]
+RoundsOption = Annotated[
+    int,
+    typer.Option(
+        help="Chained fine-tunes sharing the table views: each next round's views label the "
+        "picks of the previous round's model."
+    ),
+]
 SeedOption = Annotated[int, typer.Option(help="Random seed.")]
 OverwriteOption = Annotated[bool, typer.Option(help="Replace an existing model file.")]
 
@@ -82,8 +89,13 @@ def _run_training(run, description: str):
         def on_epoch(record: dict) -> None:
             console.print(_epoch_line(record))
 
+        def on_round(round_number: int, rounds: int) -> None:
+            console.print(f"round {round_number + 1} of {rounds}")
+
         with exit_on_interrupt(bar, "interrupted; finished epochs are kept and a re-run continues"):
-            result = run(Callbacks(on_file=on_file, on_batch=on_batch, on_epoch=on_epoch))
+            result = run(
+                Callbacks(on_file=on_file, on_batch=on_batch, on_epoch=on_epoch, on_round=on_round)
+            )
     console.print(
         f"wrote {result.out}: {len(result.meta['objects'])} object(s), "
         f"{sum(result.meta['class_counts'].values())} grasps "
@@ -177,6 +189,7 @@ def register(app: typer.Typer) -> None:
         scene_labels: SceneLabelsOption = defaults.FINETUNE_SCENE_LABELS,
         scene_physics: ScenePhysicsOption = defaults.SCENE_PHYSICS_SETTING,
         scene_candidates: SceneCandidatesOption = None,
+        rounds: RoundsOption = defaults.FINETUNE_ROUNDS,
         seed: SeedOption = defaults.SEED,
         overwrite: OverwriteOption = False,
     ) -> None:
@@ -201,6 +214,7 @@ def register(app: typer.Typer) -> None:
                 train_config=config,
                 data=data,
                 replay_paths=replay or (),
+                rounds=rounds,
                 overwrite=overwrite,
                 callbacks=cb,
             ),

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ from grasptune.learn.model import (
     build_model,
     count_parameters,
     load_default_or,
+    load_model,
     save_model,
 )
 from grasptune.learn.train import (
@@ -60,17 +61,22 @@ TABLE_VIEW_MAX_REPEAT = 4
 REPLAY_PER_OBJECT = 400
 """Examples per object kept in a model file for replay, half of them table-view candidates
 (:func:`grasptune.learn.data.make_replay`)."""
+ROUND_SEED_STEP = 7919
+"""Round r of a fine-tune in rounds draws its views and examples with seed
+``data.seed + r * ROUND_SEED_STEP``, a stream no other round (nor a nearby seed) draws."""
 VALIDATION_FRACTION = 0.1
 """Share of each object's grasps held out for the per-epoch validation metrics."""
 
 
 @dataclass
 class Callbacks:
-    """Progress hooks for the CLI: loading files, batches within an epoch, finished epochs."""
+    """Progress hooks for the CLI: loading files, batches within an epoch, finished epochs, the
+    start of each round of a fine-tune in rounds (round from 0, rounds)."""
 
     on_file: Callable[[int, int, str], None] | None = None
     on_batch: ProgressFn | None = None
     on_epoch: EpochFn | None = None
+    on_round: Callable[[int, int], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -289,6 +295,40 @@ def train_model(
         )
 
 
+def round_views(views: int, rounds: int) -> list[int]:
+    """Table views of each round of a fine-tune in ``rounds``: ``views`` split as evenly as
+    possible, the earlier rounds taking one more where it does not divide."""
+    return [views // rounds + (r < views % rounds) for r in range(rounds)]
+
+
+def round_data(data: DataOptions, rounds: int, round_number: int) -> DataOptions:
+    """The data options of round ``round_number`` (from 0) of ``rounds``: its share of the table
+    views, drawn with the seed ``data.seed + round_number *`` :data:`ROUND_SEED_STEP`."""
+    if rounds == 1:
+        return data
+    return replace(
+        data,
+        scene_views=round_views(data.scene_views, rounds)[round_number],
+        seed=data.seed + ROUND_SEED_STEP * round_number,
+    )
+
+
+def round_path(out: Path, round_number: int) -> Path:
+    """Where a finished round (not the last) of a fine-tune in rounds waits for the next, beside
+    ``out`` (a re-run after an interrupt continues from it; removed when the model is written)."""
+    return out.with_name(f".{out.name}.round{round_number}.pt")
+
+
+def _check_rounds(rounds: int, data: DataOptions) -> None:
+    if rounds < 1:
+        raise GrasptuneError(f"--rounds must be at least 1, got {rounds}")
+    if rounds > 1 and data.scene_views < rounds:
+        raise GrasptuneError(
+            f"--rounds {rounds} needs at least {rounds} table views (--scene-views), one per "
+            f"round; got {data.scene_views}"
+        )
+
+
 def finetune_model(
     paths: Sequence[str | Path],
     out: str | Path,
@@ -297,6 +337,7 @@ def finetune_model(
     train_config: TrainConfig = FINETUNE_DEFAULTS,
     data: DataOptions | None = None,
     replay_paths: Sequence[str | Path] = (),
+    rounds: int = defaults.FINETUNE_ROUNDS,
     overwrite: bool = False,
     callbacks: Callbacks | None = None,
 ) -> StageResult:
@@ -305,17 +346,23 @@ def finetune_model(
     The base model's replay set (or, with ``replay_paths``, examples from those datasets, 1,000
     grasps each) is mixed one to one into every epoch; both the new data's and the replay's
     validation metrics are reported per epoch.
+
+    With ``rounds`` > 1 the table views are split between chained fine-tunes
+    (:func:`round_views`): round r starts from round r - 1's network, whose picks choose the top
+    candidates its own new views label (what the fine-tuned model would choose, not the base
+    model), and replays round r - 1's examples of the object with the base set. Each round
+    trains ``train_config.epochs`` epochs. ``meta["rounds"]`` describes each round; ``sources``
+    and ``class_counts`` are the last round's.
     """
     data = data or DataOptions()
     callbacks = callbacks or Callbacks()
     out = Path(out)
+    _check_rounds(rounds, data)
     _check_out(out, overwrite)
     with exclusive(out, "grasptune finetune"):
         _check_out(out, overwrite)  # again under the lock
         started = time.perf_counter()
         parent = load_default_or(base)
-        model = parent.model
-        num_points = train_config.train_points
         gripper = _gripper_of(paths)
         if replay_paths:
             _gripper_of(replay_paths)  # the replay datasets too are read whole before any work
@@ -324,61 +371,93 @@ def finetune_model(
                 f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the "
                 f"datasets are for '{gripper.name}'"
             )
-        examples = _load_all(paths, data, num_points, callbacks, scorer=_view_scorer(model))
-        rng = np.random.default_rng(data.seed)
-        train, val = split_validation(examples, VALIDATION_FRACTION, rng)
-        views = train.take(np.flatnonzero(train.is_table_view()))  # each once, for ranking
-        train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
-        if replay_paths:
-            replay_options = DataOptions(
-                labels="friction",
-                max_grasps=1000,
-                partial_views=data.partial_views,
-                scene_views=0,
-                seed=data.seed,
-            )
-            replay_all = _load_all(replay_paths, replay_options, num_points, Callbacks())
-        elif "replay" in parent.extra:
-            replay_all = replay_examples(parent.extra["replay"], num_points, rng)
-        else:
+        if not replay_paths and "replay" not in parent.extra:
             raise GrasptuneError(f"{parent.path} holds no replay set; pass --replay datasets")
-        if model.config.centroid_input and np.isnan(replay_all.centroids).any():
-            raise GrasptuneError(
-                f"{parent.path}'s replay set predates the centroid input its network takes; "
-                "pass --replay datasets"
-            )
-        replay_train, replay_val = split_validation(replay_all, 0.2, rng)
-        key = fingerprint(
-            {
+        parent_sha = file_sha256(parent.path)
+        dataset_shas = [file_sha256(p) for p in paths]
+
+        def key_of(round_number: int) -> str:
+            parts = {
                 "stage": "finetune",
-                "parent": file_sha256(parent.path),
-                "sources": [s["sha256"] for s in examples.sources],
+                "parent": parent_sha,
+                "sources": dataset_shas,
                 "replay": [str(p) for p in replay_paths],
                 "data": asdict(data),
                 "train": config_dict(train_config),
                 "versions": _versions(),
             }
-        )
-        history = fit(
-            model,
-            train,
-            {"val": val, "replay_val": replay_val},
-            train_config,
-            out=out,
-            key=key,
-            replay=replay_train,
-            views=views,
-            on_batch=callbacks.on_batch,
-            on_epoch=callbacks.on_epoch,
-        )
-        new_replay = make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng)
+            if rounds > 1:
+                parts |= {"rounds": rounds, "round": round_number}
+            return fingerprint(parts)
+
+        model = parent.model
+        replay = parent.extra.get("replay")  # replayed by the next round (None: replay_paths)
+        object_replay: dict | None = None  # the new object's examples kept by the last round
+        history: list[dict] = []
+        described: list[dict] = []
+        first = 0
+        for round_number in reversed(range(rounds - 1)):  # continue after the last finished
+            waiting = round_path(out, round_number)
+            if waiting.is_file():
+                done = load_model(waiting)
+                if done.meta.get("round_key") == key_of(round_number):
+                    model, history, described = (
+                        done.model,
+                        done.meta["history"],
+                        done.meta["rounds"],
+                    )
+                    replay, object_replay = done.extra.get("replay"), done.extra["object_replay"]
+                    first = round_number + 1
+                    break
+        for round_number in range(first, rounds):
+            if rounds > 1 and callbacks.on_round is not None:
+                callbacks.on_round(round_number, rounds)
+            round_started = time.perf_counter()
+            options = round_data(data, rounds, round_number)
+            examples, round_history, object_replay = _finetune_round(
+                model,
+                paths,
+                options,
+                train_config,
+                replay,
+                replay_paths,
+                object_replay,
+                gripper,
+                out,
+                key_of(round_number),
+                callbacks,
+            )
+            history += [
+                {**h, "round": round_number + 1} if rounds > 1 else h for h in round_history
+            ]
+            described.append(
+                {
+                    "round": round_number + 1,
+                    "scene_views": options.scene_views,
+                    "seed": options.seed,
+                    "sources": examples.sources,
+                    "class_counts": examples.class_counts(),
+                    "wall_s": time.perf_counter() - round_started,
+                }
+            )
+            if replay is not None:
+                replay = _merge_replay(parent.extra["replay"], object_replay)
+            if round_number < rounds - 1:
+                model.eval()
+                save_model(
+                    round_path(out, round_number),
+                    model,
+                    {"round_key": key_of(round_number), "history": history, "rounds": described},
+                    {"replay": replay, "object_replay": object_replay},
+                )
         lineage = {
             "kind": "finetuned",
-            "parent": {"path": str(parent.path), "sha256": file_sha256(parent.path)},
+            "parent": {"path": str(parent.path), "sha256": parent_sha},
             "parent_objects": parent.meta.get("objects", []),
         }
-        replay = _merge_replay(parent.extra.get("replay"), new_replay)
-        return _write_stage(
+        if rounds > 1:
+            lineage["rounds"] = described
+        result = _write_stage(
             out,
             model,
             lineage,
@@ -387,10 +466,77 @@ def finetune_model(
             data,
             train_config,
             history,
-            key,
-            replay,
+            key_of(rounds - 1),
+            _merge_replay(parent.extra.get("replay"), object_replay),
             started,
         )
+        for round_number in range(rounds - 1):
+            round_path(out, round_number).unlink(missing_ok=True)
+        return result
+
+
+def _finetune_round(
+    model,
+    paths: Sequence[str | Path],
+    data: DataOptions,
+    train_config: TrainConfig,
+    replay: dict | None,
+    replay_paths: Sequence[str | Path],
+    object_replay: dict | None,
+    gripper,
+    out: Path,
+    key: str,
+    callbacks: Callbacks,
+) -> tuple[GraspExamples, list[dict], dict]:
+    """One fine-tune of ``model`` in place on new examples of ``paths`` (table views chosen by
+    ``model``), replaying ``replay`` (a model file's replay set) or, when it is None, examples of
+    ``replay_paths`` and the previous round's ``object_replay``.
+
+    Returns the examples, the epochs' history and the replay set kept of the new object.
+    """
+    num_points = train_config.train_points
+    examples = _load_all(paths, data, num_points, callbacks, scorer=_view_scorer(model))
+    rng = np.random.default_rng(data.seed)
+    train, val = split_validation(examples, VALIDATION_FRACTION, rng)
+    views = train.take(np.flatnonzero(train.is_table_view()))  # each once, for ranking
+    train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
+    if replay is not None:
+        replay_all = replay_examples(replay, num_points, rng)
+    else:
+        replay_options = DataOptions(
+            labels="friction",
+            max_grasps=1000,
+            partial_views=data.partial_views,
+            scene_views=0,
+            seed=data.seed,
+        )
+        replay_all = _load_all(replay_paths, replay_options, num_points, Callbacks())
+        if object_replay is not None:
+            replay_all = GraspExamples.concatenate(
+                [replay_all, replay_examples(object_replay, num_points, rng)]
+            )
+    if model.config.centroid_input and np.isnan(replay_all.centroids).any():
+        raise GrasptuneError(
+            "the replay set predates the centroid input the network takes; pass --replay datasets"
+        )
+    replay_train, replay_val = split_validation(replay_all, 0.2, rng)
+    history = fit(
+        model,
+        train,
+        {"val": val, "replay_val": replay_val},
+        train_config,
+        out=out,
+        key=key,
+        replay=replay_train,
+        views=views,
+        on_batch=callbacks.on_batch,
+        on_epoch=callbacks.on_epoch,
+    )
+    return (
+        examples,
+        history,
+        make_replay(train, REPLAY_PER_OBJECT, gripper.boxes().closing_region, rng),
+    )
 
 
 def remake_replay(

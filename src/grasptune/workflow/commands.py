@@ -151,6 +151,9 @@ def register(app: typer.Typer) -> None:
         scene_views: Annotated[
             int, typer.Option(help="Simulated table views added to the fine-tuning data.")
         ] = defaults.SCENE_VIEWS,
+        rounds: Annotated[
+            int, typer.Option(help="Chained fine-tunes sharing the table views (see finetune).")
+        ] = defaults.FINETUNE_ROUNDS,
         trials: Annotated[int, typer.Option(help="Evaluation trials per model.")] = defaults.TRIALS,
         ceiling: Annotated[
             int, typer.Option(help="Further candidates executed per trial (ceiling, ranking gap).")
@@ -185,6 +188,7 @@ def register(app: typer.Typer) -> None:
             base_model=base,
             epochs=epochs,
             scene_views=scene_views,
+            rounds=rounds,
             trials=trials,
             ceiling=ceiling,
             physics=physics,

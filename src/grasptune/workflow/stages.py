@@ -82,6 +82,8 @@ class RunConfig:
         base_model: model to fine-tune and to compare against (None: the shipped base model).
         epochs: fine-tuning epochs (None: ``finetune``'s default).
         scene_views: simulated table views of the object added to the fine-tuning data.
+        rounds: chained fine-tunes sharing those views
+            (:func:`grasptune.learn.stages.finetune_model`).
         trials: evaluation trials per model.
         ceiling: candidates executed per evaluation trial after each model's pick, for the
             ceiling and the ranking gap (:func:`grasptune.evaluation.trials.ceiling_order`).
@@ -105,6 +107,7 @@ class RunConfig:
     base_model: Path | None = None
     epochs: int | None = None
     scene_views: int = defaults.SCENE_VIEWS
+    rounds: int = defaults.FINETUNE_ROUNDS
     trials: int = defaults.TRIALS
     ceiling: int = defaults.RUN_CEILING
     physics: str = defaults.PHYSICS
@@ -123,6 +126,13 @@ class RunConfig:
         if self.physics not in PHYSICS_SETTINGS:
             raise GrasptuneError(
                 f"--physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {self.physics!r}"
+            )
+        if self.rounds < 1:
+            raise GrasptuneError(f"--rounds must be at least 1, got {self.rounds}")
+        if self.rounds > self.scene_views and self.rounds > 1:
+            raise GrasptuneError(
+                f"--rounds {self.rounds} needs at least {self.rounds} table views "
+                f"(--scene-views), one per round; got {self.scene_views}"
             )
         if self.epochs is not None and self.epochs < 1:
             raise GrasptuneError(f"--epochs must be at least 1, got {self.epochs}")
@@ -469,6 +479,7 @@ def _finetune_key(ctx: RunContext) -> str:
             "train": config_dict(_train_config(ctx)),
             "seed": ctx.config.seed,
             "data": asdict(_data_options(ctx)),
+            "rounds": ctx.config.rounds,
             "v": code_version(),
         }
     )
@@ -496,6 +507,7 @@ def _finetune(ctx: RunContext) -> StageOutput:
         base=base_model_path(ctx),
         train_config=config,
         data=_data_options(ctx),
+        rounds=ctx.config.rounds,
         overwrite=True,
         callbacks=Callbacks(on_batch=on_batch, on_epoch=on_epoch),
     )
@@ -505,6 +517,7 @@ def _finetune(ctx: RunContext) -> StageOutput:
             "base_model": str(base_model_path(ctx)),
             "epochs": epochs,
             "scene_views": ctx.config.scene_views,
+            "rounds": ctx.config.rounds,
             "wall_s": result.wall_s,
             "class_counts": result.meta["class_counts"],
             "history": result.history,
