@@ -47,7 +47,7 @@ def base_and_box(tmp_path_factory):
     base = folder / "base.pt"
     data = DataOptions(labels="friction", scene_views=0)
     train_model([can], base, train_config=TrainConfig(epochs=1), data=data)
-    return base, box
+    return base, box, can
 
 
 def weights(model) -> dict[str, torch.Tensor]:
@@ -72,7 +72,7 @@ def test_round_views_split_the_views_evenly_and_each_round_draws_its_own_seed():
 def test_rounds_are_chained_finetunes_whose_views_the_previous_round_chooses(
     base_and_box, tmp_path, monkeypatch
 ):
-    base, box = base_and_box
+    base, box, _ = base_and_box
     # the chain by hand: round 2 starts from round 1's file, with its own views and seed
     first = finetune_model(
         [box], tmp_path / "r0.pt", base=base, train_config=FAST, data=round_data(VIEWS, 2, 0)
@@ -108,7 +108,7 @@ def test_rounds_are_chained_finetunes_whose_views_the_previous_round_chooses(
 def test_an_interrupted_fine_tune_in_rounds_continues_after_its_last_finished_round(
     base_and_box, tmp_path, monkeypatch
 ):
-    base, box = base_and_box
+    base, box, _ = base_and_box
     whole = finetune_model(
         [box], tmp_path / "whole.pt", base=base, train_config=FAST, data=VIEWS, rounds=2
     )
@@ -155,8 +155,30 @@ def test_an_interrupted_fine_tune_in_rounds_continues_after_its_last_finished_ro
     assert calls["load"] == 2
 
 
+def test_rounds_replaying_given_datasets_also_replay_the_previous_rounds_examples(
+    base_and_box, tmp_path, monkeypatch
+):
+    base, box, can = base_and_box
+    replayed = []
+    fit = stages.fit
+
+    def recording(model, train, val, config, **kwargs):
+        replayed.append(len(kwargs["replay"]) + len(val["replay_val"]))
+        return fit(model, train, val, config, **kwargs)
+
+    monkeypatch.setattr(stages, "fit", recording)
+    out = tmp_path / "m.pt"
+    result = finetune_model(
+        [box], out, base=base, train_config=FAST, data=VIEWS, replay_paths=[can], rounds=2
+    )
+    # round 2 replays the cylinder's dataset and the box examples round 1 kept
+    assert replayed[1] == replayed[0] + stages.REPLAY_PER_OBJECT
+    assert len(result.meta["rounds"]) == 2
+    assert load_model(out).extra["replay"]["names"] == ["can", "box"]
+
+
 def test_rounds_need_a_table_view_each(base_and_box, tmp_path, capsys):
-    base, box = base_and_box
+    base, box, _ = base_and_box
     with pytest.raises(GrasptuneError, match="at least 3 table views"):
         finetune_model([box], tmp_path / "m.pt", base=base, data=VIEWS, rounds=3)
     with pytest.raises(GrasptuneError, match="at least 1"):
