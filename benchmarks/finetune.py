@@ -19,6 +19,7 @@ URDF's for pybullet objects):
   - ``views_exec_2x48``: ``finetune --rounds 2``: two chained fine-tunes of 48 new views each,
     the second starting from the first's model, whose picks choose its views' top candidates
     (as many executions as ``views_exec_96``, labelling the picks the fine-tuned model makes);
+  - ``views_exec_3x32``: ``finetune --rounds 3``, three rounds of 32 views;
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
@@ -95,6 +96,12 @@ VARIANTS = {
         "scene_physics": "training",
         "scene_views": 96,
         "rounds": 2,
+    },
+    "views_exec_3x32": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 96,
+        "rounds": 3,
     },
     "views_exec_96_6ep": {
         "scene_labels": "executed",
