@@ -20,6 +20,8 @@ URDF's for pybullet objects):
     the second starting from the first's model, whose picks choose its views' top candidates
     (as many executions as ``views_exec_96``, labelling the picks the fine-tuned model makes);
   - ``views_exec_3x32``: ``finetune --rounds 3``, three rounds of 32 views;
+  - ``views_exec_96_slip3``: ``views_exec_96`` with a held pick whose object slid more than
+    3 mm in the fingers labelled mid, not good (``scene_slip_mid``);
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
@@ -102,6 +104,12 @@ VARIANTS = {
         "scene_physics": "training",
         "scene_views": 96,
         "rounds": 3,
+    },
+    "views_exec_96_slip3": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 96,
+        "scene_slip_mid": 0.003,
     },
     "views_exec_96_6ep": {
         "scene_labels": "executed",

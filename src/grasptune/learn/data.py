@@ -162,6 +162,7 @@ def load_examples(
     scene_labels: str = "executed",
     scene_physics: str = "training",
     scene_candidates: int | None = None,
+    scene_slip_mid: float = 0.0,
     scorer=None,
 ) -> GraspExamples:
     """Examples of one dataset file.
@@ -180,6 +181,8 @@ def load_examples(
             (executed in MuJoCo under ``scene_physics``, or by the true mesh), chosen with
             ``scorer`` (the model being trained) when given, ``scene_candidates`` per view
             (None: :data:`grasptune.learn.scenes.SCENE_CANDIDATES`; 0: all).
+        scene_slip_mid: metres; held picks that slid more than this are mid (0: off;
+            :func:`grasptune.learn.scenes.scene_examples`).
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
 
@@ -257,6 +260,7 @@ def load_examples(
             physics=scene_physics,
             scorer=scorer,
             per_view=SCENE_CANDIDATES if scene_candidates is None else (scene_candidates or None),
+            slip_mid=scene_slip_mid,
         )
         points = np.concatenate([points, scene_points])
         centroids = np.concatenate([centroids, scene_centroids])

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from grasptune.defaults import SCENE_CANDIDATES
-from grasptune.learn.labels import BAD, GOOD, friction_classes
+from grasptune.learn.labels import BAD, GOOD, MID, friction_classes
 from grasptune.learn.truth import (
     DECOMPOSITION_BLOCK,
     TRUTH_SPACING,
@@ -106,6 +106,7 @@ def scene_examples(
     scorer=None,
     per_view: int | None = SCENE_CANDIDATES,
     threads: int = EXECUTION_THREADS,
+    slip_mid: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
 
@@ -134,6 +135,8 @@ def scene_examples(
             being fine-tuned), or None (the chosen candidates are random).
         per_view: candidates labelled per view (None: all of them).
         threads: rollout threads of the executions.
+        slip_mid: metres; when > 0, a ``held`` pick whose object rose less than the lift by
+            more than this (it slid or turned in the fingers) is mid instead of good.
 
     Returns:
         points (N, P, 3) float32 in the grasp frame, centroids (N, 3) float32 (the view's
@@ -150,7 +153,7 @@ def scene_examples(
     from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia
-    from grasptune.sim.tabletop import TabletopSim, sample_resting_pose
+    from grasptune.sim.tabletop import LIFT_HEIGHT, TabletopSim, sample_resting_pose
 
     if labels not in SCENE_LABELS:
         raise GrasptuneError(f"scene labels must be one of {', '.join(SCENE_LABELS)}: {labels!r}")
@@ -192,6 +195,12 @@ def scene_examples(
             with sim.physics(draw.physics):
                 outcomes = sim.execute_many(pose, poses, threads=threads)
             classes = np.array([GOOD if o.success else BAD for o in outcomes], dtype=np.int64)
+            if slip_mid > 0:
+                slipped = np.array(
+                    [o.success and o.lift < LIFT_HEIGHT - slip_mid for o in outcomes]
+                )
+                classes[slipped] = MID
+                counts["held_slipped"] = counts.get("held_slipped", 0) + int(slipped.sum())
             artefact = decomposition_blocks(
                 [o.blocked_by for o in outcomes], poses, surface, pose, boxes
             )

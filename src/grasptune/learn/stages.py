@@ -97,6 +97,8 @@ class DataOptions:
             ``nominal``.
         scene_candidates: candidates labelled per view (None:
             :data:`grasptune.learn.scenes.SCENE_CANDIDATES`; 0: every candidate).
+        scene_slip_mid: metres; an executed ``held`` pick whose object slid more than this in
+            the fingers during the lift is mid, not good (0: off).
         seed: seeds subsets, views and resampling.
     """
 
@@ -108,6 +110,7 @@ class DataOptions:
     scene_labels: str = defaults.FINETUNE_SCENE_LABELS
     scene_physics: str = defaults.SCENE_PHYSICS_SETTING
     scene_candidates: int | None = None
+    scene_slip_mid: float = 0.0
     seed: int = defaults.SEED
 
     def __post_init__(self) -> None:
@@ -135,6 +138,10 @@ class DataOptions:
             raise GrasptuneError(f"max_grasps must be at least 1, got {self.max_grasps}")
         if self.scene_views < 0:
             raise GrasptuneError(f"scene_views must be 0 or more, got {self.scene_views}")
+        if not 0 <= self.scene_slip_mid < 0.1:
+            raise GrasptuneError(
+                f"scene_slip_mid must be between 0 and 0.1 m, got {self.scene_slip_mid}"
+            )
 
 
 @dataclass(frozen=True)
@@ -178,6 +185,7 @@ def _load_all(
                 scene_labels=options.scene_labels,
                 scene_physics=options.scene_physics,
                 scene_candidates=options.scene_candidates,
+                scene_slip_mid=options.scene_slip_mid,
                 scorer=scorer,
                 seed=options.seed + i,
             )
