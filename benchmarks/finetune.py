@@ -22,6 +22,8 @@ URDF's for pybullet objects):
   - ``views_exec_3x32``: ``finetune --rounds 3``, three rounds of 32 views;
   - ``views_exec_96_slip3``: ``views_exec_96`` with a held pick whose object slid more than
     3 mm in the fingers labelled mid, not good (``scene_slip_mid``);
+  - ``views_exec_96_gravity``: ``views_exec_96`` with the network's gravity input added
+    (``finetune_model(gravity_input=True)``);
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
@@ -111,6 +113,12 @@ VARIANTS = {
         "scene_views": 96,
         "scene_slip_mid": 0.003,
     },
+    "views_exec_96_gravity": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 96,
+        "gravity_input": True,
+    },
     "views_exec_96_6ep": {
         "scene_labels": "executed",
         "scene_physics": "training",
@@ -119,6 +127,8 @@ VARIANTS = {
     },
 }
 HEADLINE = "views_exec_96"
+STAGE = ("train", "rounds", "gravity_input")
+"""Keys of a variant that are not :class:`DataOptions` fields."""
 
 
 def dataset(work: Path, name: str) -> tuple[Path, Path, float | None]:
@@ -234,9 +244,10 @@ def main() -> int:
                     base=base.path,
                     train_config=replace(FINETUNE_DEFAULTS, seed=seed, **spec.get("train", {})),
                     data=DataOptions(
-                        seed=seed, **{k: v for k, v in spec.items() if k not in ("train", "rounds")}
+                        seed=seed, **{k: v for k, v in spec.items() if k not in STAGE}
                     ),
                     rounds=spec.get("rounds", 1),
+                    gravity_input=spec.get("gravity_input", False),
                     overwrite=True,
                 )
             loaded = load_default_or(out)

@@ -483,9 +483,11 @@ def test_scene_examples_label_hidden_collisions_bad(franka, rng):
     )
     assert points.shape == (len(labels), 128, 3) and info["scene_candidates"] == len(labels)
     assert views.shape == labels.shape and set(views.tolist()) <= {0, 1, 2}
-    assert centroids.shape == (len(labels), 3) and np.all(np.isfinite(centroids))
+    assert centroids.shape == (len(labels), 6) and np.all(np.isfinite(centroids))
     # a hand's region lies between its pads; the seen brick's centroid is within its size
-    assert np.all(np.linalg.norm(centroids, axis=1) < 0.1)
+    assert np.all(np.linalg.norm(centroids[:, :3], axis=1) < 0.1)
+    # then gravity in the grasp frame, a unit vector
+    np.testing.assert_allclose(np.linalg.norm(centroids[:, 3:], axis=1), 1.0, atol=1e-5)
     hidden = info["scene_outcomes"]["hidden"]
     assert 0 < hidden < len(labels)  # some hands hit the hidden side
     assert np.sum(labels == BAD) >= hidden

@@ -39,9 +39,11 @@ class GraspExamples:
 
     Attributes:
         points: (N, P, 3) float32, metres, grasp frame.
-        centroids: (N, 3) float32, metres, the object's visible centroid in each grasp frame
+        centroids: (N, 6) float32, the object's visible centroid in each grasp frame, metres
             (the view's points for single-view regions and simulated table views, the whole
-            surface for stored regions).
+            surface for stored regions), then the direction of gravity in the grasp frame
+            (simulated table views; zeros where there is none, as for free-floating dataset
+            grasps). (N, 3) arrays are read as centroids without gravity.
         labels: (N,) int64 class per grasp (:data:`CLASS_NAMES`).
         source: (N,) int64 index into ``names``.
         names: object names, one per source.
@@ -245,7 +247,7 @@ def load_examples(
         )
     keep = counts >= MIN_REGION_POINTS
     labels_kept = classes[keep]
-    points, centroids = points[keep], centroids[keep]
+    points, centroids = points[keep], with_context_width(centroids[keep])
     scene_info: dict = {}
     if scene_views > 0:
         from grasptune.learn.scenes import SCENE_CANDIDATES, scene_examples
@@ -385,10 +387,21 @@ def replay_examples(replay: dict, num_points: int, rng: np.random.Generator) -> 
 
 
 def replay_centroids(replay: dict) -> np.ndarray:
-    """(N, 3) float32 centroids of a replay set; NaN for sets written before they were kept."""
+    """(N, 6) float32 centroids and gravity directions of a replay set (gravity zero in sets
+    written before it was kept); centroids NaN in sets written before they were kept."""
     if "centroids" in replay:
-        return np.asarray(replay["centroids"], dtype=np.float32)
-    return np.full((len(replay["labels"]), 3), np.nan, dtype=np.float32)
+        return with_context_width(np.asarray(replay["centroids"], dtype=np.float32))
+    return with_context_width(np.full((len(replay["labels"]), 3), np.nan, dtype=np.float32))
+
+
+def with_context_width(centroids: np.ndarray) -> np.ndarray:
+    """(N, 3) centroids (or (N, 6) contexts) as (N, 6) contexts, gravity zero where missing."""
+    centroids = np.asarray(centroids, dtype=np.float32)
+    if centroids.shape[1] >= 6:
+        return centroids
+    return np.concatenate(
+        [centroids, np.zeros((len(centroids), 6 - centroids.shape[1]), np.float32)], 1
+    )
 
 
 def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:

@@ -36,7 +36,7 @@ import io
 import os
 import tempfile
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -65,6 +65,10 @@ class ModelConfig:
             (False: PointNetGPD's input, the closing region only; model files written before
             this input existed load as False).
         centroid_width: width of the layer the centroid goes through.
+        gravity_input: the centroid layer also takes the direction of gravity in the grasp
+            frame (a unit vector; zeros where unknown, as for free-floating dataset grasps):
+            the weight's torque about the closing axis, what drops a grasp off the centroid,
+            depends on it (:func:`add_gravity_input`).
     """
 
     num_points: int = 750
@@ -75,6 +79,7 @@ class ModelConfig:
     input_scale: float = 0.04
     centroid_input: bool = defaults.CENTROID_INPUT
     centroid_width: int = 32
+    gravity_input: bool = False
 
     def __post_init__(self) -> None:
         if self.num_points < 16:
@@ -101,6 +106,7 @@ class ModelConfig:
             input_scale=float(data["input_scale"]),
             centroid_input=bool(data.get("centroid_input", False)),
             centroid_width=int(data.get("centroid_width", 32)),
+            gravity_input=bool(data.get("gravity_input", False)),
         )
 
 
@@ -126,7 +132,7 @@ def build_model(config: ModelConfig):
             self.centroid_layer = None
             if cfg.centroid_input:
                 self.centroid_layer = nn.Sequential(
-                    nn.Linear(3, cfg.centroid_width),
+                    nn.Linear(context_width(cfg), cfg.centroid_width),
                     nn.BatchNorm1d(cfg.centroid_width),
                     nn.ReLU(),
                 )
@@ -151,11 +157,37 @@ def build_model(config: ModelConfig):
             if self.centroid_layer is not None:
                 if centroids is None:
                     raise GrasptuneError("this model also needs each grasp's object centroid")
-                context = self.centroid_layer(centroids / self.config.input_scale)
+                inputs = centroids[:, :3] / self.config.input_scale
+                if self.config.gravity_input:
+                    inputs = torch.cat([inputs, centroids[:, 3:6]], dim=1)
+                context = self.centroid_layer(inputs)
                 features = torch.cat([features, context], dim=1)
             return self.head(features)
 
     return GraspPointNet(config)
+
+
+def context_width(config: ModelConfig) -> int:
+    """Columns of the context a model takes per grasp: the centroid (3), then gravity (3)."""
+    return 6 if config.gravity_input else 3
+
+
+def add_gravity_input(model):
+    """``model`` with the gravity input added (:attr:`ModelConfig.gravity_input`), its weights
+    zero: the new model scores every grasp exactly as ``model`` does until trained."""
+    import torch
+
+    if model.config.gravity_input:
+        return model
+    if not model.config.centroid_input:
+        raise GrasptuneError("the gravity input joins the centroid input, which this model lacks")
+    grown = build_model(replace(model.config, gravity_input=True))
+    state = model.state_dict()
+    weight = state["centroid_layer.0.weight"]
+    state["centroid_layer.0.weight"] = torch.cat([weight, torch.zeros_like(weight)], dim=1)
+    grown.load_state_dict(state)
+    grown.train(model.training)
+    return grown
 
 
 def count_parameters(model) -> int:
@@ -399,10 +431,16 @@ def predict_probabilities(
 
 
 def centroid_tensor(model, centroids: np.ndarray | None, index):
-    """The rows ``index`` of (N, 3) centroids as a tensor; None for a model without the input,
-    or when none were given (the model then refuses to run)."""
+    """The rows ``index`` of (N, 3) centroids, or (N, 6) centroids and gravity directions, as
+    the context tensor ``model`` takes (:func:`context_width` columns; a missing gravity is
+    zero); None for a model without the input, or when none were given (the model then refuses
+    to run)."""
     import torch
 
     if not model.config.centroid_input or centroids is None:
         return None
-    return torch.from_numpy(np.ascontiguousarray(centroids[index], np.float32))
+    rows = np.asarray(centroids[index], np.float32)
+    width = context_width(model.config)
+    if rows.shape[1] < width:
+        rows = np.concatenate([rows, np.zeros((len(rows), width - rows.shape[1]), np.float32)], 1)
+    return torch.from_numpy(np.ascontiguousarray(rows[:, :width]))

@@ -139,9 +139,10 @@ def scene_examples(
             more than this (it slid or turned in the fingers) is mid instead of good.
 
     Returns:
-        points (N, P, 3) float32 in the grasp frame, centroids (N, 3) float32 (the view's
-        centroid in each grasp frame, metres), labels (N,) int64, counts by kind, and the view
-        (N,) int64 each candidate came from (0 … ``num_views`` − 1).
+        points (N, P, 3) float32 in the grasp frame, contexts (N, 6) float32 (the view's
+        centroid in each grasp frame, metres, then the direction of gravity there), labels (N,)
+        int64, counts by kind, and the view (N,) int64 each candidate came from (0 …
+        ``num_views`` − 1).
     """
     from grasptune.errors import GrasptuneError
     from grasptune.geometry.surface import sample_even
@@ -149,6 +150,7 @@ def scene_examples(
     from grasptune.learn.variation import NOMINAL_DRAW, TRAINING
     from grasptune.plan.cloud import capture_cloud
     from grasptune.plan.planner import view_candidates
+    from grasptune.plan.scoring import grasp_context
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.protocol import DEFAULT_DENSITY
@@ -221,13 +223,13 @@ def scene_examples(
             keep = np.ones(len(chosen), dtype=bool)
         index = chosen[keep]
         points.append(resample_points(candidates.points[index], num_points, rng))
-        centroids.append(candidates.centroids[index])
+        centroids.append(grasp_context(candidates.centroids[index], candidates.poses[index]))
         classes_all.append(classes[keep])
         view_all.append(np.full(len(index), view_number, dtype=np.int64))
     if not points:
         empty = np.zeros((0, num_points, 3), np.float32)
         none = np.zeros(0, np.int64)
-        return empty, np.zeros((0, 3), np.float32), none, {}, none
+        return empty, np.zeros((0, 6), np.float32), none, {}, none
     labels_all = np.concatenate(classes_all)
     info = {
         "scene_views": num_views,

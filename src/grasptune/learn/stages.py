@@ -34,6 +34,7 @@ from grasptune.learn.data import (
 from grasptune.learn.labels import CLASS_NAMES
 from grasptune.learn.model import (
     ModelConfig,
+    add_gravity_input,
     build_model,
     count_parameters,
     load_default_or,
@@ -346,6 +347,7 @@ def finetune_model(
     data: DataOptions | None = None,
     replay_paths: Sequence[str | Path] = (),
     rounds: int = defaults.FINETUNE_ROUNDS,
+    gravity_input: bool = False,
     overwrite: bool = False,
     callbacks: Callbacks | None = None,
 ) -> StageResult:
@@ -361,6 +363,10 @@ def finetune_model(
     model), and replays round r - 1's examples of the object with the base set. Each round
     trains ``train_config.epochs`` epochs. ``meta["rounds"]`` describes each round; ``sources``
     and ``class_counts`` are the last round's.
+
+    With ``gravity_input`` the network gains the direction of gravity as an input
+    (:func:`grasptune.learn.model.add_gravity_input`, starting at zero weight), which the new
+    object's table views teach it.
     """
     data = data or DataOptions()
     callbacks = callbacks or Callbacks()
@@ -396,9 +402,11 @@ def finetune_model(
             }
             if rounds > 1:
                 parts |= {"rounds": rounds, "round": round_number}
+            if gravity_input:
+                parts["gravity_input"] = True
             return fingerprint(parts)
 
-        model = parent.model
+        model = add_gravity_input(parent.model) if gravity_input else parent.model
         replay = parent.extra.get("replay")  # replayed by the next round (None: replay_paths)
         object_replay: dict | None = None  # the new object's examples kept by the last round
         history: list[dict] = []

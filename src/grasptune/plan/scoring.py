@@ -54,6 +54,21 @@ class Scorer(Protocol):
     def __call__(self, candidates: Candidates, known: KnownObject | None) -> np.ndarray: ...
 
 
+def gravity_in_grasp_frames(poses: np.ndarray) -> np.ndarray:
+    """(M, 3) float32 unit direction of gravity in each grasp frame, for grasp poses (M, 4, 4)
+    in a world frame whose +z is up (the table's; a robot base standing upright)."""
+    return (-np.asarray(poses)[:, 2, :3]).astype(np.float32)
+
+
+def grasp_context(centroids: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(M, 6) float32: each grasp's visible centroid (M, 3, metres) and the direction of gravity,
+    both in the grasp frame, as the network's context input takes them
+    (:func:`grasptune.learn.model.centroid_tensor` keeps what a model uses)."""
+    return np.concatenate(
+        [np.asarray(centroids, np.float32), gravity_in_grasp_frames(poses)], axis=1
+    )
+
+
 class NetworkScorer:
     """The grasp network's expected class value ``p_good + 0.5·p_mid`` per candidate.
 
@@ -79,13 +94,14 @@ class NetworkScorer:
         if points.shape[1] != wanted:
             points = resample_points(points, wanted, np.random.default_rng(0))
         counts = np.clip(np.asarray(candidates.counts), 1, wanted)
+        context = grasp_context(candidates.centroids, candidates.poses)
         order = np.argsort(counts, kind="stable")
         scores = np.empty(len(points))
         for start in range(0, len(order), self.group):
             index = order[start : start + self.group]
             columns = int(counts[index].max())
             probabilities = predict_probabilities(
-                self.model, points[index, :columns], candidates.centroids[index]
+                self.model, points[index, :columns], context[index]
             )
             scores[index] = class_scores(probabilities)
         return scores
