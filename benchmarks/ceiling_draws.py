@@ -132,7 +132,12 @@ def summarise(rows, models, ceiling, draws):
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--novel", nargs="+", required=True)
-    parser.add_argument("--models", nargs="+", default=["base"], help="base, or files in --work")
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        default=["base"],
+        help="base, or model files in --work; an object meets base and the files named after it",
+    )
     parser.add_argument("--work", type=Path, default=DEFAULT_WORK)
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--ceiling", type=int, default=6)
@@ -152,10 +157,11 @@ def main() -> int:
     ]
     for name in args.novel:
         started = time.perf_counter()
+        models = [m for m in args.models if m == "base" or m.startswith(name + "_")]
         rows = replay_object(
-            name, args.models, args.trials, args.ceiling, args.draws, args.eval_seed, args.work
+            name, models, args.trials, args.ceiling, args.draws, args.eval_seed, args.work
         )
-        per_model, ceilings = summarise(rows, args.models, args.ceiling, args.draws)
+        per_model, ceilings = summarise(rows, models, args.ceiling, args.draws)
         for m, s in per_model.items():
             label = m.removeprefix(name + "_").removesuffix(".pt")
             lines.append(
