@@ -110,6 +110,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "seed": (field(EvaluateConfig, "seed"), None),
             "scorer": (defaults.SCORER, None),
             "ceiling": (field(EvaluateConfig, "ceiling"), None),
+            "ceiling_draws": (field(EvaluateConfig, "ceiling_draws"), None),
             "physics": (field(EvaluateConfig, "physics"), None),
         },
         "plan": {

@@ -207,3 +207,36 @@ def test_finetuning_on_executed_labels_ranks_held_above_dropped():
     after = auc()
     assert after > before + 0.05, (before, after)
     assert after > 0.7, (before, after)
+
+
+def test_ceiling_draws_give_hold_rates_without_changing_the_trials(brick, brick_trials):
+    _, with_k = brick_trials
+    scorers = {"fc": ForceClosureScorer(), "worst": ForceClosureScorer(worst=True)}
+    config = EvaluateConfig(trials=3, seed=5, physics="perturbed", ceiling=4, ceiling_draws=4)
+    drawn = evaluate_object(brick, scorers, config)
+    for name, summary in drawn.items():
+        # the trials themselves are those of the run without further draws
+        keys = ("success", "reason", "pick", "any_success")
+        assert [[r[k] for k in keys] for r in summary["records"]] == [
+            [r[k] for k in keys] for r in with_k[name]["records"]
+        ]
+        for r in summary["records"]:
+            assert 0.0 <= r["expected"] <= 1.0 and 0.0 <= r["best_expected"] <= 1.0
+        assert summary["expected_gap"] == pytest.approx(
+            summary["best_expected"] - summary["expected_success"]
+        )
+    # the centred, force-closed grasps of a 200 g brick hold under most draws; the best
+    # candidate is the same for both scorers (it is chosen among the same candidates)
+    assert drawn["fc"]["expected_success"] >= drawn["worst"]["expected_success"]
+    assert drawn["fc"]["best_expected"] == drawn["worst"]["best_expected"] >= 2.0
+    again = evaluate_object(brick, scorers, config)
+    assert [r["expected"] for r in again["fc"]["records"]] == [
+        r["expected"] for r in drawn["fc"]["records"]
+    ]
+
+
+def test_ceiling_draws_need_two_draws_and_perturbed_physics():
+    with pytest.raises(Exception, match="at least 2"):
+        EvaluateConfig(physics="perturbed", ceiling_draws=1)
+    with pytest.raises(Exception, match="perturbed"):
+        EvaluateConfig(physics="nominal", ceiling_draws=4)

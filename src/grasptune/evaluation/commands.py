@@ -52,6 +52,13 @@ def register(app: typer.Typer) -> None:
                 "the ceiling and the ranking gap."
             ),
         ] = defaults.EVALUATE_CEILING,
+        ceiling_draws: Annotated[
+            int,
+            typer.Option(
+                help="Run the pick and the ceiling's candidates again under this many further "
+                "physics draws: expected success and the best expected one (perturbed physics)."
+            ),
+        ] = 0,
         physics: Annotated[
             str, typer.Option(help="perturbed (drawn per trial around nominal) or nominal.")
         ] = defaults.PHYSICS,
@@ -88,6 +95,7 @@ def register(app: typer.Typer) -> None:
             physics=physics,
             mass=mass,
             density=density,
+            ceiling_draws=ceiling_draws,
         )
         if scorer == "model":
             loaded = load_default_or(model)
@@ -110,6 +118,7 @@ def register(app: typer.Typer) -> None:
             "trials": trials,
             "seed": seed,
             "ceiling_k": ceiling,
+            "ceiling_draws": ceiling_draws,
             "physics": physics,
             "objects": {},
         }
@@ -141,3 +150,10 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
 
         Console().print(view)
+        for name, s in table["objects"].items():
+            if "expected_success" in s:
+                print(
+                    f"{name}: expected success {s['expected_success']:.1f} of {s['trials']}, "
+                    f"best expected {s['best_expected']:.1f}, expected gap "
+                    f"{s['expected_gap']:.1f} ({ceiling_draws} further physics draws)"
+                )

@@ -54,6 +54,11 @@ class EvaluateConfig:
         ceiling: K, the candidates executed per trial after the scorer's pick, in the
             reference order of :func:`ceiling_order` (0: the pick only).
         physics: ``nominal`` or ``perturbed`` (:mod:`grasptune.learn.variation`).
+        ceiling_draws: R, further physics draws from the perturbed ranges under which the picks
+            and the ceiling candidates of every trial run again
+            (:func:`grasptune.learn.variation.further_draw`), giving each its hold rate: the
+            expected success of each pick and the best expected one (0: none; at least 2, as
+            the best candidate is chosen on half of them and measured on the other half).
     """
 
     trials: int = defaults.TRIALS
@@ -64,6 +69,7 @@ class EvaluateConfig:
     gripper: str = defaults.GRIPPER
     ceiling: int = defaults.EVALUATE_CEILING
     physics: str = defaults.PHYSICS
+    ceiling_draws: int = 0
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -81,6 +87,12 @@ class EvaluateConfig:
         if self.physics not in PHYSICS_SETTINGS:
             raise GrasptuneError(
                 f"physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {self.physics!r}"
+            )
+        if self.ceiling_draws == 1 or self.ceiling_draws < 0:
+            raise GrasptuneError(f"ceiling draws must be 0 or at least 2, got {self.ceiling_draws}")
+        if self.ceiling_draws and self.physics != "perturbed":
+            raise GrasptuneError(
+                "ceiling draws come from the perturbed ranges: use perturbed physics"
             )
 
 
@@ -241,11 +253,18 @@ def evaluate_object(
                 executed = sim.execute_many(pose, candidates.poses[chosen])
             outcomes = dict(zip(chosen.tolist(), executed))
             _refine_blocks(outcomes, candidates, known)
+            if config.ceiling_draws:
+                pool = np.union1d(further[: config.ceiling], [b for b, _ in picks.values()])
+                rates, best_expected = _hold_rates(
+                    sim, pose, candidates, chosen, pool, config, trial
+                )
         shared = time.perf_counter() - started - sum(scoring.values())
         for scorer_name in scorers:
             record: dict[str, Any] = {"trial": trial, "candidates": 0, "physics": draw.to_dict()}
             if scorer_name not in picks:
                 record.update(success=False, reason=NO_CANDIDATE, any_success=False, executed=0)
+                if config.ceiling_draws:
+                    record.update(expected=0.0, best_expected=0.0)
             else:
                 best, score = picks[scorer_name]
                 outcome = outcomes[best]
@@ -263,6 +282,8 @@ def evaluate_object(
                 )
                 if outcome.reason == "blocked":
                     record["blocked_by"] = outcome.blocked_by
+                if config.ceiling_draws:
+                    record.update(expected=rates[best], best_expected=best_expected)
             record["seconds"] = shared / len(scorers) + scoring.get(scorer_name, 0.0)
             seconds[scorer_name] += record["seconds"]
             records[scorer_name].append(record)
@@ -274,6 +295,24 @@ def evaluate_object(
             ceiling_k=config.ceiling, physics=config.physics, mass=sim.scene.scene.inertia.mass
         )
     return summaries
+
+
+def _hold_rates(sim, pose, candidates, chosen, pool, config, trial) -> tuple[dict, float]:
+    """Candidate index → share of ``config.ceiling_draws`` further physics draws under which it
+    held, for the executed candidates ``chosen``; and the best expected rate among ``pool``:
+    the candidate of the highest rate over the first half of the draws, measured on the second
+    half (chosen and measured on different draws, so the maximum is not biased up)."""
+    from grasptune.learn.variation import further_draw
+
+    held = np.zeros((config.ceiling_draws, len(chosen)), dtype=bool)
+    for number in range(config.ceiling_draws):
+        with sim.physics(further_draw(config.seed, trial, number).physics):
+            held[number] = [o.success for o in sim.execute_many(pose, candidates.poses[chosen])]
+    column = np.searchsorted(chosen, pool)
+    half = config.ceiling_draws // 2
+    best = column[int(np.argmax(held[:half, column].mean(axis=0)))]
+    rates = held.mean(axis=0)
+    return dict(zip(chosen.tolist(), rates.tolist())), float(held[half:, best].mean())
 
 
 def _refine_blocks(outcomes: dict, candidates: Candidates, known: KnownObject) -> None:
@@ -299,7 +338,9 @@ def summarise(records: list[dict], seconds: float) -> dict:
         or a ceiling candidate held), ceiling_trials, ceiling_ci95, ranking_gap (trials where a
         candidate held but the pick failed), no_success (trials where no executed candidate
         held, including trials without candidates), reasons, blocked_by (block causes of the
-        picks), seconds, records}.
+        picks), seconds, records}; with ceiling draws also expected_success (the sum over the
+        trials of the pick's hold rate, in trials), best_expected (the same for the best
+        candidate) and expected_gap (their difference).
     """
     n = len(records)
     successes = sum(r["success"] for r in records)
@@ -312,6 +353,11 @@ def summarise(records: list[dict], seconds: float) -> dict:
         if r.get("blocked_by"):
             blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
     lo, hi = wilson_interval(successes, n)
+    expected = {}
+    if records and "expected" in records[0]:
+        mean = sum(r["expected"] for r in records)
+        best = sum(r["best_expected"] for r in records)
+        expected = {"expected_success": mean, "best_expected": best, "expected_gap": best - mean}
     return {
         "trials": n,
         "successes": int(successes),
@@ -324,6 +370,7 @@ def summarise(records: list[dict], seconds: float) -> dict:
         "no_success": int(n - reachable),
         "reasons": reasons,
         "blocked_by": blocked_by,
+        **expected,
         "seconds": seconds,
         "records": records,
     }

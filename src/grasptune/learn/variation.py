@@ -131,3 +131,10 @@ def evaluation_draw(setting: str, seed: int, trial: int) -> SceneDraw:
     if setting == "nominal":
         return NOMINAL_DRAW
     return PERTURBED.draw(np.random.default_rng([seed, trial, 7]))
+
+
+def further_draw(seed: int, trial: int, number: int) -> SceneDraw:
+    """Further draw ``number`` (from 0) of trial ``trial``'s physics from the perturbed ranges,
+    seeded by (seed, trial, 101 + number): the streams of ``evaluate --ceiling-draws``, none of
+    them the trial's own (:func:`evaluation_draw`)."""
+    return PERTURBED.draw(np.random.default_rng([seed, trial, 101 + number]))
