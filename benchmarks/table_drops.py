@@ -58,6 +58,7 @@ def execute_views(name: str, models: list[str], views: int, per_view: int, seed:
     from grasptune.plan.scoring import NetworkScorer
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.views import table_scene, view_camera
+    from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia
     from grasptune.sim.tabletop import TabletopSim, sample_resting_pose
     from novel_objects import object_file
@@ -65,7 +66,7 @@ def execute_views(name: str, models: list[str], views: int, per_view: int, seed:
     mesh_path, mass = object_file(name, work)
     mesh = load_evaluation_object(mesh_path)
     gripper = load_gripper("franka")
-    inertia = object_inertia(mesh, mass=mass, density=None if mass else 500.0)
+    inertia = object_inertia(mesh, mass=mass, density=None if mass else DEFAULT_DENSITY)
     sim = TabletopSim(mesh, gripper, mass=inertia.mass)
     scorers = {
         m: NetworkScorer(load_default_or(None if m == "base" else work / m).model) for m in models
@@ -95,10 +96,7 @@ def execute_views(name: str, models: list[str], views: int, per_view: int, seed:
         columns["reason"] += [o.reason for o in outcomes]
         columns["opening"] += [o.opening for o in outcomes]
         columns["torque"] += list(gravity_torque(poses, centre, inertia.mass))
-        columns["torque_seen"] += [
-            float(gravity_torque(poses[i : i + 1], seen[i], inertia.mass)[0])
-            for i in range(len(index))
-        ]
+        columns["torque_seen"] += list(gravity_torque(poses, seen, inertia.mass))
         columns["mu"] += list(min_friction_on_truth(poses, mesh, pose, gripper.max_opening))
         for m, scorer in scorers.items():
             columns[m] += list(np.asarray(scorer(candidates, None))[index])

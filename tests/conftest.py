@@ -56,6 +56,16 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
 
 
+def facing_walls(count: int, rng: np.random.Generator, points: int = 64) -> np.ndarray:
+    """(count, points, 3) float32 closing regions of two walls facing the pads (y = ±w/2, random
+    widths 2-6 cm, across the 17.8 × 18 mm pad face), with 1 mm noise; metres, grasp frame."""
+    half = rng.uniform(0.01, 0.03, count)
+    u = rng.uniform(-1, 1, (count, points, 2)) * np.array([0.0089, 0.009])
+    side = rng.choice([-1.0, 1.0], (count, points))
+    walls = np.stack([u[..., 0], side * half[:, None], u[..., 1]], axis=-1)
+    return (walls + rng.normal(0, 0.001, walls.shape)).astype(np.float32)
+
+
 def write_mesh(mesh: trimesh.Trimesh, path: Path) -> Path:
     mesh.export(path)
     return path
@@ -67,3 +77,23 @@ def box_file(tmp_path) -> Path:
     box = trimesh.creation.box(extents=(0.04, 0.06, 0.10))
     box.apply_translation((0.3, -0.2, 0.05))
     return write_mesh(box, tmp_path / "box.obj")
+
+
+@pytest.fixture(scope="session")
+def box_and_can_datasets(tmp_path_factory) -> list[Path]:
+    """Datasets of a 4 × 6 × 10 cm box and a 3 cm-radius, 10 cm cylinder: 300 orientation-method
+    grasps each, seed 1, no simulation (read only: tests write their outputs elsewhere)."""
+    from grasptune.cli import main
+
+    folder = tmp_path_factory.mktemp("box_and_can")
+    paths = []
+    for name, mesh in (
+        ("box", trimesh.creation.box((0.04, 0.06, 0.10))),
+        ("can", trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48)),
+    ):
+        mesh.export(folder / f"{name}.obj")
+        out = folder / f"{name}.h5"
+        args = ["generate", str(folder / f"{name}.obj"), "--out", str(out)]
+        assert main([*args, "--num-grasps", "300", "--seed", "1"]) == 0
+        paths.append(out)
+    return paths

@@ -6,7 +6,6 @@ from dataclasses import replace
 
 import pytest
 import torch
-import trimesh
 
 from grasptune.cli import main
 from grasptune.errors import GrasptuneError
@@ -30,21 +29,10 @@ VIEWS = DataOptions(labels="friction", scene_views=2, scene_labels="force-closur
 
 
 @pytest.fixture(scope="module")
-def base_and_box(tmp_path_factory):
-    """A base model trained on a cylinder, and a box's dataset to fine-tune it on."""
-    folder = tmp_path_factory.mktemp("rounds")
-    paths = []
-    for name, mesh in (
-        ("box", trimesh.creation.box((0.04, 0.06, 0.10))),
-        ("can", trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48)),
-    ):
-        mesh.export(folder / f"{name}.obj")
-        out = folder / f"{name}.h5"
-        args = ["generate", str(folder / f"{name}.obj"), "--out", str(out)]
-        assert main([*args, "--num-grasps", "300", "--seed", "1"]) == 0
-        paths.append(out)
-    box, can = paths
-    base = folder / "base.pt"
+def base_and_box(box_and_can_datasets, tmp_path_factory):
+    """A base model trained on a cylinder, the box's dataset to fine-tune it on, the cylinder's."""
+    box, can = box_and_can_datasets
+    base = tmp_path_factory.mktemp("rounds") / "base.pt"
     data = DataOptions(labels="friction", scene_views=0)
     train_model([can], base, train_config=TrainConfig(epochs=1), data=data)
     return base, box, can
@@ -159,20 +147,35 @@ def test_rounds_replaying_given_datasets_also_replay_the_previous_rounds_example
     base_and_box, tmp_path, monkeypatch
 ):
     base, box, can = base_and_box
-    replayed = []
-    fit = stages.fit
+    replayed, kept_sets = [], []
+    fit, replay_examples = stages.fit, stages.replay_examples
 
     def recording(model, train, val, config, **kwargs):
-        replayed.append(len(kwargs["replay"]) + len(val["replay_val"]))
+        # per replayed object, its examples (replay and its validation part)
+        parts = (kwargs["replay"], val["replay_val"])
+        replayed.append(
+            {
+                n: sum(int((p.source == i).sum()) for p in parts)
+                for i, n in enumerate(parts[0].names)
+            }
+        )
         return fit(model, train, val, config, **kwargs)
 
+    def kept(replay, *args):  # a model file's replay set (not the given datasets) made examples
+        kept_sets.append(list(replay["names"]))
+        return replay_examples(replay, *args)
+
     monkeypatch.setattr(stages, "fit", recording)
+    monkeypatch.setattr(stages, "replay_examples", kept)
     out = tmp_path / "m.pt"
     result = finetune_model(
         [box], out, base=base, train_config=FAST, data=VIEWS, replay_paths=[can], rounds=2
     )
-    # round 2 replays the cylinder's dataset and the box examples round 1 kept
-    assert replayed[1] == replayed[0] + stages.REPLAY_PER_OBJECT
+    # round 1 replays the cylinder's dataset, not the base model's own replay set; round 2 the
+    # dataset and the box examples round 1 kept
+    assert kept_sets == [["box"]]
+    assert list(replayed[0]) == ["can"] and replayed[0]["can"] > 0
+    assert list(replayed[1]) == ["can", "box"] and replayed[1]["box"] == stages.REPLAY_PER_OBJECT
     assert len(result.meta["rounds"]) == 2
     assert load_model(out).extra["replay"]["names"] == ["can", "box"]
 

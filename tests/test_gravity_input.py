@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 import torch
 
-from grasptune.learn.data import GraspExamples, replay_examples, with_context_width
+from conftest import facing_walls
+from grasptune.learn.data import GraspExamples, replay_examples
 from grasptune.learn.labels import BAD, GOOD
-from grasptune.learn.model import ModelConfig, add_gravity_input, build_model
+from grasptune.learn.model import (
+    ModelConfig,
+    add_gravity_input,
+    build_model,
+    with_context_width,
+)
 from grasptune.learn.train import TrainConfig, evaluate_examples, fit
 from grasptune.plan.scoring import gravity_in_grasp_frames
 
@@ -22,11 +28,7 @@ def hanging_or_levered(count: int, rng: np.random.Generator, points: int = 64) -
     every example; the hand comes from above (gravity along the approach: the object hangs
     below the pads, good) or from the side (gravity across it: the weight levers the object
     about the closing axis, bad)."""
-    half = rng.uniform(0.01, 0.03, count)
-    u = rng.uniform(-1, 1, (count, points, 2)) * np.array([0.0089, 0.009])
-    side = rng.choice([-1.0, 1.0], (count, points))
-    pts = np.stack([u[..., 0], side * half[:, None], u[..., 1]], axis=-1)
-    pts = (pts + rng.normal(0, 0.001, pts.shape)).astype(np.float32)
+    pts = facing_walls(count, rng, points)
     labels = rng.integers(0, 2, count) * GOOD
     centroid = np.array([0.06, 0.0, 0.0]) + rng.normal(0, 0.003, (count, 3))
     gravity = np.where((labels == GOOD)[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
@@ -68,7 +70,7 @@ def test_only_a_model_with_gravity_tells_a_hanging_grasp_from_a_levered_one(rng,
         fit(model, train, {}, config, out=Path(tmp_path / f"g{gravity}.pt"), key=str(gravity))
         accuracy[gravity] = evaluate_examples(model, val)["accuracy"]
     assert accuracy[True] > 0.9  # measured 1.0
-    assert accuracy[False] < 0.7  # the same points and centroid: a coin toss (measured 0.52)
+    assert accuracy[False] < 0.7  # the same points and centroid: a coin toss (measured 0.46)
     assert set(np.unique(train.labels)) == {BAD, GOOD}
 
 

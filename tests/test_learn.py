@@ -10,6 +10,7 @@ import pytest
 import torch
 import trimesh
 
+from conftest import facing_walls
 from grasptune.cli import main
 from grasptune.errors import GrasptuneError
 from grasptune.evaluation.statistics import wilson_interval
@@ -55,11 +56,7 @@ def toy_examples(count: int, rng: np.random.Generator, points: int = 64) -> Gras
 def centred_examples(count: int, rng: np.random.Generator, points: int = 64) -> GraspExamples:
     """One kind of region (two walls facing the pads) everywhere; good when the object's centroid
     is within 3 cm of the grasp, bad when it is 6-12 cm away (a grasp at a long object's end)."""
-    half = rng.uniform(0.01, 0.03, count)
-    u = rng.uniform(-1, 1, (count, points, 2)) * np.array([0.0089, 0.009])
-    side = rng.choice([-1.0, 1.0], (count, points))
-    pts = np.stack([u[..., 0], side * half[:, None], u[..., 1]], axis=-1)
-    pts = (pts + rng.normal(0, 0.001, pts.shape)).astype(np.float32)
+    pts = facing_walls(count, rng, points)
     labels = rng.integers(0, 2, count) * GOOD
     direction = rng.normal(size=(count, 3))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
@@ -335,25 +332,9 @@ def test_grasping_a_box_succeeds_with_force_closure_ranking_and_fails_with_the_w
     assert results["best"]["trials"] == 8 and len(results["best"]["records"]) == 8
 
 
-@pytest.fixture(scope="module")
-def datasets(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("learn")
-    paths = []
-    for name, mesh in (
-        ("box", trimesh.creation.box((0.04, 0.06, 0.10))),
-        ("can", trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48)),
-    ):
-        mesh.export(folder / f"{name}.obj")
-        out = folder / f"{name}.h5"
-        args = ["generate", str(folder / f"{name}.obj"), "--out", str(out)]
-        assert main([*args, "--num-grasps", "300", "--seed", "1"]) == 0
-        paths.append(out)
-    return paths
-
-
 @pytest.mark.slow
-def test_train_finetune_evaluate_through_the_cli(datasets, tmp_path, capsys):
-    box, can = datasets
+def test_train_finetune_evaluate_through_the_cli(box_and_can_datasets, tmp_path, capsys):
+    box, can = box_and_can_datasets
     base = tmp_path / "base.pt"
     fast = ["--epochs", "1", "--scene-views", "2"]
     assert main(["train", str(can), "--out", str(base), *fast]) == 0
@@ -380,8 +361,8 @@ def test_train_finetune_evaluate_through_the_cli(datasets, tmp_path, capsys):
     assert 0 <= lo <= entry["success_rate"] <= hi <= 1
 
 
-def test_cli_errors_are_clear(datasets, tmp_path, capsys):
-    box, _ = datasets
+def test_cli_errors_are_clear(box_and_can_datasets, tmp_path, capsys):
+    box, _ = box_and_can_datasets
     assert main(["train", str(box), "--out", str(tmp_path / "m.txt")]) == 2  # before any work
     assert "must end in .pt" in capsys.readouterr().err
     assert main(["train", str(box), "--out", str(tmp_path / "m.pt"), "--labels", "x"]) == 2
@@ -454,12 +435,12 @@ def test_collision_negatives_all_collide_with_the_object(franka, rng):
 
 
 @pytest.mark.slow
-def test_finetune_and_evaluate_default_to_the_shipped_model(datasets, tmp_path, capsys):
+def test_finetune_and_evaluate_default_to_the_shipped_model(box_and_can_datasets, tmp_path, capsys):
     from grasptune.learn.model import default_model_path
 
     if not default_model_path().exists():
         pytest.skip("no shipped base model in this checkout")
-    box, _ = datasets
+    box, _ = box_and_can_datasets
     out = tmp_path / "box.pt"
     assert (
         main(["finetune", str(box), "--out", str(out), "--epochs", "1", "--scene-views", "1"]) == 0
@@ -494,8 +475,8 @@ def test_scene_examples_label_hidden_collisions_bad(franka, rng):
     assert np.any(labels == GOOD)  # a box has force-closed, collision-free hands too
 
 
-def test_datasets_of_two_grippers_cannot_train_one_model(datasets, tmp_path, capsys):
-    box, _ = datasets
+def test_datasets_of_two_grippers_cannot_train_one_model(box_and_can_datasets, tmp_path, capsys):
+    box, _ = box_and_can_datasets
     mesh = tmp_path / "small.obj"
     trimesh.creation.box((0.03, 0.04, 0.06)).export(mesh)
     other = tmp_path / "small.h5"
@@ -507,8 +488,8 @@ def test_datasets_of_two_grippers_cannot_train_one_model(datasets, tmp_path, cap
 
 
 @pytest.mark.slow
-def test_finetune_can_replay_given_datasets(datasets, tmp_path):
-    box, can = datasets
+def test_finetune_can_replay_given_datasets(box_and_can_datasets, tmp_path):
+    box, can = box_and_can_datasets
     base = tmp_path / "base.pt"
     fast = ["--epochs", "1", "--scene-views", "0"]
     assert main(["train", str(can), "--out", str(base), *fast]) == 0
@@ -520,7 +501,7 @@ def test_finetune_can_replay_given_datasets(datasets, tmp_path):
 
 
 def test_interrupted_training_command_exits_130_and_says_a_rerun_continues(
-    datasets, tmp_path, capsys, monkeypatch
+    box_and_can_datasets, tmp_path, capsys, monkeypatch
 ):
     import grasptune.learn.stages as stages
 
@@ -528,7 +509,7 @@ def test_interrupted_training_command_exits_130_and_says_a_rerun_continues(
         raise KeyboardInterrupt
 
     monkeypatch.setattr(stages, "fit", interrupted)
-    box, _ = datasets
+    box, _ = box_and_can_datasets
     out = tmp_path / "m.pt"
     assert main(["train", str(box), "--out", str(out), "--scene-views", "0"]) == 130
     assert "re-run continues" in capsys.readouterr().err
@@ -548,6 +529,11 @@ def test_gravity_torque_is_about_the_closing_axis_only():
     assert gravity_torque(poses, 0.1 * closing, 1.0)[0] == pytest.approx(0.0, abs=1e-12)
     assert gravity_torque(poses, np.array([0.0, 0.0, -0.1]), 1.0)[0] == pytest.approx(
         0.0, abs=1e-12
+    )
+    # one centre per grasp gives each grasp's torque
+    centres = np.stack([0.1 * side, 0.1 * closing])
+    np.testing.assert_allclose(
+        gravity_torque(np.stack([pose, pose]), centres, 1.0), [0.981, 0.0], atol=1e-12
     )
 
 
@@ -666,10 +652,10 @@ def test_replay_distillation_keeps_the_starting_models_predictions(tmp_path):
 
 
 @pytest.mark.slow
-def test_remake_replay_keeps_the_weights_and_draws_views_and_grasps(datasets, tmp_path):
+def test_remake_replay_keeps_the_weights_and_draws_views_and_grasps(box_and_can_datasets, tmp_path):
     from grasptune.learn.stages import DataOptions, remake_replay
 
-    box, can = datasets
+    box, can = box_and_can_datasets
     base = tmp_path / "base.pt"
     assert main(["train", str(can), "--out", str(base), "--epochs", "1", "--scene-views", "0"]) == 0
     before = load_model(base)

@@ -250,3 +250,11 @@ def test_an_interrupted_run_command_exits_130_and_says_a_rerun_continues(
     monkeypatch.setattr(runner, "run_object", interrupted)
     assert main(["run", str(box_mesh), "--out", str(tmp_path / "r")]) == 130
     assert "finished stages are kept and a re-run continues" in capsys.readouterr().err
+
+
+def test_run_refuses_rounds_its_table_views_cannot_give_a_view_each():
+    with pytest.raises(GrasptuneError, match="--rounds 3 needs at least 3 table views"):
+        RunConfig(scene_views=2, rounds=3)
+    with pytest.raises(GrasptuneError, match="--rounds must be at least 1"):
+        RunConfig(rounds=0)
+    assert RunConfig(scene_views=0, rounds=1).rounds == 1

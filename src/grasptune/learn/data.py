@@ -17,7 +17,7 @@ from grasptune.errors import GrasptuneError
 from grasptune.geometry.rotations import points_in_frames
 from grasptune.io.hashing import file_sha256
 from grasptune.learn.labels import BAD, CLASS_NAMES, LABEL_SOURCES, friction_classes, sim_classes
-from grasptune.learn.model import resample_points
+from grasptune.learn.model import resample_points, with_context_width
 from grasptune.learn.views import view_regions
 
 MIN_REGION_POINTS = 10
@@ -392,16 +392,6 @@ def replay_centroids(replay: dict) -> np.ndarray:
     if "centroids" in replay:
         return with_context_width(np.asarray(replay["centroids"], dtype=np.float32))
     return with_context_width(np.full((len(replay["labels"]), 3), np.nan, dtype=np.float32))
-
-
-def with_context_width(centroids: np.ndarray) -> np.ndarray:
-    """(N, 3) centroids (or (N, 6) contexts) as (N, 6) contexts, gravity zero where missing."""
-    centroids = np.asarray(centroids, dtype=np.float32)
-    if centroids.shape[1] >= 6:
-        return centroids
-    return np.concatenate(
-        [centroids, np.zeros((len(centroids), 6 - centroids.shape[1]), np.float32)], 1
-    )
 
 
 def class_weights(labels: np.ndarray, num_classes: int) -> np.ndarray:

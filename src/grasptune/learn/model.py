@@ -167,9 +167,24 @@ def build_model(config: ModelConfig):
     return GraspPointNet(config)
 
 
+CONTEXT_WIDTH = 6
+"""Columns of a grasp's context as examples carry it: the visible centroid (3, metres), then the
+direction of gravity (3, zeros where unknown), both in the grasp frame."""
+
+
 def context_width(config: ModelConfig) -> int:
     """Columns of the context a model takes per grasp: the centroid (3), then gravity (3)."""
-    return 6 if config.gravity_input else 3
+    return CONTEXT_WIDTH if config.gravity_input else 3
+
+
+def with_context_width(centroids: np.ndarray, width: int = CONTEXT_WIDTH) -> np.ndarray:
+    """(N, 3) centroids (or (N, ≥ width) contexts) as float32 contexts of at least ``width``
+    columns, gravity zero where missing."""
+    centroids = np.asarray(centroids, dtype=np.float32)
+    missing = width - centroids.shape[1]
+    if missing <= 0:
+        return centroids
+    return np.concatenate([centroids, np.zeros((len(centroids), missing), np.float32)], axis=1)
 
 
 def add_gravity_input(model):
@@ -439,8 +454,6 @@ def centroid_tensor(model, centroids: np.ndarray | None, index):
 
     if not model.config.centroid_input or centroids is None:
         return None
-    rows = np.asarray(centroids[index], np.float32)
     width = context_width(model.config)
-    if rows.shape[1] < width:
-        rows = np.concatenate([rows, np.zeros((len(rows), width - rows.shape[1]), np.float32)], 1)
-    return torch.from_numpy(np.ascontiguousarray(rows[:, :width]))
+    rows = with_context_width(centroids[index], width)[:, :width]
+    return torch.from_numpy(np.ascontiguousarray(rows))

@@ -52,7 +52,8 @@ def gravity_torque(poses: np.ndarray, centre_of_mass: np.ndarray, mass: float) -
 
     Args:
         poses: (M, 4, 4) grasp poses in the world (z up), metres.
-        centre_of_mass: (3,) the object's centre of mass in the world, metres.
+        centre_of_mass: (3,) the object's centre of mass in the world, metres, or (M, 3) one
+            per grasp.
         mass: kg.
 
     Returns:

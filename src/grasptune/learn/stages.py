@@ -328,13 +328,14 @@ def round_path(out: Path, round_number: int) -> Path:
     return out.with_name(f".{out.name}.round{round_number}.pt")
 
 
-def _check_rounds(rounds: int, data: DataOptions) -> None:
+def check_rounds(rounds: int, scene_views: int) -> None:
+    """Refuse a number of rounds that ``scene_views`` table views cannot give one view each."""
     if rounds < 1:
         raise GrasptuneError(f"--rounds must be at least 1, got {rounds}")
-    if rounds > 1 and data.scene_views < rounds:
+    if rounds > 1 and scene_views < rounds:
         raise GrasptuneError(
             f"--rounds {rounds} needs at least {rounds} table views (--scene-views), one per "
-            f"round; got {data.scene_views}"
+            f"round; got {scene_views}"
         )
 
 
@@ -371,7 +372,7 @@ def finetune_model(
     data = data or DataOptions()
     callbacks = callbacks or Callbacks()
     out = Path(out)
-    _check_rounds(rounds, data)
+    check_rounds(rounds, data.scene_views)
     _check_out(out, overwrite)
     with exclusive(out, "grasptune finetune"):
         _check_out(out, overwrite)  # again under the lock
@@ -407,7 +408,7 @@ def finetune_model(
             return fingerprint(parts)
 
         model = add_gravity_input(parent.model) if gravity_input else parent.model
-        replay = parent.extra.get("replay")  # replayed by the next round (None: replay_paths)
+        base_replay = None if replay_paths else parent.extra["replay"]
         object_replay: dict | None = None  # the new object's examples kept by the last round
         history: list[dict] = []
         described: list[dict] = []
@@ -422,7 +423,7 @@ def finetune_model(
                         done.meta["history"],
                         done.meta["rounds"],
                     )
-                    replay, object_replay = done.extra.get("replay"), done.extra["object_replay"]
+                    object_replay = done.extra["object_replay"]
                     first = round_number + 1
                     break
         for round_number in range(first, rounds):
@@ -435,7 +436,7 @@ def finetune_model(
                 paths,
                 options,
                 train_config,
-                replay,
+                base_replay,
                 replay_paths,
                 object_replay,
                 gripper,
@@ -456,15 +457,13 @@ def finetune_model(
                     "wall_s": time.perf_counter() - round_started,
                 }
             )
-            if replay is not None:
-                replay = _merge_replay(parent.extra["replay"], object_replay)
             if round_number < rounds - 1:
                 model.eval()
                 save_model(
                     round_path(out, round_number),
                     model,
                     {"round_key": key_of(round_number), "history": history, "rounds": described},
-                    {"replay": replay, "object_replay": object_replay},
+                    {"object_replay": object_replay},
                 )
         lineage = {
             "kind": "finetuned",
@@ -496,7 +495,7 @@ def _finetune_round(
     paths: Sequence[str | Path],
     data: DataOptions,
     train_config: TrainConfig,
-    replay: dict | None,
+    base_replay: dict | None,
     replay_paths: Sequence[str | Path],
     object_replay: dict | None,
     gripper,
@@ -505,8 +504,8 @@ def _finetune_round(
     callbacks: Callbacks,
 ) -> tuple[GraspExamples, list[dict], dict]:
     """One fine-tune of ``model`` in place on new examples of ``paths`` (table views chosen by
-    ``model``), replaying ``replay`` (a model file's replay set) or, when it is None, examples of
-    ``replay_paths`` and the previous round's ``object_replay``.
+    ``model``), replaying ``base_replay`` (a model file's replay set) or, when it is None,
+    examples of ``replay_paths``, and with either the previous round's ``object_replay``.
 
     Returns the examples, the epochs' history and the replay set kept of the new object.
     """
@@ -516,8 +515,8 @@ def _finetune_round(
     train, val = split_validation(examples, VALIDATION_FRACTION, rng)
     views = train.take(np.flatnonzero(train.is_table_view()))  # each once, for ranking
     train = weight_table_views(train, TABLE_VIEW_SHARE, TABLE_VIEW_MAX_REPEAT, rng)
-    if replay is not None:
-        replay_all = replay_examples(replay, num_points, rng)
+    if base_replay is not None:
+        replay_all = replay_examples(_merge_replay(base_replay, object_replay), num_points, rng)
     else:
         replay_options = DataOptions(
             labels="friction",
@@ -633,9 +632,10 @@ def _write_stage(
     return StageResult(out, meta)
 
 
-def _merge_replay(old: dict | None, new: dict) -> dict:
-    if old is None:
-        return new
+def _merge_replay(old: dict | None, new: dict | None) -> dict | None:
+    """The replay set ``old`` followed by ``new`` (either may be None)."""
+    if old is None or new is None:
+        return new if old is None else old
     shift = len(old["names"])
     return {
         "points_u8": np.concatenate([old["points_u8"], new["points_u8"]]),

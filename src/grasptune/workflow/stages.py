@@ -127,13 +127,9 @@ class RunConfig:
             raise GrasptuneError(
                 f"--physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {self.physics!r}"
             )
-        if self.rounds < 1:
-            raise GrasptuneError(f"--rounds must be at least 1, got {self.rounds}")
-        if self.rounds > self.scene_views and self.rounds > 1:
-            raise GrasptuneError(
-                f"--rounds {self.rounds} needs at least {self.rounds} table views "
-                f"(--scene-views), one per round; got {self.scene_views}"
-            )
+        from grasptune.learn.stages import check_rounds
+
+        check_rounds(self.rounds, self.scene_views)
         if self.epochs is not None and self.epochs < 1:
             raise GrasptuneError(f"--epochs must be at least 1, got {self.epochs}")
         if self.report_max_grasps < 1:
