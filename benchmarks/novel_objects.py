@@ -82,3 +82,30 @@ def object_file(name: str, work: Path) -> tuple[Path, float | None]:
     if name.startswith("pybullet_"):
         return pybullet_object(name, work)
     return SHARED_OBJECTS / f"{name}.obj", shared_masses().get(name)
+
+
+def fleet(work: Path, count: int) -> list[Path]:
+    """The URDFs of ``count`` pybullet ``random_urdfs`` objects, the lowest numbers first and the
+    novel objects of :data:`PYBULLET_OBJECTS` left out, extracted with their OBJs into
+    ``work/fleet/NNN/``."""
+    held_out = {name.removeprefix("pybullet_") for name in PYBULLET_OBJECTS}
+    folder = work / "fleet"
+    urdfs = []
+    with zipfile.ZipFile(_wheel(work)) as archive:
+        numbers = sorted(
+            {
+                Path(name).parent.name
+                for name in archive.namelist()
+                if name.startswith("pybullet_data/random_urdfs/") and name.endswith(".urdf")
+            }
+            - held_out
+        )[:count]
+        for number in numbers:
+            for suffix in (".urdf", ".obj"):
+                target = folder / number / f"{number}{suffix}"
+                if not target.exists():
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    root = f"pybullet_data/random_urdfs/{number}/{number}"
+                    target.write_bytes(archive.read(root + suffix))
+            urdfs.append(folder / number / f"{number}.urdf")
+    return urdfs

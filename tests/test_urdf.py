@@ -106,6 +106,22 @@ def test_a_folder_of_urdfs_is_a_batch_of_them(tmp_path):
     assert [(o.name, o.path.suffix) for o in found] == [("blob", ".urdf")]
 
 
+def test_a_folder_of_object_folders_is_a_batch_of_their_urdfs(tmp_path):
+    """pybullet's random_urdfs/NNN/NNN.urdf: one subfolder per object, each holding a URDF and
+    its mesh; the objects come in folder-name order."""
+    from grasptune.batch.objects import batch_objects
+
+    for number in ("002", "001"):
+        (tmp_path / number).mkdir()
+        write_urdf(tmp_path / number).rename(tmp_path / number / f"{number}.urdf")
+    (tmp_path / "empty").mkdir()
+    found = batch_objects([tmp_path])
+    assert [(o.name, o.path.suffix) for o in found] == [("001", ".urdf"), ("002", ".urdf")]
+    assert [o.name for o in batch_objects([tmp_path / "001"])] == ["001"]
+    with pytest.raises(GrasptuneError, match="nor do its subfolders"):
+        batch_objects([tmp_path / "empty"])
+
+
 def test_a_batch_of_a_urdf_ships_its_mesh_and_keeps_its_mass(tmp_path):
     import grasptune
     from grasptune.batch.objects import batch_objects

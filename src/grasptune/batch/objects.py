@@ -33,14 +33,26 @@ class BatchObject:
     mass: float | None = None
 
 
-def _meshes_in(folder: Path) -> list[Path]:
-    """The object files of a folder: its URDFs when it holds any (their meshes lie beside
-    them, as in pybullet's ``random_urdfs``), else its mesh files."""
+def _objects_here(folder: Path) -> list[Path]:
+    """The object files directly in a folder: its URDFs when it holds any (their meshes lie
+    beside them), else its mesh files."""
     files = sorted(
         p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in SUPPORTED_SUFFIXES
     )
     urdfs = [p for p in files if p.suffix.lower() == ".urdf"]
     return urdfs or files
+
+
+def _meshes_in(folder: Path) -> list[Path]:
+    """The object files of a folder (:func:`_objects_here`), or, when it holds none, those of
+    each of its subfolders in name order: one folder per object, as pybullet's
+    ``random_urdfs/NNN/NNN.urdf``."""
+    found = _objects_here(folder)
+    if found:
+        return found
+    for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
+        found += _objects_here(sub)
+    return found
 
 
 def expand_sources(sources: list[str | Path]) -> list[Path]:
@@ -63,7 +75,8 @@ def expand_sources(sources: list[str | Path]) -> list[Path]:
             meshes = _meshes_in(path)
             if not meshes:
                 raise GrasptuneError(
-                    f"the folder {path} holds no mesh file ({', '.join(SUPPORTED_SUFFIXES)})"
+                    f"the folder {path} holds no mesh file ({', '.join(SUPPORTED_SUFFIXES)}), "
+                    "nor do its subfolders"
                 )
             found += meshes
         elif path.suffix.lower() in LIST_SUFFIXES and path.is_file():
