@@ -42,7 +42,6 @@ TRAIN_OPTIONS = {
     "scene_views": 12,
     "scene_candidates": 0,
     "scene_labels": "force-closure",
-    "seed": 0,
 }
 TRAIN_EPOCHS = 5
 
@@ -75,8 +74,9 @@ def batch(sources: list[Path], out: Path, num_grasps: int) -> tuple[list[Path], 
     return sorted(files), wall
 
 
-def train(datasets: list[Path], out: Path) -> float:
-    """Train a base model with ``make base-model``'s options; its wall time (s), 0 if cached."""
+def train(datasets: list[Path], out: Path, seed: int) -> float:
+    """Train a base model with ``make base-model``'s options and ``seed`` (subsets, views and
+    weights); its wall time (s), 0 if cached."""
     from grasptune.learn.stages import DataOptions, train_model
     from grasptune.learn.train import TrainConfig
 
@@ -86,8 +86,8 @@ def train(datasets: list[Path], out: Path) -> float:
     train_model(
         datasets,
         out,
-        train_config=TrainConfig(epochs=TRAIN_EPOCHS, seed=0),
-        data=DataOptions(**TRAIN_OPTIONS),
+        train_config=TrainConfig(epochs=TRAIN_EPOCHS, seed=seed),
+        data=DataOptions(**TRAIN_OPTIONS, seed=seed),
     )
     return time.perf_counter() - started
 
@@ -134,6 +134,7 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--ceiling", type=int, default=6)
     parser.add_argument("--physics", default="perturbed")
+    parser.add_argument("--seed", type=int, default=0, help="training seed of both models")
     parser.add_argument("--eval-seed", type=int, default=1000)
     parser.add_argument(
         "--novel", nargs="*", default=None, help="default: the fine-tuning benchmark's"
@@ -163,7 +164,7 @@ def main() -> int:
         "ceiling_k": args.ceiling,
         "physics": args.physics,
         "eval_seed": args.eval_seed,
-        "train": {**TRAIN_OPTIONS, "epochs": TRAIN_EPOCHS},
+        "train": {**TRAIN_OPTIONS, "epochs": TRAIN_EPOCHS, "seed": args.seed},
         "novel": {},
         "regression": {},
     }
@@ -181,13 +182,13 @@ def main() -> int:
 
     models: dict[str, Path | None] = {
         "shipped": None,
-        "base set": work / "base_set.pt",
-        "base set + fleet": work / f"base_set_fleet{len(fleet_data)}.pt",
+        "base set": work / f"base_set_s{args.seed}.pt",
+        "base set + fleet": work / f"base_set_fleet{len(fleet_data)}_s{args.seed}.pt",
     }
     results["training"] = {}
     for key, data in (("base set", base_data), ("base set + fleet", base_data + fleet_data)):
         print(f"train: {key} ({len(data)} objects)", flush=True)
-        wall = train(data, models[key])
+        wall = train(data, models[key], args.seed)
         from grasptune.learn.model import load_default_or
 
         meta = load_default_or(models[key]).meta
@@ -241,7 +242,7 @@ def markdown(results: dict) -> str:
     lines = [
         f"`{results['command']}` at commit {results['commit']}: {results['trials']} paired trials "
         f"per object, {results['physics']} physics, ceiling K = {results['ceiling_k']}, "
-        f"evaluation seed {results['eval_seed']}.",
+        f"evaluation seed {results['eval_seed']}, training seed {results['train']['seed']}.",
         "",
         "| batch (antipodal, no simulation) | objects | grasps each | seconds | objects/h |",
         "|---|---|---|---|---|",
