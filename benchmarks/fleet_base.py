@@ -118,11 +118,15 @@ def evaluate(name: str, models: dict[str, Path | None], args, ceiling: int, work
         for key in models
         if key != "base set"
     }
+    paired["fleet against shipped"] = paired_comparison(
+        records["shipped"], records["base set + fleet"]
+    )
     return {
         "mass": mass,
         "wall_s": time.perf_counter() - started,
         "success": summary,
         "paired": paired,
+        "records": records,
     }
 
 
@@ -220,7 +224,7 @@ def main() -> int:
     from grasptune.evaluation.statistics import mcnemar_exact
 
     pooled = {}
-    for key in ("shipped", "base set + fleet"):
+    for key in ("shipped", "base set + fleet", "fleet against shipped"):
         gains = sum(e["paired"][key]["gains"] for e in results["novel"].values())
         losses = sum(e["paired"][key]["losses"] for e in results["novel"].values())
         pooled[key] = {"gains": gains, "losses": losses, "p_value": mcnemar_exact(gains, losses)}
@@ -282,7 +286,12 @@ def markdown(results: dict) -> str:
             cells.append(f"{fleet_pair['p_value']:.2g}{flag}")
             lines.append("| " + " | ".join(cells) + " |")
     if results.get("pooled"):
-        lines += ["", "Pooled over the novel objects, against the control (won / lost):", ""]
+        lines += [
+            "",
+            "Pooled over the novel objects, paired trials won / lost against the control (the "
+            "last line: the fleet model against the shipped one):",
+            "",
+        ]
         for key, p in results["pooled"].items():
             lines.append(f"- {key}: +{p['gains']} / −{p['losses']}, p = {p['p_value']:.2g}")
     return "\n".join(lines) + "\n"
