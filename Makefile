@@ -68,7 +68,7 @@ base-model: | $(STAMP)
 		--seed 0 --no-simulate --out build/base
 	$(BIN)/grasptune train $(BASE_DATA) --labels friction --max-grasps 3000 --epochs 5 --seed 0 \
 		--scene-views 12 --scene-candidates 0 --scene-labels force-closure \
-		--out src/grasptune/models/base.pt --overwrite
+		--out build/base.pt --overwrite
 
 # The shipped model's replay set drawn anew from the base datasets, its weights unchanged
 # (grasptune.learn.stages.remake_replay; the data options are the `train` line's above).
