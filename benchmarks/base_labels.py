@@ -41,7 +41,7 @@ def main() -> int:
     started = snapshot()
     sys.path.insert(0, str(Path(__file__).parent))
 
-    from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
+    from grasptune.evaluation.statistics import paired_comparison, pooled_comparison
     from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.learn.model import load_default_or
     from grasptune.plan.scoring import NetworkScorer
@@ -58,7 +58,7 @@ def main() -> int:
         + " | gains / losses | p |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    pooled = {"gains": 0, "losses": 0, "gap": {k: 0 for k in scorers}, "trials": 0}
+    gaps = {k: 0 for k in scorers}
     results = {}
     for name in args.objects:
         mesh, mass = object_file(name, args.out)
@@ -72,11 +72,8 @@ def main() -> int:
         summary = evaluate_object(load_evaluation_object(mesh), scorers, config, name=name)
         paired = paired_comparison(summary["shipped"]["records"], summary[args.name]["records"])
         a, b = summary["shipped"], summary[args.name]
-        pooled["gains"] += paired["gains"]
-        pooled["losses"] += paired["losses"]
-        pooled["trials"] += paired["trials"]
         for k in scorers:
-            pooled["gap"][k] += summary[k]["ranking_gap"]
+            gaps[k] += summary[k]["ranking_gap"]
         lines.append(
             f"| {name} | {paired['trials']} | {a['successes']} | {b['successes']} | "
             f"{a['ceiling_trials']} | {a['ranking_gap']} | {b['ranking_gap']} | "
@@ -87,11 +84,11 @@ def main() -> int:
             "paired": paired,
             **{k: {x: v for x, v in s.items() if x != "records"} for k, s in summary.items()},
         }
-    p = mcnemar_exact(pooled["gains"], pooled["losses"])
+    pooled = pooled_comparison(r["paired"] for r in results.values())
     summary_line = (
         f"pooled over {pooled['trials']} trials: {args.name} gains {pooled['gains']}, loses "
-        f"{pooled['losses']} (McNemar p = {p:.3f}); ranking gap shipped {pooled['gap']['shipped']}"
-        f", {args.name} {pooled['gap'][args.name]}"
+        f"{pooled['losses']} (McNemar p = {pooled['p_value']:.3f}); ranking gap shipped "
+        f"{gaps['shipped']}, {args.name} {gaps[args.name]}"
     )
     print(summary_line)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -195,7 +195,7 @@ def main() -> int:
     keys = list(model_of)
     sys.path.insert(0, str(Path(__file__).parent))
 
-    from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
+    from grasptune.evaluation.statistics import paired_comparison, pooled_comparison
     from grasptune.evaluation.trials import EvaluateConfig, evaluate_object, load_evaluation_object
     from grasptune.learn.model import load_default_or
     from grasptune.learn.stages import DataOptions, finetune_model
@@ -311,13 +311,9 @@ def main() -> int:
             print("  " + ", ".join(f"{k} {s['successes']}" for k, s in summary.items()))
             write(args.out, args.tag, results)
 
-    pooled = {}
-    for variant in keys:
-        gains = sum(e["paired"][variant]["gains"] for e in results["novel"].values())
-        losses = sum(e["paired"][variant]["losses"] for e in results["novel"].values())
-        p_value = mcnemar_exact(gains, losses)
-        pooled[variant] = {"gains": gains, "losses": losses, "p_value": p_value}
-    results["pooled"] = pooled
+    results["pooled"] = {
+        v: pooled_comparison(e["paired"][v] for e in results["novel"].values()) for v in keys
+    }
     write(args.out, args.tag, results)
     print(markdown(results))
     if not args.no_record:

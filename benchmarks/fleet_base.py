@@ -9,7 +9,7 @@ fleet of pybullet ``random_urdfs`` objects.
    (``--fleet-grasps`` each): antipodal datasets without simulation, the recipe of
    ``make base-model``. Objects per hour are printed.
 3. Two base models with ``make base-model``'s training options (friction labels, at most 3,000
-   grasps per object, 12 force-closure table views with every candidate, 5 epochs, seed 0):
+   grasps per object, 12 force-closure table views with every candidate, 5 epochs; ``--seed``):
    ``base set`` (the control: today's code on today's objects) and ``base set + fleet``.
 4. Paired evaluation (same poses, views, candidates and physics draws for every model) of the
    shipped base model, the control and the broader model on the novel objects (ceiling K,
@@ -44,6 +44,11 @@ TRAIN_OPTIONS = {
     "scene_labels": "force-closure",
 }
 TRAIN_EPOCHS = 5
+SHIPPED, CONTROL, BROADER = "shipped", "base set", "base set + fleet"
+"""The models compared: the shipped base, one on the base set, one on the base set and fleet."""
+BROADER_AGAINST_SHIPPED = "fleet against shipped"
+"""The key of the broader model's paired comparison with the shipped one (the others are
+against the control)."""
 
 
 def base_set() -> list[Path]:
@@ -64,14 +69,12 @@ def batch(sources: list[Path], out: Path, num_grasps: int) -> tuple[list[Path], 
     config = BatchConfig(
         GenerateConfig(method="antipodal", num_grasps=num_grasps, seed=0), simulate=None
     )
-    started = time.perf_counter()
     result = run_batch(batch_objects(sources), out, config)
-    wall = time.perf_counter() - started
-    failed = {n: e["error"] for n, e in result.entries.items() if e.get("status") != "done"}
-    if failed:
-        print(f"  failed objects (left out): {failed}", flush=True)
-    files = [out / f"{n}.h5" for n, e in result.entries.items() if e.get("status") == "done"]
-    return sorted(files), wall
+    if result.failed:
+        errors = {n: result.entries[n]["error"] for n in result.failed}
+        print(f"  failed objects (left out): {errors}", flush=True)
+    done = sorted(set(result.entries) - set(result.failed))
+    return [out / f"{name}.h5" for name in done], result.seconds
 
 
 def train(datasets: list[Path], out: Path, seed: int) -> float:
@@ -113,16 +116,11 @@ def evaluate(name: str, models: dict[str, Path | None], args, ceiling: int, work
     started = time.perf_counter()
     summary = evaluate_object(load_evaluation_object(mesh_path), scorers, config, name=name)
     records = {key: s.pop("records") for key, s in summary.items()}
-    paired = {
-        key: paired_comparison(records["base set"], records[key])
-        for key in models
-        if key != "base set"
-    }
-    paired["fleet against shipped"] = paired_comparison(
-        records["shipped"], records["base set + fleet"]
-    )
+    paired = {key: paired_comparison(records[CONTROL], records[key]) for key in (SHIPPED, BROADER)}
+    paired[BROADER_AGAINST_SHIPPED] = paired_comparison(records[SHIPPED], records[BROADER])
     return {
         "mass": mass,
+        "ceiling_k": ceiling,
         "wall_s": time.perf_counter() - started,
         "success": summary,
         "paired": paired,
@@ -168,6 +166,7 @@ def main() -> int:
         "ceiling_k": args.ceiling,
         "physics": args.physics,
         "eval_seed": args.eval_seed,
+        "models": [SHIPPED, CONTROL, BROADER],
         "train": {**TRAIN_OPTIONS, "epochs": TRAIN_EPOCHS, "seed": args.seed},
         "novel": {},
         "regression": {},
@@ -185,12 +184,12 @@ def main() -> int:
     }
 
     models: dict[str, Path | None] = {
-        "shipped": None,
-        "base set": work / f"base_set_s{args.seed}.pt",
-        "base set + fleet": work / f"base_set_fleet{len(fleet_data)}_s{args.seed}.pt",
+        SHIPPED: None,
+        CONTROL: work / f"base_set_s{args.seed}.pt",
+        BROADER: work / f"base_set_fleet{len(fleet_data)}_s{args.seed}.pt",
     }
     results["training"] = {}
-    for key, data in (("base set", base_data), ("base set + fleet", base_data + fleet_data)):
+    for key, data in ((CONTROL, base_data), (BROADER, base_data + fleet_data)):
         print(f"train: {key} ({len(data)} objects)", flush=True)
         wall = train(data, models[key], args.seed)
         from grasptune.learn.model import load_default_or
@@ -221,14 +220,12 @@ def main() -> int:
             )
             _write(args.out, args.tag, results)
 
-    from grasptune.evaluation.statistics import mcnemar_exact
+    from grasptune.evaluation.statistics import pooled_comparison
 
-    pooled = {}
-    for key in ("shipped", "base set + fleet", "fleet against shipped"):
-        gains = sum(e["paired"][key]["gains"] for e in results["novel"].values())
-        losses = sum(e["paired"][key]["losses"] for e in results["novel"].values())
-        pooled[key] = {"gains": gains, "losses": losses, "p_value": mcnemar_exact(gains, losses)}
-    results["pooled"] = pooled
+    results["pooled"] = {
+        key: pooled_comparison(e["paired"][key] for e in results["novel"].values())
+        for key in (SHIPPED, BROADER, BROADER_AGAINST_SHIPPED)
+    }
     _write(args.out, args.tag, results)
     print(markdown(results))
     if not args.no_record:
@@ -259,11 +256,12 @@ def markdown(results: dict) -> str:
     lines += ["", "| model | objects | training s | examples |", "|---|---|---|---|"]
     for key, row in results["training"].items():
         lines.append(f"| {key} | {row['objects']} | {row['wall_s']:.0f} | {row['examples']} |")
-    models = list(next(iter(results["novel"].values()))["success"]) if results["novel"] else []
+    models = results["models"]
     lines += [
         "",
-        "Success, ceiling and ranking gap per model; p: McNemar exact, paired with the "
-        "`base set` model (the control).",
+        "Success, ceiling and ranking gap per model (objects of the base set: no further "
+        f"candidates, no ceiling); p: McNemar exact, paired with the `{CONTROL}` model (the "
+        "control).",
         "",
         "| object (mass) | ceiling | "
         + " | ".join(f"{m} | gap" for m in models)
@@ -277,11 +275,11 @@ def markdown(results: dict) -> str:
             label = f"{name} ({'density' if mass is None else f'{1000 * mass:.0f} g'})"
             if group == "regression":
                 label += ", base set"
-            ceiling = max(v["ceiling_trials"] for v in s.values())
+            ceiling = max(v["ceiling_trials"] for v in s.values()) if entry["ceiling_k"] else "–"
             cells = [label, str(ceiling)]
             for m in models:
                 cells += [str(s[m]["successes"]), str(s[m]["ranking_gap"])]
-            fleet_pair = entry["paired"]["base set + fleet"]
+            fleet_pair = entry["paired"][BROADER]
             flag = " ⚠" if fleet_pair["regression"] else ""
             cells.append(f"{fleet_pair['p_value']:.2g}{flag}")
             lines.append("| " + " | ".join(cells) + " |")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison
+from grasptune.evaluation.statistics import mcnemar_exact, paired_comparison, pooled_comparison
 from grasptune.evaluation.trials import EvaluateConfig, evaluate_object
 from grasptune.gripper import load_gripper
 from grasptune.learn.labels import BAD, GOOD
@@ -107,6 +107,12 @@ def test_mcnemar_exact_and_the_regression_rule():
     assert paired["regression"] and paired["p_value"] < 0.01
     same = paired_comparison(before, before)
     assert not same["regression"] and same["p_value"] == 1.0
+    # pooled over objects: the summed gains and losses, tested once
+    better = paired_comparison(after, before)
+    pooled = pooled_comparison([paired, same, better])
+    assert (pooled["trials"], pooled["gains"], pooled["losses"]) == (300, 10, 10)
+    assert pooled["p_value"] == 1.0
+    assert pooled_comparison([paired])["p_value"] == paired["p_value"]
 
 
 def test_executed_pick_labels_on_a_box(brick):

@@ -1,8 +1,9 @@
-"""Statistics of paired grasp trials: Wilson intervals, McNemar's exact test, paired comparison."""
+"""Statistics of paired grasp trials: Wilson intervals, McNemar's exact test, paired comparison
+of two scorers and its pooling over objects."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -66,4 +67,22 @@ def paired_comparison(before: Sequence[dict], after: Sequence[dict]) -> dict:
         "losses": losses,
         "p_value": p,
         "regression": bool(losses > gains and (p < 0.05 or drop > 0.05)),
+    }
+
+
+def pooled_comparison(comparisons: Iterable[dict]) -> dict:
+    """Several objects' :func:`paired_comparison` results pooled into one paired test.
+
+    Returns:
+        {trials, gains, losses, p_value (:func:`mcnemar_exact` of the summed gains and
+        losses)}.
+    """
+    comparisons = list(comparisons)
+    gains = sum(c["gains"] for c in comparisons)
+    losses = sum(c["losses"] for c in comparisons)
+    return {
+        "trials": sum(c["trials"] for c in comparisons),
+        "gains": gains,
+        "losses": losses,
+        "p_value": mcnemar_exact(gains, losses),
     }
