@@ -12,8 +12,8 @@ orientation method with three contact models:
 Each grasp's label is checked against two truths, both with the exact shape's analytic normals:
 ``same contacts``, force closure at the contacts the label was computed at (how right the label
 is about the contacts it names: the normals' error alone), and ``exact pads``, force closure
-where rigid pads first touch the exact shape (a dense sample of it, 16 points per mm², through
-the same pad sweep: what real pads meet). Where the pads meet the exact shape inside their rims
+where rigid pads first touch the exact shape (its finely triangulated copy, through the same
+exact pad sweep: what real pads meet). Where the pads meet the exact shape inside their rims
 (a tangent point, an edge across the pad) the true contact normal is the pad's own; where a
 pad's rim touches, the analytic surface normal (of the face nearest to the contact, on an
 edge). Reported: the share of "good" labels (μ ≤ 0.5) that
@@ -62,7 +62,6 @@ MODELS = {
     "normals": {"contact_model": "centre-line"},
     "pads": {},
 }
-TRUTH_SPACING = 0.00025
 
 
 def primitive(name: str) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
@@ -181,13 +180,13 @@ def truth_at_contacts(name, grasps, rims=None) -> np.ndarray:
     return min_friction(grasps.contacts, np.where(pad_normal, facing, normals))
 
 
-def truth_pads(name, exact_grid, grasps, region_box, depth) -> np.ndarray:
+def truth_pads(name, exact_triangles, grasps, region_box, depth) -> np.ndarray:
     """μ where rigid pads first touch the exact shape: the analytic normal where a pad's rim
     touches, the pad's own where the shape meets the pad's face (geometry/pads.py): (N,)."""
     from grasptune.geometry.force_closure import min_friction
     from grasptune.geometry.pads import pad_contacts, rim_directions
 
-    pads = pad_contacts(exact_grid, grasps.rotations, grasps.origins, region_box, depth)
+    pads = pad_contacts(exact_triangles, grasps.rotations, grasps.origins, region_box, depth)
     contacts = np.nan_to_num(pads.contacts)
     rims = rim_directions(grasps.rotations, pads).reshape(-1, 3)
     normals = rim_truth_normals(name, contacts.reshape(-1, 3), rims).reshape(-1, 2, 3)
@@ -214,9 +213,7 @@ def label_quality(mu: np.ndarray, truth: np.ndarray) -> dict:
 
 
 def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[dict]:
-    from grasptune.geometry.pads import pad_contacts, rim_directions
-    from grasptune.geometry.point_grid import build_grid
-    from grasptune.geometry.surface import sample_dense
+    from grasptune.geometry.pads import pad_contacts, rim_directions, surface_triangles
     from grasptune.gripper import load_gripper
     from grasptune.samplers.candidates import SamplerContext, SamplingOptions
     from grasptune.samplers.orientation import sample_orientation_grasps
@@ -227,9 +224,7 @@ def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[d
     for name in ("box", "cylinder", "sphere"):
         coarse, exact = primitive(name)
         edges = coarse.edges_unique_length
-        exact_grid = build_grid(
-            sample_dense(exact, TRUTH_SPACING, np.random.default_rng(seed)).points, 0.005
-        )
+        exact_triangles = surface_triangles(exact)
         for sigma in noise_mm:
             mesh = noisy(coarse, sigma / 1000, np.random.default_rng(seed + 1))
             for model, options in MODELS.items():
@@ -247,13 +242,13 @@ def primitives_part(noise_mm: list[float], grasps_per: int, seed: int) -> list[d
                 }
                 rims = None
                 if sampling.contact_model == "pads":  # the rims the label's pads touched
-                    pads = pad_contacts(context.dense, grasps.rotations, grasps.origins,
+                    pads = pad_contacts(context.triangles, grasps.rotations, grasps.origins,
                                         region_box, sampling.pad_depth)  # fmt: skip
                     rims = rim_directions(grasps.rotations, pads)
                 truths = {
                     "same contacts": truth_at_contacts(name, grasps, rims),
                     "exact pads": truth_pads(
-                        name, exact_grid, grasps, region_box, sampling.pad_depth
+                        name, exact_triangles, grasps, region_box, sampling.pad_depth
                     ),
                 }
                 for truth_name, truth in truths.items():

@@ -8,9 +8,13 @@ import trimesh
 
 from grasptune.geometry.force_closure import min_friction
 from grasptune.geometry.normals import neighbourhood_normals, normal_cloud, rim_normals
-from grasptune.geometry.pads import pad_contacts, rim_directions
-from grasptune.geometry.point_grid import build_grid
-from grasptune.geometry.surface import sample_dense
+from grasptune.geometry.pads import (
+    RIM_LEAD,
+    RIM_WIDTH,
+    pad_contacts,
+    rim_directions,
+    surface_triangles,
+)
 
 DEPTH = 0.0005
 
@@ -18,10 +22,6 @@ DEPTH = 0.0005
 def grasp_frame(approach=(0.0, 0.0, -1.0), closing=(0.0, 1.0, 0.0)) -> np.ndarray:
     x, y = np.asarray(approach, float), np.asarray(closing, float)
     return np.column_stack([x, y, np.cross(x, y)])
-
-
-def dense_grid(mesh: trimesh.Trimesh, seed: int = 0):
-    return build_grid(sample_dense(mesh, 0.0005, np.random.default_rng(seed)).points, 0.005)
 
 
 def region_box(franka) -> np.ndarray:
@@ -38,7 +38,7 @@ def test_a_pad_meeting_a_step_first_touches_the_step(franka):
     mesh = trimesh.util.concatenate([block, ridge])
     rotation = grasp_frame()  # approach -z, closing +y, so the grasp frame's z is world -x
     pads = pad_contacts(
-        dense_grid(mesh), rotation[None], np.zeros((1, 3)), region_box(franka), DEPTH
+        surface_triangles(mesh), rotation[None], np.zeros((1, 3)), region_box(franka), DEPTH
     )
     assert pads.found[0]
     contact = pads.contacts[0]
@@ -62,12 +62,16 @@ def test_a_tilted_face_is_touched_by_the_pad_edge_and_needs_tan_alpha(franka):
     corners = [[x, y, z] for x, y in section for z in (-0.02, 0.02)]  # extruded along z
     wedge = trimesh.Trimesh(np.array(corners)).convex_hull
     identity = np.eye(3)[None]  # the grasp frame is the mesh frame
-    grid = dense_grid(wedge)
-    pads = pad_contacts(grid, identity, np.zeros((1, 3)), region_box(franka), DEPTH)
+    pads = pad_contacts(
+        surface_triangles(wedge), identity, np.zeros((1, 3)), region_box(franka), DEPTH
+    )
     local = pads.local[0]
     assert pads.on_rim[0].all()  # the pads' edges touch: the faces' normals push
     half_pad = franka.pad_length / 2
-    np.testing.assert_allclose(local[:, 0], -half_pad, atol=DEPTH / math.tan(alpha) + 1e-3)
+    # The patch is the strip within the pad's give of the touching edge: its centroid lies
+    # half the strip's width inside it.
+    strip = DEPTH / math.tan(alpha)
+    np.testing.assert_allclose(local[:, 0], -half_pad + strip / 2, atol=1e-9)
     cloud = normal_cloud(wedge, 0.002, np.random.default_rng(1))
     facing = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
     normals, _ = neighbourhood_normals(cloud, pads.contacts[0], facing)
@@ -100,7 +104,7 @@ def test_a_box_edge_tilted_across_the_rim_pushes_perpendicular_to_both_edges(fra
     box = trimesh.creation.box(extents=(0.03, 0.03, 0.04))  # edges along z
     box.apply_transform(tilt @ turn)
     pads = pad_contacts(
-        dense_grid(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+        surface_triangles(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
     )
     assert pads.on_rim[0].all()
     assert (pads.rim_axes[0] == 0).all()  # the rims along x, at the z borders
@@ -113,10 +117,28 @@ def test_a_box_edge_tilted_across_the_rim_pushes_perpendicular_to_both_edges(fra
     angles = np.degrees(np.arccos(np.clip(np.sum(normals * expected, axis=1), -1, 1)))
     assert np.all(angles < 2.0), angles
     assert np.all(counts > 20)
-    # The neighbourhood normal alone is a face's or their mean: far from it.
+    # The neighbourhood normal alone is a face's or a mean of the two weighted by how much of
+    # each lies within its radius of the contact: farther from it.
     plain, _ = neighbourhood_normals(cloud, pads.contacts[0], facing)
     plain_angles = np.degrees(np.arccos(np.clip(np.sum(plain * expected, axis=1), -1, 1)))
-    assert np.all(plain_angles > 8.0), plain_angles
+    assert np.all(plain_angles > angles + 2.0), (angles, plain_angles)
+
+
+@pytest.mark.parametrize("beta_deg", [4.0, 5.5, 6.0, 8.0])
+def test_an_edge_leans_into_the_rim_exactly_past_the_pads_give(franka, beta_deg):
+    """A box edge across the pad, tilted by β about the approach axis, rises towards one end of
+    the pad by RIM_WIDTH · tan β over the rim's border: the rim touches first exactly when that
+    exceeds RIM_LEAD (β > 5.71°), whatever the mesh's triangulation, since the sweep clips the
+    triangles instead of sampling them."""
+    threshold = math.degrees(math.atan(RIM_LEAD / RIM_WIDTH))
+    turn = trimesh.transformations.rotation_matrix(math.radians(30.0), [0, 0, 1])
+    tilt = trimesh.transformations.rotation_matrix(math.radians(beta_deg), [1, 0, 0])
+    box = trimesh.creation.box(extents=(0.03, 0.03, 0.04))
+    box.apply_transform(tilt @ turn)
+    pads = pad_contacts(
+        surface_triangles(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+    )
+    assert pads.on_rim[0].tolist() == [beta_deg > threshold] * 2
 
 
 def test_a_patch_in_two_pieces_snaps_to_the_surface(franka):
@@ -131,11 +153,14 @@ def test_a_patch_in_two_pieces_snaps_to_the_surface(franka):
     # Grasp frame: approach -x... any approach works as long as the grasp frame's z is world z.
     rotation = grasp_frame(approach=(1.0, 0.0, 0.0), closing=(0.0, 1.0, 0.0))
     pads = pad_contacts(
-        dense_grid(mesh), rotation[None], np.zeros((1, 3)), region_box(franka), DEPTH
+        surface_triangles(mesh), rotation[None], np.zeros((1, 3)), region_box(franka), DEPTH
     )
     z = pads.contacts[0, :, 2]
     assert np.all(np.abs(np.abs(z) - 0.0065) <= 0.0015 + 1e-9)
-    assert np.all(pads.patch_counts[0] > 20)
+    # Each patch is both bars' 3 mm faces across the pad's length, and their sides down to the
+    # patch's depth: 2 × L × (3 mm + 2 × depth).
+    expected = 2 * franka.pad_length * (0.003 + 2 * DEPTH)
+    np.testing.assert_allclose(pads.patch_areas[0], expected, rtol=1e-9)
 
 
 def test_a_tangent_point_or_an_edge_across_the_pad_is_not_a_rim_contact(franka):
@@ -144,14 +169,14 @@ def test_a_tangent_point_or_an_edge_across_the_pad_is_not_a_rim_contact(franka):
     the pad's rim pressing on a face, so the pad's own normal pushes."""
     ball = trimesh.creation.icosphere(subdivisions=5, radius=0.02)
     pads = pad_contacts(
-        dense_grid(ball), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+        surface_triangles(ball), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
     )
     assert not pads.on_rim[0].any()
     np.testing.assert_allclose(pads.contacts[0], [[0, -0.02, 0], [0, 0.02, 0]], atol=1e-3)
     box = trimesh.creation.box(extents=(0.03, 0.03, 0.04))  # edges along z, the pads' width
     box.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 4, [0, 0, 1]))
     pads = pad_contacts(
-        dense_grid(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
+        surface_triangles(box), np.eye(3)[None], np.zeros((1, 3)), region_box(franka), DEPTH
     )
     assert not pads.on_rim[0].any()
     np.testing.assert_allclose(pads.widths[0], 0.03 * np.sqrt(2), atol=2e-4)
@@ -161,5 +186,5 @@ def test_a_tangent_point_or_an_edge_across_the_pad_is_not_a_rim_contact(franka):
 def test_an_empty_region_is_not_found(franka):
     ball = trimesh.creation.icosphere(radius=0.01)
     far = np.array([[0.5, 0.0, 0.0]])
-    pads = pad_contacts(dense_grid(ball), np.eye(3)[None], far, region_box(franka), DEPTH)
+    pads = pad_contacts(surface_triangles(ball), np.eye(3)[None], far, region_box(franka), DEPTH)
     assert not pads.found[0] and np.isnan(pads.contacts).all() and pads.widths[0] == 0

@@ -133,11 +133,17 @@ def test_pad_contacts_on_a_box_are_where_the_pads_first_touch(box_context, frank
     assert grasps.widths.max() <= franka.max_opening - 2 * box_context.options.clearance
     # Where a pad's rim presses on a face the normal is the face's (flat: the neighbourhood mean
     # is exact); where a face or an edge meets the pad's face inside its rim, the pad's own.
+    # Any other normal mixes two faces: only a contact within the normals' radius of an edge.
     closing = grasps.rotations[:, :, 1]
     facing = np.stack([-closing, closing], axis=1)
     face_normal = np.abs(grasps.normals).max(axis=-1) > 1 - 1e-9
     pad_normal = np.all(np.isclose(grasps.normals, facing, atol=1e-12), axis=-1)
-    assert np.mean(face_normal | pad_normal) > 0.7  # the rest: rims within 2 mm of an edge
+    mixed = ~(face_normal | pad_normal)
+    to_planes = np.sort(EXTENTS / 2 - np.abs(grasps.contacts - centre), axis=-1)  # (N, 2, 3)
+    to_edge = to_planes[..., 1]  # on a face (the nearest plane), the second nearest is an edge
+    radius = box_context.options.normal_radius
+    assert mixed.any() and np.all(to_edge[mixed] <= radius + 2 * box_context.options.pad_depth)
+    assert np.mean(face_normal | pad_normal) > 0.5
     assert face_normal.mean() > 0.3 and pad_normal.mean() > 0.1
     np.testing.assert_allclose(
         grasps.min_friction, min_friction(grasps.contacts, grasps.normals), rtol=1e-12

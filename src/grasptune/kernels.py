@@ -21,7 +21,7 @@ KERNELS = (
     "grasptune.geometry.dedup:_greedy_suppress",
     "grasptune.geometry.normals:_neighbourhood_normals",
     "grasptune.geometry.normals:_rim_normals",
-    "grasptune.geometry.pads:_fill_pads",
+    "grasptune.geometry.pads:_sweep_pads",
     "grasptune.samplers.orientation:_visit_and_filter",
 )
 """Every top-level numba kernel, ``module:function``."""

@@ -62,7 +62,12 @@ from grasptune.geometry.normals import (
     normal_cloud,
     rim_normals,
 )
-from grasptune.geometry.pads import pad_contacts, rim_directions
+from grasptune.geometry.pads import (
+    SurfaceTriangles,
+    pad_contacts,
+    rim_directions,
+    surface_triangles,
+)
 from grasptune.geometry.point_grid import PointGrid, build_grid
 from grasptune.geometry.raycast import RayCaster
 from grasptune.geometry.rotations import poses_from
@@ -202,13 +207,13 @@ class SamplingOptions:
         }
 
 
-#: The dense cloud (closing regions, pad contacts): one point per mm² on average, metres.
+#: The dense cloud (closing regions): one point per mm² on average, metres.
 DENSE_SPACING = 0.001
 
 
 class SamplerContext:
     """An object prepared for sampling: surface samples, their grid, a ray caster, the normal
-    cloud and the dense cloud the pads close on (also the closing regions' cloud).
+    cloud, the dense cloud of the closing regions and the triangles the pads close on.
 
     ``observed`` (a :class:`grasptune.reconstruct.observed.ObservedSurface`, in the mesh's
     frame), when given, makes the evaluation refuse contacts on surface no camera saw.
@@ -247,7 +252,7 @@ class SamplerContext:
         self.surface: SurfaceSamples = surface
         dense = sample_dense(mesh, DENSE_SPACING, rng)
         self.dense: PointGrid = build_grid(dense.points, 0.005)
-        self.dense_normals = dense.normals[self.dense.order]  # triangles' normals, grid order
+        self.triangles: SurfaceTriangles = surface_triangles(mesh)
         cell = max(2.0 * options.spacing, 0.004)
         self.grid: PointGrid = build_grid(self.surface.points, cell)
         self.caster = RayCaster(mesh)
@@ -352,7 +357,7 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
     removals."""
     options = context.options
     pads = pad_contacts(
-        context.dense, grasps.rotations, grasps.origins, context.region_box, options.pad_depth
+        context.triangles, grasps.rotations, grasps.origins, context.region_box, options.pad_depth
     )
     closing = grasps.rotations[:, :, 1]  # (M, 3)
     # A pad moving along ±y touches surface that faces it: outward normal along ∓y.
@@ -363,7 +368,7 @@ def at_pad_contacts(context: SamplerContext, grasps: Grasps, funnel: Funnel) -> 
     wanted = pads.on_rim if context.observed is None else np.ones_like(pads.on_rim)
     surface = facing.copy()
     if context.normals is None:  # each contact triangle's own normal
-        surface[wanted] = context.dense_normals[pads.points[wanted]]
+        surface[wanted] = context.mesh.face_normals[np.maximum(pads.faces[wanted], 0)]
     else:
         # Where a straight side of the rim touches, the normal is also perpendicular to it.
         rims = rim_directions(grasps.rotations, pads)  # (M, 2, 3)
