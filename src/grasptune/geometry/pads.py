@@ -143,7 +143,7 @@ class PadContacts(NamedTuple):
     rim_axes: np.ndarray
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clip(src, n, axis, bound, above, dst):
     """Clip the convex polygon ``src[:n]`` to coordinate ``axis`` ≥ ``bound`` (``above``) or ≤
     ``bound``, write it into ``dst`` and return its vertex count (Sutherland–Hodgman)."""
@@ -165,7 +165,7 @@ def _clip(src, n, axis, bound, above, dst):
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clip_xz(poly, n, x0, x1, z0, z1, tmp):
     """Clip ``poly[:n]`` in place to x ∈ [x0, x1], z ∈ [z0, z1]; return its vertex count."""
     n = _clip(poly, n, 0, x0, True, tmp)
@@ -174,7 +174,7 @@ def _clip_xz(poly, n, x0, x1, z0, z1, tmp):
     return _clip(tmp, n, 2, z1, False, poly)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _closest_on_triangle(px, py, pz, a, b, c):
     """The point of triangle (a, b, c) (rows of 3) nearest (px, py, pz) (Ericson, Real-Time
     Collision Detection, 5.1.5)."""
@@ -214,7 +214,7 @@ def _closest_on_triangle(px, py, pz, a, b, c):
     return a[0] + abx * v + acx * w, a[1] + aby * v + acy * w, a[2] + abz * v + acz * w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _closest_on_polygon(px, py, pz, poly, n):
     """(squared distance, x, y, z) of the point of the convex polygon ``poly[:n]`` nearest
     (px, py, pz)."""
@@ -228,7 +228,7 @@ def _closest_on_polygon(px, py, pz, poly, n):
     return best, bx, by, bz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rim_axis(x, z, inner_lo, inner_hi):
     """The grasp-frame axis of the rim beside a border point at (x, z): 0 beyond a z side, 2
     beyond an x side, -1 in a corner (both) or inside."""
@@ -241,7 +241,7 @@ def _rim_axis(x, z, inner_lo, inner_hi):
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _needed_reach(hits, n, lo, hi, x0, x1, z0, z1, depth):
     """(reach_lo, reach_hi): a triangle whose points all lie above reach_lo and below reach_hi
     along y changes neither pad's extreme, inner extreme or patch.
@@ -263,7 +263,7 @@ def _needed_reach(hits, n, lo, hi, x0, x1, z0, z1, depth):
     return max(box_lo + depth, inner_lo), min(box_hi - depth, inner_hi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _patch_part(poly, n, low, high, bound, side, out):
     """Write into ``out`` the part of the polygon ``poly[:n]`` (whose y runs from ``low`` to
     ``high``) in a pad's patch (side 0: y ≤ ``bound``; 1: y ≥ ``bound``); return its count."""
@@ -274,7 +274,7 @@ def _patch_part(poly, n, low, high, bound, side, out):
     return _clip(poly, n, 1, bound, side == 1, out)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _inside(poly, x0, x1, y0, y1, z0, z1):
     """True when the triangle ``poly[:3]`` lies wholly inside the box [x0, x1] × [y0, y1] ×
     [z0, z1]."""
@@ -285,7 +285,7 @@ def _inside(poly, x0, x1, y0, y1, z0, z1):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _outside_a_plane(poly, lo, hi):
     """True when the triangle ``poly[:3]`` lies wholly beyond one face of the box (lo, hi)."""
     for axis in range(3):
@@ -296,7 +296,7 @@ def _outside_a_plane(poly, lo, hi):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cells_hold(cell_start, grid_origin, cell, dims, rot, origin, lo_box, hi_box):
     """How many points the grid's cells that meet the box hold (at least the box's own)."""
     half = (hi_box - lo_box) * 0.5
