@@ -115,7 +115,7 @@ def test_a_box_edge_tilted_across_the_rim_pushes_perpendicular_to_both_edges(fra
     normals, counts = rim_normals(cloud, pads.contacts[0], facing, along_x)
     expected = facing @ tilt[:3, :3].T  # ∓y turned by the tilt
     angles = np.degrees(np.arccos(np.clip(np.sum(normals * expected, axis=1), -1, 1)))
-    assert np.all(angles < 2.0), angles
+    assert np.all(angles < 0.01), angles  # flat faces: exact
     assert np.all(counts > 20)
     # The neighbourhood normal alone is a face's or a mean of the two weighted by how much of
     # each lies within its radius of the contact: farther from it.
