@@ -542,6 +542,9 @@ def test_ray_auto_with_a_stale_session_file_names_the_dead_address(
     (tmp_path / "raytmp" / "ray" / "ray_current_cluster").write_text(f"127.0.0.1:{port}\n")
     monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "raytmp"))
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    # No Ray runs on this machine (a live one, which `auto` would join first, is another case).
+    services = pytest.importorskip("ray._private.services")
+    monkeypatch.setattr(services, "find_gcs_addresses", lambda: [])
     forbid(monkeypatch, "grasptune.sim.decompose", "decompose")
     code, _, err = run_cli(["simulate", work["dataset"], "--ray", "auto"], capsys)
     assert_refused(code, err, f":{port}", "Ray recorded", "--ray local")
