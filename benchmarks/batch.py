@@ -84,6 +84,13 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=[str(SHARED)])
+    parser.add_argument(
+        "--fleet",
+        type=int,
+        metavar="N",
+        help="instead of --objects, the first N objects of pybullet's random_urdfs (the wheel "
+        "is pip-downloaded into --out and the objects extracted there)",
+    )
     parser.add_argument("--num-grasps", type=int, default=6500)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--modes", nargs="+", default=["local", "ray", "cluster1", "cluster2"])
@@ -93,7 +100,12 @@ def main() -> int:
     args = parser.parse_args()
     started = snapshot()
     masses = shared_masses()
-    objects = batch_objects(args.objects, masses)
+    sources = args.objects
+    if args.fleet:
+        from novel_objects import fleet
+
+        sources = [str(path) for path in fleet(args.out.resolve(), args.fleet)]
+    objects = batch_objects(sources, masses)
     work = Path(tempfile.mkdtemp(prefix="batch-bench-"))
     rows = []
     for mode in args.modes:

@@ -153,6 +153,7 @@ def test_a_two_node_cluster_survives_a_worker_dying_mid_task(objects_dir, tmp_pa
     import signal
 
     import ray
+    from ray._private import ray_constants
     from ray.cluster_utils import Cluster
 
     for k in range(4):  # more objects than CPUs, so tasks run on both nodes
@@ -162,10 +163,21 @@ def test_a_two_node_cluster_survives_a_worker_dying_mid_task(objects_dir, tmp_pa
     )
     cluster.add_node(num_cpus=1)
     killed: list[int] = []
+    # This cluster's raylets: only their workers may be killed, not those of another Ray (a
+    # user's batch) that runs on the machine.
+    raylets = {
+        info.process.pid
+        for node in cluster.list_all_nodes()
+        for info in node.all_processes.get(ray_constants.PROCESS_TYPE_RAYLET, [])
+    }
+    assert len(raylets) == 2
+
+    def parent(proc: Path) -> int:
+        return int((proc / "stat").read_text().rpartition(")")[2].split()[1])
 
     def kill_one_worker() -> None:
-        """SIGKILL the first worker process that runs an object's task (Ray titles a busy
-        worker ``ray::run_object``), half a second into the task."""
+        """SIGKILL the first worker process of this cluster that runs an object's task (Ray
+        titles a busy worker ``ray::run_object``), half a second into the task."""
         deadline = time.time() + 120
         while time.time() < deadline and not killed:
             for proc in Path("/proc").iterdir():
@@ -173,9 +185,10 @@ def test_a_two_node_cluster_survives_a_worker_dying_mid_task(objects_dir, tmp_pa
                     continue
                 try:
                     title = (proc / "cmdline").read_bytes().replace(b"\0", b" ")
-                except OSError:
+                    ours = parent(proc) in raylets
+                except (OSError, ValueError, IndexError):
                     continue
-                if title.startswith(b"ray::run_object"):
+                if ours and title.startswith(b"ray::run_object"):
                     time.sleep(0.5)  # mid-task: generating or simulating
                     try:
                         if not (proc / "cmdline").read_bytes().startswith(b"ray::run_object"):
