@@ -3,7 +3,7 @@
 numba compiles each kernel (collision, closing regions, pad contacts, contact normals,
 duplicates, the orientation sweep) on
 its first call and caches the machine code beside the sources (or in ``NUMBA_CACHE_DIR``), so
-a fresh install's first ``generate`` spends 15–20 s compiling on 2 cores and every later one
+a fresh install's first ``generate`` spends about 50 s compiling on 2 cores and every later one
 reads the cache. :func:`warm_up` runs the real code paths once on a small box, which compiles and
 caches exactly the signatures the commands use; ``grasptune warmup`` calls it and ``make``
 runs it after installing.
