@@ -38,11 +38,13 @@ class ClosingRegions(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box, hi_box, out, n0):
+def visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box, hi_box, out, n0,
+              whole_cells=False):  # fmt: skip
     """Write the grasp-frame coordinates of the points inside the box into ``out[n0:]``.
 
     With ``out`` of length 0 only counts; with a fourth column, the point's index in the grid is
-    written there too. Returns the new count.
+    written there too. Returns the new count. With ``whole_cells`` it counts, without testing
+    them, every point of the cells that meet the box (at least the box's own: a buffer size).
     """
     centre_local = (lo_box + hi_box) * 0.5
     half = (hi_box - lo_box) * 0.5
@@ -56,6 +58,9 @@ def visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box, 
                 if cell_start[c] == cell_start[c + 1]:
                     continue
                 if cell_outside_box(ix, iy, iz, grid_origin, cell, rot, cx, cy, cz, half):
+                    continue
+                if whole_cells:
+                    n += cell_start[c + 1] - cell_start[c]
                     continue
                 for k in range(cell_start[c], cell_start[c + 1]):
                     px = points[k, 0] - origin[0]

@@ -42,7 +42,6 @@ import numpy as np
 import trimesh
 from numba import njit, prange
 
-from grasptune.geometry.box_query import box_cell_range, box_centre, cell_outside_box
 from grasptune.geometry.closing_region import visit_box
 from grasptune.geometry.point_grid import PointGrid, build_grid
 
@@ -61,6 +60,9 @@ RIM_LEAD = 0.0001
 #: Clipped vertices within this of a pad's extreme along y are the extreme's (ties, metres):
 #: where the rim side of a pad lies along a leaning face, all of that side's vertices are.
 EXTREME_TIE = 1e-7
+
+#: An empty buffer: :func:`visit_box` only counts.
+_NO_POINTS = np.empty((0, 4), np.float64)
 
 #: Triangles are split until no edge is longer than this, metres.
 MAX_EDGE = 0.005
@@ -219,6 +221,8 @@ def _closest_on_polygon(px, py, pz, poly, n):
     """(squared distance, x, y, z) of the point of the convex polygon ``poly[:n]`` nearest
     (px, py, pz)."""
     best, bx, by, bz = np.inf, 0.0, 0.0, 0.0
+    # The fan (0, i, i + 1); a point (n = 1) or a segment (n = 2) is the degenerate triangle
+    # (0, 0, 0) or (0, 1, 1), which the triangle's test handles.
     for i in range(1, max(n - 1, 2)):
         j = min(i + 1, n - 1)
         qx, qy, qz = _closest_on_triangle(px, py, pz, poly[0], poly[min(i, n - 1)], poly[j])
@@ -296,25 +300,6 @@ def _outside_a_plane(poly, lo, hi):
     return False
 
 
-@njit(cache=True)
-def _cells_hold(cell_start, grid_origin, cell, dims, rot, origin, lo_box, hi_box):
-    """How many points the grid's cells that meet the box hold (at least the box's own)."""
-    half = (hi_box - lo_box) * 0.5
-    cx, cy, cz = box_centre(rot, (lo_box + hi_box) * 0.5, origin)
-    x0, x1, y0, y1, z0, z1 = box_cell_range(rot, cx, cy, cz, half, grid_origin, cell, dims)
-    n = 0
-    for ix in range(x0, x1 + 1):
-        for iy in range(y0, y1 + 1):
-            for iz in range(z0, z1 + 1):
-                c = (ix * dims[1] + iy) * dims[2] + iz
-                if cell_start[c] == cell_start[c + 1]:
-                    continue
-                if cell_outside_box(ix, iy, iz, grid_origin, cell, rot, cx, cy, cz, half):
-                    continue
-                n += cell_start[c + 1] - cell_start[c]
-    return n
-
-
 @njit(cache=True, parallel=True)
 def _sweep_pads(centroids, cell_start, grid_origin, cell, dims, corners, face_ids, radii,
                 rotations, origins, box, query, depth, inner_lo, inner_hi, out_local, out_areas,
@@ -323,7 +308,10 @@ def _sweep_pads(centroids, cell_start, grid_origin, cell, dims, corners, face_id
     x0, x1, z0, z1 = inner_lo[0], inner_hi[0], inner_lo[1], inner_hi[1]
     for g in prange(rotations.shape[0]):
         rot, origin = rotations[g], origins[g]
-        held = _cells_hold(cell_start, grid_origin, cell, dims, rot, origin, query[0], query[1])
+        held = visit_box(
+            centroids, cell_start, grid_origin, cell, dims, rot, origin, query[0], query[1],
+            _NO_POINTS, 0, True,
+        )  # fmt: skip
         if held == 0:
             continue
         hits = np.empty((held, 4), np.float64)
@@ -516,7 +504,6 @@ def pad_contacts(
         _sweep_pads(*args, triangles.corners, triangles.faces, triangles.radii, rotations,
                     origins, box, query, float(depth), inner_lo, inner_hi, local, areas, faces,
                     widths, found, on_rim, rim_axes)  # fmt: skip
-    local[~found] = np.nan
     contacts = np.einsum("mij,mkj->mki", rotations, local) + origins[:, None, :]
     return PadContacts(contacts, local, areas, faces, widths, found, on_rim, rim_axes)
 
