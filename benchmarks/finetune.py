@@ -24,6 +24,9 @@ URDF's for pybullet objects):
     3 mm in the fingers labelled mid, not good (``scene_slip_mid``);
   - ``views_exec_96_gravity``: ``views_exec_96`` with the network's gravity input added
     (``finetune_model(gravity_input=True)``);
+  - ``views_exec_24x4``, ``views_exec_48x2``: as many executions as ``views_exec_96``, on
+    fewer views, each view's candidates picked under 4 (2) physics draws
+    (``DataOptions.scene_draws``); ``views_exec_96x2``: 96 views, 2 draws each;
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
@@ -118,6 +121,24 @@ VARIANTS = {
         "scene_physics": "training",
         "scene_views": 96,
         "gravity_input": True,
+    },
+    "views_exec_24x4": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 24,
+        "scene_draws": 4,
+    },
+    "views_exec_48x2": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 48,
+        "scene_draws": 2,
+    },
+    "views_exec_96x2": {
+        "scene_labels": "executed",
+        "scene_physics": "training",
+        "scene_views": 96,
+        "scene_draws": 2,
     },
     "views_exec_96_6ep": {
         "scene_labels": "executed",

@@ -165,6 +165,7 @@ def load_examples(
     scene_physics: str = "training",
     scene_candidates: int | None = None,
     scene_slip_mid: float = 0.0,
+    scene_draws: int = 1,
     scorer=None,
 ) -> GraspExamples:
     """Examples of one dataset file.
@@ -185,6 +186,7 @@ def load_examples(
             (None: :data:`grasptune.learn.scenes.SCENE_CANDIDATES`; 0: all).
         scene_slip_mid: metres; held picks that slid more than this are mid (0: off;
             :func:`grasptune.learn.scenes.scene_examples`).
+        scene_draws: physics draws per executed view, one example per candidate and draw.
     """
     from grasptune.io.dataset import read_gripper, read_mesh, read_scores, read_sim, sim_groups
 
@@ -263,6 +265,7 @@ def load_examples(
             scorer=scorer,
             per_view=SCENE_CANDIDATES if scene_candidates is None else (scene_candidates or None),
             slip_mid=scene_slip_mid,
+            draws=scene_draws,
         )
         points = np.concatenate([points, scene_points])
         centroids = np.concatenate([centroids, scene_centroids])

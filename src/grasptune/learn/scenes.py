@@ -95,6 +95,40 @@ def _chosen(candidates, scorer, count: int | None, rng: np.random.Generator) -> 
     return np.sort(np.concatenate([top, extra]))
 
 
+def _executed_classes(sim, draw, pose, poses, threads, slip_mid, surface, boxes, counts):
+    """Classes of one view's chosen candidates picked under one physics draw.
+
+    Args:
+        sim: the :class:`~grasptune.sim.tabletop.TabletopSim` of the object.
+        draw: the physics draw (:mod:`grasptune.learn.variation`).
+        pose: (4, 4) the object's resting pose on the table, metres.
+        poses: (M, 4, 4) the candidates' grasp poses in the world, metres.
+        threads: rollout threads.
+        slip_mid: metres, as in :func:`scene_examples`.
+        surface: (S, 3) samples of the true mesh in the object frame, metres.
+        boxes: the hand's collision boxes (:meth:`GripperSpec.boxes`).
+        counts: outcome counts by kind, updated in place.
+
+    Returns:
+        (M,) int64 classes and (M,) bool: the candidates kept (not a decomposition artefact).
+    """
+    from grasptune.sim.tabletop import LIFT_HEIGHT
+
+    with sim.physics(draw.physics):
+        outcomes = sim.execute_many(pose, poses, threads=threads)
+    classes = np.array([GOOD if o.success else BAD for o in outcomes], dtype=np.int64)
+    if slip_mid > 0:
+        slipped = np.array([o.success and o.lift < LIFT_HEIGHT - slip_mid for o in outcomes])
+        classes[slipped] = MID
+        counts["held_slipped"] = counts.get("held_slipped", 0) + int(slipped.sum())
+    keep = ~decomposition_blocks([o.blocked_by for o in outcomes], poses, surface, pose, boxes)
+    counts[DECOMPOSITION_BLOCK] = counts.get(DECOMPOSITION_BLOCK, 0) + int((~keep).sum())
+    for o, k in zip(outcomes, keep):
+        if k:
+            counts[o.reason] = counts.get(o.reason, 0) + 1
+    return classes, keep
+
+
 def scene_examples(
     mesh,
     gripper,
@@ -108,6 +142,7 @@ def scene_examples(
     per_view: int | None = SCENE_CANDIDATES,
     threads: int = EXECUTION_THREADS,
     slip_mid: float = 0.0,
+    draws: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
 
@@ -138,6 +173,11 @@ def scene_examples(
         threads: rollout threads of the executions.
         slip_mid: metres; when > 0, a ``held`` pick whose object rose less than the lift by
             more than this (it slid or turned in the fingers) is mid instead of good.
+        draws: executed views under ``physics="training"``: each view's chosen candidates are
+            picked under this many independent physics draws (the object settled under the
+            first), one example per candidate and draw with the same region, so that a
+            candidate's examples carry its hold rate over the physics ranges instead of one
+            draw's outcome. Ignored otherwise.
 
     Returns:
         points (N, P, 3) float32 in the grasp frame, contexts (N, 6) float32 (the view's
@@ -156,7 +196,7 @@ def scene_examples(
     from grasptune.sensing.views import table_scene, view_camera
     from grasptune.sim.protocol import DEFAULT_DENSITY
     from grasptune.sim.scene import object_inertia
-    from grasptune.sim.tabletop import LIFT_HEIGHT, TabletopSim, sample_resting_pose
+    from grasptune.sim.tabletop import TabletopSim, sample_resting_pose
 
     if labels not in SCENE_LABELS:
         raise GrasptuneError(f"scene labels must be one of {', '.join(SCENE_LABELS)}: {labels!r}")
@@ -178,10 +218,12 @@ def scene_examples(
     counts: dict[str, int] = {}
     for view_number in range(num_views):
         executed = sim is not None and physics == "training"
-        draw = TRAINING.draw(physics_rng) if executed else NOMINAL_DRAW
+        view_draws = (
+            [TRAINING.draw(physics_rng) for _ in range(draws)] if executed else [NOMINAL_DRAW]
+        )
         pose = sample_resting_pose(mesh, rng)
         if sim is not None:
-            with sim.physics(draw.physics):
+            with sim.physics(view_draws[0].physics):
                 pose = sim.settle(pose)
         scene = table_scene(mesh.vertices, mesh.faces, pose)
         camera = view_camera(scene.vertices.mean(axis=0), rng)
@@ -195,23 +237,10 @@ def scene_examples(
         chosen = _chosen(candidates, scorer, per_view, rng)
         poses = candidates.poses[chosen]
         if sim is not None:
-            with sim.physics(draw.physics):
-                outcomes = sim.execute_many(pose, poses, threads=threads)
-            classes = np.array([GOOD if o.success else BAD for o in outcomes], dtype=np.int64)
-            if slip_mid > 0:
-                slipped = np.array(
-                    [o.success and o.lift < LIFT_HEIGHT - slip_mid for o in outcomes]
-                )
-                classes[slipped] = MID
-                counts["held_slipped"] = counts.get("held_slipped", 0) + int(slipped.sum())
-            artefact = decomposition_blocks(
-                [o.blocked_by for o in outcomes], poses, surface, pose, boxes
-            )
-            keep = ~artefact
-            counts[DECOMPOSITION_BLOCK] = counts.get(DECOMPOSITION_BLOCK, 0) + int(artefact.sum())
-            for o, k in zip(outcomes, keep):
-                if k:
-                    counts[o.reason] = counts.get(o.reason, 0) + 1
+            labelled = [
+                _executed_classes(sim, draw, pose, poses, threads, slip_mid, surface, boxes, counts)
+                for draw in view_draws
+            ]
         else:
             hit = truth_collisions(surface, pose, poses, boxes)
             mu = min_friction_on_truth(poses, mesh, pose, gripper.max_opening)
@@ -221,12 +250,18 @@ def scene_examples(
             classes[hit | turns] = BAD
             counts["hidden"] = counts.get("hidden", 0) + int(hit.sum())
             counts["turning"] = counts.get("turning", 0) + int((turns & ~hit).sum())
-            keep = np.ones(len(chosen), dtype=bool)
-        index = chosen[keep]
-        points.append(resample_points(candidates.points[index], num_points, rng))
-        centroids.append(grasp_context(candidates.centroids[index], candidates.poses[index]))
-        classes_all.append(classes[keep])
-        view_all.append(np.full(len(index), view_number, dtype=np.int64))
+            labelled = [(classes, np.ones(len(chosen), dtype=bool))]
+        # One region per candidate, shared by its draws' examples.
+        used = np.flatnonzero(np.any([keep for _, keep in labelled], axis=0))
+        index = chosen[used]
+        regions = resample_points(candidates.points[index], num_points, rng)
+        contexts = grasp_context(candidates.centroids[index], candidates.poses[index])
+        for classes, keep in labelled:
+            mine = keep[used]
+            points.append(regions[mine])
+            centroids.append(contexts[mine])
+            classes_all.append(classes[used][mine])
+            view_all.append(np.full(int(mine.sum()), view_number, dtype=np.int64))
     if not points:
         empty = np.zeros((0, num_points, 3), np.float32)
         none = np.zeros(0, np.int64)
@@ -236,6 +271,7 @@ def scene_examples(
         "scene_views": num_views,
         "scene_labels": labels,
         "scene_physics": physics if labels == "executed" else None,
+        "scene_draws": draws if labels == "executed" and physics == "training" else 1,
         "scene_candidates": len(labels_all),
         "scene_outcomes": counts,
         "scene_mass": inertia.mass,

@@ -100,6 +100,8 @@ class DataOptions:
             :data:`grasptune.learn.scenes.SCENE_CANDIDATES`; 0: every candidate).
         scene_slip_mid: metres; an executed ``held`` pick whose object slid more than this in
             the fingers during the lift is mid, not good (0: off).
+        scene_draws: physics draws under which each executed view's candidates are picked,
+            one example per draw (:func:`grasptune.learn.scenes.scene_examples`).
         seed: seeds subsets, views and resampling.
     """
 
@@ -112,6 +114,7 @@ class DataOptions:
     scene_physics: str = defaults.SCENE_PHYSICS_SETTING
     scene_candidates: int | None = None
     scene_slip_mid: float = 0.0
+    scene_draws: int = 1
     seed: int = defaults.SEED
 
     def __post_init__(self) -> None:
@@ -139,6 +142,8 @@ class DataOptions:
             raise GrasptuneError(f"max_grasps must be at least 1, got {self.max_grasps}")
         if self.scene_views < 0:
             raise GrasptuneError(f"scene_views must be 0 or more, got {self.scene_views}")
+        if self.scene_draws < 1:
+            raise GrasptuneError(f"scene_draws must be at least 1, got {self.scene_draws}")
         if not 0 <= self.scene_slip_mid < 0.1:
             raise GrasptuneError(
                 f"scene_slip_mid must be between 0 and 0.1 m, got {self.scene_slip_mid}"
@@ -187,6 +192,7 @@ def _load_all(
                 scene_physics=options.scene_physics,
                 scene_candidates=options.scene_candidates,
                 scene_slip_mid=options.scene_slip_mid,
+                scene_draws=options.scene_draws,
                 scorer=scorer,
                 seed=options.seed + i,
             )
