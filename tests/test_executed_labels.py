@@ -150,6 +150,31 @@ def test_executed_scene_labels_on_a_box(brick, rng):
     assert info["scene_mass"] == pytest.approx(0.2)  # the mesh's mass, not a density
 
 
+def test_scene_draws_label_each_candidate_once_per_physics_draw(brick):
+    from grasptune.learn.scenes import scene_examples
+
+    def examples(draws):
+        return scene_examples(
+            brick, FRANKA, 1, 64, np.random.default_rng(3), per_view=16, draws=draws
+        )
+
+    points_1, contexts_1, labels_1, info_1, _ = examples(1)
+    points_3, contexts_3, labels_3, info_3, views_3 = examples(3)
+    n = len(labels_1)
+    assert n > 0 and info_3["scene_draws"] == 3 and info_1["scene_draws"] == 1
+    assert len(labels_3) == 3 * n == info_3["scene_candidates"]  # no decomposition artefacts
+    assert set(views_3.tolist()) == {0}
+    # the first draw is the one draws=1 makes: the same candidates, regions and outcomes
+    np.testing.assert_array_equal(points_3[:n], points_1)
+    np.testing.assert_array_equal(contexts_3[:n], contexts_1)
+    np.testing.assert_array_equal(labels_3[:n], labels_1)
+    # every draw labels the same regions
+    for k in (1, 2):
+        np.testing.assert_array_equal(points_3[k * n : (k + 1) * n], points_1)
+    executed = sum(v for key, v in info_3["scene_outcomes"].items() if key != "decomposition")
+    assert executed == 3 * n
+
+
 def test_dataset_mass_reaches_the_simulation(tmp_path):
     import mujoco
 
