@@ -16,7 +16,6 @@ import time
 KERNELS = (
     "grasptune.geometry.collision:_any_point_in_boxes",
     "grasptune.geometry.collision:_box_holds_a_point",
-    "grasptune.geometry.closing_region:count_in_boxes",
     "grasptune.geometry.closing_region:_fill_regions",
     "grasptune.geometry.dedup:_greedy_suppress",
     "grasptune.geometry.normals:_neighbourhood_normals",

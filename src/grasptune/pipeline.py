@@ -137,7 +137,7 @@ def sidecar_max_friction(object_path: str | Path) -> float | None:
     """
     import json
 
-    from grasptune.reconstruct.output import sidecar_path
+    from grasptune.reconstruct.observed import sidecar_path
 
     side = sidecar_path(object_path)
     if not side.is_file():
@@ -177,8 +177,7 @@ def sidecar_observation(object_path: str | Path):
     """
     import json
 
-    from grasptune.reconstruct.observed import read_observation
-    from grasptune.reconstruct.output import sidecar_path
+    from grasptune.reconstruct.observed import read_observation, sidecar_path
 
     side = sidecar_path(object_path)
     if not side.is_file():
@@ -228,7 +227,7 @@ def _generate(
     """:func:`generate`'s work, with ``out`` checked and locked."""
     from grasptune.io.dataset import write_generation
     from grasptune.io.mesh import load_object
-    from grasptune.reconstruct.output import sidecar_path
+    from grasptune.reconstruct.observed import sidecar_path
 
     timer = StepTimer()
     with timer("load"):

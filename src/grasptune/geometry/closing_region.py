@@ -85,30 +85,30 @@ def visit_box(points, cell_start, grid_origin, cell, dims, rot, origin, lo_box, 
 
 
 @njit(cache=True, parallel=True)
-def count_in_boxes(points, cell_start, grid_origin, cell, dims, rotations, origins, box):
-    counts = np.zeros(rotations.shape[0], np.int64)
-    empty = np.empty((0, 3), np.float64)
-    for g in prange(rotations.shape[0]):
-        counts[g] = visit_box(
-            points, cell_start, grid_origin, cell, dims, rotations[g], origins[g],
-            box[0], box[1], empty, 0,
-        )  # fmt: skip
-    return counts
-
-
-@njit(cache=True, parallel=True)
-def _fill_regions(points, cell_start, grid_origin, cell, dims, rotations, origins, box, offsets,
-                  uniforms, out_points, out_extent):  # fmt: skip
+def _fill_regions(points, cell_start, grid_origin, cell, dims, rotations, origins, box, uniforms,
+                  out_points, out_counts, out_extent):  # fmt: skip
+    """Per grasp g: the region's point count into ``out_counts[g]``, its y extent (min, max)
+    into ``out_extent[g]`` and P = ``uniforms.shape[1]`` resampled points into
+    ``out_points[g]`` (rows of an empty region are left as they are)."""
     num_out = uniforms.shape[1]
+    no_points = np.empty((0, 3), np.float64)
     for g in prange(rotations.shape[0]):
-        n = offsets[g + 1] - offsets[g]
-        if n == 0:
+        # The points of the cells meeting the box: at least the region's, a buffer size.
+        held = visit_box(
+            points, cell_start, grid_origin, cell, dims, rotations[g], origins[g],
+            box[0], box[1], no_points, 0, True,
+        )  # fmt: skip
+        if held == 0:
+            out_counts[g] = 0
             continue
-        buffer = np.empty((n, 3), np.float64)
-        visit_box(
+        buffer = np.empty((held, 3), np.float64)
+        n = visit_box(
             points, cell_start, grid_origin, cell, dims, rotations[g], origins[g],
             box[0], box[1], buffer, 0,
         )  # fmt: skip
+        out_counts[g] = n
+        if n == 0:
+            continue
         y_min, y_max = buffer[0, 1], buffer[0, 1]
         for k in range(1, n):
             y_min = min(y_min, buffer[k, 1])
@@ -159,18 +159,14 @@ def closing_regions(
     box = np.ascontiguousarray(region_box, dtype=np.float64)
     args = (grid.points, grid.cell_start, grid.origin, grid.cell_size, grid.dims)
     for start in range(0, m, chunk):
-        rot = np.ascontiguousarray(rotations[start : start + chunk], dtype=np.float64)
-        org = np.ascontiguousarray(origins[start : start + chunk], dtype=np.float64)
-        n = count_in_boxes(*args, rot, org, box)
-        offsets = np.zeros(len(n) + 1, dtype=np.int64)
-        np.cumsum(n, out=offsets[1:])
-        uniforms = rng.random((len(n), num_points))
-        out = np.zeros((len(n), num_points, 3))
-        ext = np.zeros((len(n), 2))
-        _fill_regions(*args, rot, org, box, offsets, uniforms, out, ext)
-        points[start : start + chunk] = out
-        counts[start : start + chunk] = n
-        extent[start : start + chunk] = ext
+        stop = min(start + chunk, m)
+        rot = np.ascontiguousarray(rotations[start:stop], dtype=np.float64)
+        org = np.ascontiguousarray(origins[start:stop], dtype=np.float64)
+        uniforms = rng.random((stop - start, num_points))
+        _fill_regions(
+            *args, rot, org, box, uniforms, points[start:stop], counts[start:stop],
+            extent[start:stop],
+        )  # fmt: skip
     travel = np.stack([extent[:, 0] + width / 2, width / 2 - extent[:, 1]], axis=-1)
     travel[counts == 0] = width / 2
     weight = np.clip(1.0 - np.abs(travel[:, 0] - travel[:, 1]) / width, 0.0, 1.0)

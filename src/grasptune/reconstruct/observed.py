@@ -57,6 +57,9 @@ FORMAT = "grasptune-observation"
 VERSION = 1
 OBSERVED_SUFFIX = ".observed.npz"
 
+#: The reconstruction's sidecar JSON beside its mesh (:mod:`grasptune.reconstruct.output`).
+SIDECAR_SUFFIX = ".reconstruction.json"
+
 #: A contact is observed when a depth point lies this near it, metres (module docstring, 1).
 OBSERVED_RADIUS = 0.002
 #: Depth points within this distance of a contact give its measured plane, metres.
@@ -79,6 +82,11 @@ def beside_mesh(mesh_path: str | Path, suffix: str) -> Path:
 def observed_path(mesh_path: str | Path) -> Path:
     """``drill.obj`` → ``drill.observed.npz`` (same folder)."""
     return beside_mesh(mesh_path, OBSERVED_SUFFIX)
+
+
+def sidecar_path(mesh_path: str | Path) -> Path:
+    """``drill.obj`` → ``drill.reconstruction.json`` (same folder)."""
+    return beside_mesh(mesh_path, SIDECAR_SUFFIX)
 
 
 @dataclass(frozen=True)

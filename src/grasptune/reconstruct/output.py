@@ -28,13 +28,12 @@ from grasptune.reconstruct.capture import Capture, read_capture
 from grasptune.reconstruct.fusion import OBSERVATION_CELL, FusionConfig, Reconstruction, fuse
 from grasptune.reconstruct.observed import (
     OBSERVED_RADIUS,
-    beside_mesh,
     observed_path,
+    sidecar_path,
     write_observation,
 )
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
-SIDECAR_SUFFIX = ".reconstruction.json"
 #: What the sidecar's ``observation`` entry copies from the observation file's metadata.
 SIDECAR_OBSERVATION_KEYS = (
     "cell_m",
@@ -50,11 +49,6 @@ SIDECAR_OBSERVATION_KEYS = (
 #: reconstruction are the likeliest to fail on the object (``benchmarks/RESULTS.md``,
 #: "Reconstruction"). ``grasptune generate`` reads it from the sidecar.
 RECOMMENDED_MAX_FRICTION = 1.6
-
-
-def sidecar_path(mesh_path: str | Path) -> Path:
-    """``drill.obj`` → ``drill.reconstruction.json`` (same folder)."""
-    return beside_mesh(mesh_path, SIDECAR_SUFFIX)
 
 
 @dataclass(frozen=True)
