@@ -49,3 +49,14 @@ def test_after_warmup_a_fresh_process_compiles_nothing(tmp_path):
     report = json.loads(run.stdout.strip().splitlines()[-1])
     assert report["misses"] == dict.fromkeys(KERNELS, 0), report
     assert sum(report["hits"].values()) >= 1
+
+
+def test_kernels_sleep_between_calls_unless_the_user_chose_a_policy(monkeypatch):
+    from grasptune.kernels import sleep_between_kernels
+
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    sleep_between_kernels()
+    assert os.environ["OMP_WAIT_POLICY"] == "PASSIVE"
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    sleep_between_kernels()
+    assert os.environ["OMP_WAIT_POLICY"] == "ACTIVE"

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -95,15 +94,11 @@ def generate(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output file.")] = False,
 ) -> None:
     """Generate force-closed, collision-free, distinct grasps for one object."""
+    from grasptune.kernels import sleep_between_kernels
     from grasptune.pipeline import GenerateConfig, default_max_friction
     from grasptune.pipeline import generate as run_generate
 
-    # numba's OpenMP workers spin after each parallel kernel by default; where the cores are
-    # busy they take the main thread's core and each kernel waits for a time slice (~30 ms on
-    # 2 busy cores). Sleeping costs microseconds per kernel. Set before the first kernel starts
-    # OpenMP (a user's own setting wins), and here rather than package-wide so that the
-    # learning commands' torch threads keep their own policy.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    sleep_between_kernels()
     console = stderr_console()
     if max_friction is None:
         max_friction, advised = default_max_friction(object_path)

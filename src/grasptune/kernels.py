@@ -11,6 +11,7 @@ runs it after installing.
 
 from __future__ import annotations
 
+import os
 import time
 
 KERNELS = (
@@ -24,6 +25,19 @@ KERNELS = (
     "grasptune.samplers.orientation:_visit_and_filter",
 )
 """Every top-level numba kernel, ``module:function``."""
+
+
+def sleep_between_kernels() -> None:
+    """Let numba's OpenMP workers sleep between parallel kernels (``OMP_WAIT_POLICY=PASSIVE``)
+    unless the user set a policy.
+
+    By default they spin after each kernel; where the cores are busy they take the main
+    thread's core and each kernel call waits for a time slice (about 30 ms on 2 busy cores,
+    against microseconds when they sleep). It must run before the first parallel kernel starts
+    OpenMP. The commands whose work is these kernels call it (``generate``, ``batch``); the
+    learning commands do not, so that torch's threads keep their own policy.
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def kernel_dispatchers() -> dict[str, object]:

@@ -56,9 +56,11 @@ def register(app: typer.Typer) -> None:
         from grasptune.batch.objects import batch_objects, read_masses
         from grasptune.batch.runner import BatchConfig, run_batch
         from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
+        from grasptune.kernels import sleep_between_kernels
         from grasptune.pipeline import GenerateConfig
         from grasptune.sim.runner import SimulateConfig
 
+        sleep_between_kernels()  # before a local Ray starts its workers: they inherit it
         found = batch_objects(objects, read_masses(masses) if masses else None)
         config = BatchConfig(
             generate=GenerateConfig(
