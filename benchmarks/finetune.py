@@ -26,7 +26,7 @@ URDF's for pybullet objects):
     (``finetune_model(gravity_input=True)``);
   - ``views_exec_24x4``, ``views_exec_48x2``: as many executions as ``views_exec_96``, on
     fewer views, each view's candidates picked under 4 (2) physics draws
-    (``DataOptions.scene_draws``); ``views_exec_96x2``: 96 views, 2 draws each;
+    (``DataOptions.scene_draws``);
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
@@ -75,6 +75,8 @@ NOVEL = (
     "pybullet_009",
 )
 REGRESSION = ("005_tomato_soup_can", "009_gelatin_box", "013_apple", "037_scissors")
+EXECUTED = {"scene_labels": "executed", "scene_physics": "training"}
+"""Table-view candidates executed in MuJoCo under physics drawn per view."""
 VARIANTS = {
     "dataset": {"scene_views": 0},
     "views_fc": {"scene_labels": "force-closure", "scene_views": 48},
@@ -83,69 +85,18 @@ VARIANTS = {
         "scene_physics": "nominal",
         "scene_views": 48,
     },
-    "views_exec": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 48},
-    "views_exec_96": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 96},
-    "views_exec_192": {"scene_labels": "executed", "scene_physics": "training", "scene_views": 192},
-    "views_exec_rank": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 48,
-        "train": {"rank_weight": 1.0},
-    },
-    "views_exec_96_distill": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "train": {"replay_distill": 1.0},
-    },
-    "views_exec_2x48": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "rounds": 2,
-    },
-    "views_exec_3x32": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "rounds": 3,
-    },
-    "views_exec_96_slip3": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "scene_slip_mid": 0.003,
-    },
-    "views_exec_96_gravity": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "gravity_input": True,
-    },
-    "views_exec_24x4": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 24,
-        "scene_draws": 4,
-    },
-    "views_exec_48x2": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 48,
-        "scene_draws": 2,
-    },
-    "views_exec_96x2": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "scene_draws": 2,
-    },
-    "views_exec_96_6ep": {
-        "scene_labels": "executed",
-        "scene_physics": "training",
-        "scene_views": 96,
-        "train": {"epochs": 6},
-    },
+    "views_exec": {**EXECUTED, "scene_views": 48},
+    "views_exec_96": {**EXECUTED, "scene_views": 96},
+    "views_exec_192": {**EXECUTED, "scene_views": 192},
+    "views_exec_rank": {**EXECUTED, "scene_views": 48, "train": {"rank_weight": 1.0}},
+    "views_exec_96_distill": {**EXECUTED, "scene_views": 96, "train": {"replay_distill": 1.0}},
+    "views_exec_2x48": {**EXECUTED, "scene_views": 96, "rounds": 2},
+    "views_exec_3x32": {**EXECUTED, "scene_views": 96, "rounds": 3},
+    "views_exec_96_slip3": {**EXECUTED, "scene_views": 96, "scene_slip_mid": 0.003},
+    "views_exec_96_gravity": {**EXECUTED, "scene_views": 96, "gravity_input": True},
+    "views_exec_24x4": {**EXECUTED, "scene_views": 24, "scene_draws": 4},
+    "views_exec_48x2": {**EXECUTED, "scene_views": 48, "scene_draws": 2},
+    "views_exec_96_6ep": {**EXECUTED, "scene_views": 96, "train": {"epochs": 6}},
 }
 HEADLINE = "views_exec_96"
 STAGE = ("train", "rounds", "gravity_input")
