@@ -143,7 +143,7 @@ def scene_examples(
     threads: int = EXECUTION_THREADS,
     slip_mid: float = 0.0,
     draws: int = 1,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, np.ndarray]:
     """Online candidates on ``num_views`` simulated views of ``mesh``, labelled.
 
     Each view puts the mesh on the table in a random stable pose, captures one depth view and
@@ -216,11 +216,9 @@ def scene_examples(
     boxes = gripper.boxes().collision
     points, centroids, classes_all, view_all = [], [], [], []
     counts: dict[str, int] = {}
+    drawn = sim is not None and physics == "training"  # executed under per-view draws
     for view_number in range(num_views):
-        executed = sim is not None and physics == "training"
-        view_draws = (
-            [TRAINING.draw(physics_rng) for _ in range(draws)] if executed else [NOMINAL_DRAW]
-        )
+        view_draws = [TRAINING.draw(physics_rng) for _ in range(draws)] if drawn else [NOMINAL_DRAW]
         pose = sample_resting_pose(mesh, rng)
         if sim is not None:
             with sim.physics(view_draws[0].physics):
@@ -271,7 +269,7 @@ def scene_examples(
         "scene_views": num_views,
         "scene_labels": labels,
         "scene_physics": physics if labels == "executed" else None,
-        "scene_draws": draws if labels == "executed" and physics == "training" else 1,
+        "scene_draws": draws if drawn else 1,
         "scene_candidates": len(labels_all),
         "scene_outcomes": counts,
         "scene_mass": inertia.mass,
