@@ -35,7 +35,10 @@ def test_on_a_noisy_sphere_the_neighbourhood_is_much_closer_to_the_truth_than_a_
     assert np.median(triangle_error) > 4.0
     assert np.median(smoothed_error) < np.median(triangle_error) / 2.5
     assert np.quantile(smoothed_error, 0.99) < 12.0
-    assert counts.min() > 20  # about 50 samples within 2 mm at 4 per mm²
+    # About 50 samples within 2 mm at 4 per mm²; a probe on a sliver whose noisy normal points
+    # into the sphere finds only its own face's samples facing its way.
+    outward = np.sum(probe.normals * truth, axis=1) > 0
+    assert counts[outward].min() > 20
     np.testing.assert_allclose(np.linalg.norm(smoothed, axis=1), 1.0)
 
 
@@ -96,3 +99,46 @@ def test_rim_normals_change_only_where_an_edge_crosses_the_rim():
     assert np.all(counts > 0)
     with pytest.raises(ValueError):
         rim_normals(cloud, points, references, rims[:1])
+
+
+def test_the_normal_cloud_gives_each_face_its_share_of_samples():
+    """Stratified by area: every face's count is within one of its share, the points lie on
+    their faces, and the total is the requested count up to the rounding."""
+    from grasptune.geometry.surface import sample_stratified
+
+    mesh = noisy(trimesh.creation.icosphere(subdivisions=3, radius=0.03), 0.0005)
+    samples = sample_stratified(mesh, 20_000, np.random.default_rng(0))
+    share = 20_000 * mesh.area_faces / mesh.area
+    counts = np.bincount(samples.faces, minlength=len(mesh.faces))
+    assert np.all(np.abs(counts - share) < 1.0)
+    assert abs(len(samples.faces) - 20_000) < 4 * math.sqrt(len(mesh.faces))
+    closest, distance, _ = trimesh.proximity.closest_point(mesh, samples.points[::50])
+    assert distance.max() < 1e-9
+    np.testing.assert_allclose(samples.normals, mesh.face_normals[samples.faces])
+
+
+def test_stratified_samples_make_the_neighbourhood_normal_less_noisy():
+    """On a noisy sphere the same density of independently drawn samples adds the noise of
+    multinomial counts per face to the mean; the stratified cloud's normals are closer to the
+    radial truth."""
+    import grasptune.geometry.normals as normals_module
+    from grasptune.geometry.surface import sample_count
+
+    sphere = noisy(trimesh.creation.icosphere(subdivisions=6, radius=0.04), 0.00005, seed=3)
+    probe = sample_uniform(sphere, 3000, np.random.default_rng(1))
+    truth = probe.points / np.linalg.norm(probe.points, axis=1, keepdims=True)
+    stratified = normal_cloud(sphere, 0.002, np.random.default_rng(2))
+    draws = sample_uniform(
+        sphere, sample_count(sphere.area, 0.0005, least=64), np.random.default_rng(2)
+    )
+    independent = stratified._replace(
+        grid=normals_module.build_grid(draws.points, stratified.grid.cell_size),
+    )
+    independent = independent._replace(
+        normals=np.ascontiguousarray(draws.normals[independent.grid.order], dtype=np.float64)
+    )
+    errors = {}
+    for name, cloud in (("stratified", stratified), ("independent", independent)):
+        normals, _ = neighbourhood_normals(cloud, probe.points, probe.normals)
+        errors[name] = np.median(angles_deg(normals, truth))
+    assert errors["stratified"] < 0.85 * errors["independent"], errors

@@ -5,8 +5,10 @@ often tens of degrees off the surface a finger pad presses on, and force closure
 is wrong in a large share of grasps. Here the normal at a point is the area-weighted mean of the
 face normals of the surface within ``radius`` of it (2 mm by default, about a ninth of a pad's
 side, :data:`grasptune.constants.CONTACT_NORMAL_RADIUS`), estimated from a dense uniform cloud of
-surface samples that carry their face's normal (uniform by area, so a plain mean of the samples'
-normals is an area-weighted mean of the faces').
+surface samples that carry their face's normal. Each face gets its area's share of the samples
+(within one, :func:`grasptune.geometry.surface.sample_stratified`), so a plain mean of the
+samples' normals is an area-weighted mean of the faces' (independent draws would make the
+counts per face multinomial, a noise of their own in the mean).
 
 Two passes keep the mean to one side of the surface:
 
@@ -42,7 +44,7 @@ import numpy as np
 from numba import njit, prange
 
 from grasptune.geometry.point_grid import PointGrid, build_grid
-from grasptune.geometry.surface import sample_count, sample_uniform
+from grasptune.geometry.surface import sample_count, sample_stratified
 
 if TYPE_CHECKING:
     import trimesh
@@ -78,7 +80,8 @@ def normal_cloud(
     rng: np.random.Generator,
     spacing: float = NORMAL_SAMPLE_SPACING,
 ) -> NormalCloud:
-    """Sample ``mesh`` uniformly (one point per ``spacing``² of area) for normal queries.
+    """Sample ``mesh`` by area (one point per ``spacing``² of it, each face its share) for normal
+    queries.
 
     Args:
         mesh: the object, metres.
@@ -88,7 +91,7 @@ def normal_cloud(
     """
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"the normal radius must be a positive length, got {radius}")
-    samples = sample_uniform(mesh, sample_count(mesh.area, spacing, least=64), rng)
+    samples = sample_stratified(mesh, sample_count(mesh.area, spacing, least=64), rng)
     # Cells of one radius, or coarser on a large object so that the dense grid stays small.
     cell = max(radius, float(np.ptp(samples.points, axis=0).max()) / MAX_CELLS_PER_AXIS)
     grid = build_grid(samples.points, cell)

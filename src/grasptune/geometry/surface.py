@@ -45,6 +45,34 @@ def sample_uniform(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator) 
     return SurfaceSamples(points, mesh.face_normals[faces], faces)
 
 
+def sample_stratified(
+    mesh: trimesh.Trimesh, count: int, rng: np.random.Generator
+) -> SurfaceSamples:
+    """About ``count`` points, each face getting its share of them by area, placed uniformly in it.
+
+    A face whose share is ``k + f`` (``k`` whole, ``0 <= f < 1``) gets ``k`` points, and one more
+    with probability ``f``; the points are in face order. Unlike :func:`sample_uniform`, whose
+    per-face counts are multinomial, the number of points on each face is within one of its
+    area's share, so a mean over the points of a small neighbourhood weighs its faces by their
+    areas up to that rounding (what the normal cloud needs, :mod:`grasptune.geometry.normals`).
+    The expected total is ``count``; the drawn one differs by the rounding's sum.
+    """
+    areas = mesh.area_faces
+    total = float(areas.sum())
+    if not (np.isfinite(total) and total > 0):
+        raise ValueError("the mesh has no surface area to sample")
+    share = count * areas / total
+    per_face = np.floor(share).astype(np.int64)
+    per_face += rng.random(len(share)) < share - per_face
+    faces = np.repeat(np.arange(len(per_face)), per_face)
+    u, v = rng.random(len(faces)), rng.random(len(faces))
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    tri = mesh.triangles[faces]  # (N, 3, 3)
+    points = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+    return SurfaceSamples(points, mesh.face_normals[faces], faces)
+
+
 def sample_even(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator) -> SurfaceSamples:
     """Points about ``spacing`` metres apart over the whole surface.
 
