@@ -205,6 +205,7 @@ def label_quality(mu: np.ndarray, truth: np.ndarray) -> dict:
         "grasps": len(mu),
         "good": int(good.sum()),
         "false_good": float(np.mean(truth[good] > GOOD)) if good.any() else float("nan"),
+        "false_good_count": int(np.sum(truth[good] > GOOD)),
         "bucket_agreement": float(np.mean(labels == true_labels)),
         "median_abs_angle_error_deg": float(
             np.degrees(np.median(np.abs(np.arctan(mu) - np.arctan(np.minimum(truth, 1e6)))))
@@ -353,11 +354,14 @@ def physics_part(objects: Path, num_grasps: int, seed: int, work: Path) -> list[
 
 
 def render(
-    primitive_rows: list[dict], scan_rows: list[dict], physics_rows: list[dict]
+    primitive_rows: list[dict], scan_rows: list[dict], physics_rows: list[dict], grasps: int
 ) -> tuple[str, list[str]]:
+    from grasptune.evaluation.statistics import wilson_interval
+
     lines = [
-        'Primitives with scan-like noise (1,500 orientation-method grasps each; "good" = '
-        f"μ ≤ {GOOD}; truth: the exact shape with analytic normals):",
+        f"Primitives with scan-like noise ({grasps:,} orientation-method grasps each; "
+        f'"good" = μ ≤ {GOOD}; truth: the exact shape with analytic normals; the share of good '
+        "labels not good in truth with its 95 % Wilson interval):",
         "",
         "| object | noise (mm) | contacts, normals | truth | good | good not good in truth "
         "| same PointNetGPD bucket | median angle error |",
@@ -366,9 +370,11 @@ def render(
     names = {"before": "centre line, triangle", "normals": "centre line, 2 mm",
              "pads": "pads, 2 mm"}  # fmt: skip
     for r in primitive_rows:
+        low, high = wilson_interval(r["false_good_count"], r["good"])
         lines.append(
             f"| {r['object']} | {r['noise_mm']:g} | {names[r['model']]} | {r['truth']} | "
-            f"{r['good']} | {r['false_good']:.1%} | {r['bucket_agreement']:.1%} | "
+            f"{r['good']} | {r['false_good']:.1%} ({low:.1%}–{high:.1%}) | "
+            f"{r['bucket_agreement']:.1%} | "
             f"{r['median_abs_angle_error_deg']:.2f}° |"
         )
     lines += [
@@ -430,7 +436,7 @@ def render(
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--noise", type=float, nargs="+", default=[0.05, 0.1], help="mm")
-    parser.add_argument("--grasps", type=int, default=1500)
+    parser.add_argument("--grasps", type=int, default=6000, help="per primitive and noise level")
     parser.add_argument("--objects", type=Path, default=DEFAULT_OBJECTS)
     parser.add_argument("--only", nargs="*", help="shared objects to use (default all)")
     parser.add_argument("--no-scans", action="store_true")
@@ -449,7 +455,7 @@ def main() -> int:
 
         work = Path(tempfile.mkdtemp(prefix="contacts-bench-"))
         physics_rows = physics_part(args.objects, args.sim_grasps, args.seed, work)
-    body, summary = render(primitive_rows, scan_rows, physics_rows)
+    body, summary = render(primitive_rows, scan_rows, physics_rows, args.grasps)
     print(body)
     for line in summary:
         print(line)
