@@ -83,20 +83,27 @@ def primitive(name: str) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     return coarse, exact
 
 
+def _nearer_cap(points: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """(M,) whether the exact cylinder's cap is nearer to each point than its side."""
+    return 0.045 - np.abs(points[:, 2]) < 0.03 - radius
+
+
 def analytic_normals(name: str, points: np.ndarray) -> np.ndarray:
-    """Outward normals of the exact primitive at (M, 3) points on (or just inside) it."""
+    """Outward normals of the exact primitive at (M, 3) points on (or just inside) it: of the
+    nearest face (by distance, so that a point 0.1 mm inside an edge gets the face it is nearer
+    to whatever the box's extents)."""
     if name == "sphere":
         return points / np.linalg.norm(points, axis=-1, keepdims=True)
     if name == "box":
         half = np.array([0.03, 0.02, 0.04])
-        axis = np.argmax(np.abs(points) / half, axis=-1)
+        axis = np.argmin(half - np.abs(points), axis=-1)
         out = np.zeros_like(points)
         out[np.arange(len(points)), axis] = np.sign(points[np.arange(len(points)), axis])
         return out
     radial = points.copy()
     radial[:, 2] = 0.0
     r = np.linalg.norm(radial, axis=-1)
-    cap = np.abs(points[:, 2]) / 0.045 > r / 0.03
+    cap = _nearer_cap(points, r)
     out = radial / np.maximum(r, 1e-12)[:, None]
     out[cap] = np.array([0.0, 0.0, 1.0]) * np.sign(points[cap, 2])[:, None]
     return out
@@ -127,7 +134,7 @@ def _edge_normals(name: str, points: np.ndarray) -> np.ndarray:
         edge = (np.abs(0.03 - r) <= EDGE_TOLERANCE) & (
             np.abs(0.045 - np.abs(points[:, 2])) <= EDGE_TOLERANCE
         )
-        cap = np.abs(points[:, 2]) / 0.045 > r / 0.03  # the nearest is the cap: the other is radial
+        cap = _nearer_cap(points, r)  # the nearest is the cap: the other is radial
         other = np.where(
             cap[:, None],
             radial / np.maximum(r, 1e-12)[:, None],
