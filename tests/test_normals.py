@@ -63,6 +63,29 @@ def test_a_contact_next_to_an_edge_gets_its_face_normal_not_the_mean_of_both_fac
     assert angles_deg(normals, np.array([[1.0, 0.0, 0.0]]))[0] < 1e-6
 
 
+def test_on_a_noisy_box_a_contact_within_half_a_millimetre_of_an_edge_keeps_its_face():
+    """Scan-like noise (0.05 mm on 1.5 mm triangles): the 2 mm neighbourhood of a point 0.1-0.5
+    mm from the edge between the +x and +y faces holds both faces; the normal is the face the
+    point lies on, within the noise, on either side (a weighted mean would lean 10-30° towards
+    the other face)."""
+    vertices, faces = trimesh.remesh.subdivide_to_size(
+        *(lambda b: (b.vertices, b.faces))(trimesh.creation.box(extents=(0.06, 0.04, 0.08))),
+        max_edge=0.0015,
+    )
+    box = noisy(trimesh.Trimesh(vertices, faces), 0.00005, seed=1)
+    cloud = normal_cloud(box, 0.002, np.random.default_rng(2))
+    gaps = np.array([0.0001, 0.0002, 0.0003, 0.0005])
+    on_x = np.stack([np.full(4, 0.03), 0.02 - gaps, np.linspace(-0.02, 0.02, 4)], axis=1)
+    on_y = np.stack([0.03 - gaps, np.full(4, 0.02), np.linspace(-0.02, 0.02, 4)], axis=1)
+    between = np.tile([[1.0, 1.0, 0.0]], (4, 1)) / math.sqrt(2.0)  # faces both
+    for points, face in ((on_x, [1.0, 0.0, 0.0]), (on_y, [0.0, 1.0, 0.0])):
+        normals, counts = neighbourhood_normals(cloud, points, between)
+        assert np.all(angles_deg(normals, np.array([face])) < 2.0), angles_deg(
+            normals, np.array([face])
+        )
+        assert counts.min() > 8
+
+
 def test_a_reference_pointing_off_the_surface_side_still_finds_the_surface_normal():
     """A noisy triangle can be tilted by tens of degrees: any reference on the right side gives
     the surface's normal (here a flat face, exact)."""
@@ -112,7 +135,7 @@ def test_the_normal_cloud_gives_each_face_its_share_of_samples():
     counts = np.bincount(samples.faces, minlength=len(mesh.faces))
     assert np.all(np.abs(counts - share) < 1.0)
     assert abs(len(samples.faces) - 20_000) < 4 * math.sqrt(len(mesh.faces))
-    closest, distance, _ = trimesh.proximity.closest_point(mesh, samples.points[::50])
+    _, distance, _ = trimesh.proximity.closest_point(mesh, samples.points[::50])
     assert distance.max() < 1e-9
     np.testing.assert_allclose(samples.normals, mesh.face_normals[samples.faces])
 

@@ -10,7 +10,8 @@ surface samples that carry their face's normal. Each face gets its area's share 
 samples' normals is an area-weighted mean of the faces' (independent draws would make the
 counts per face multinomial, a noise of their own in the mean).
 
-Two passes keep the mean to one side of the surface:
+Two passes keep the mean to one side of the surface, and a split keeps it to one face of a sharp
+edge:
 
 1. the samples whose normal points the same way as a *reference* normal (dot product > 0): the
    triangle's own normal, or the direction a pad comes from. The far side of a thin wall (a mug's
@@ -20,7 +21,15 @@ Two passes keep the mean to one side of the surface:
    towards the face that holds most of the neighbourhood, so a contact 1 mm from a box's edge
    gets close to its face's normal, not the mean of the two faces, while the result changes
    smoothly with the contact's place (a hard cut would flip between the faces from one sample
-   to the next).
+   to the next);
+3. except where the neighbourhood holds two faces of a sharp edge: where the first pass's
+   samples spread (:data:`SPLIT_RESULTANT`), their normals are split in two groups
+   (two-means), and if both are tight, at least 45° apart and each a fifth of the samples, the
+   normal is the plain mean of the group whose plane passes nearer to the point. Within half a
+   millimetre of a box's edge the second pass still leans 10-30° towards the other face; the
+   split gives the face the point lies on, and changes only where the point crosses the edge,
+   as the surface's own normal does. Curved and noisy surfaces do not split into two tight
+   groups and keep the second pass.
 
 Where no sample passes, the reference is returned (count 0).
 
@@ -150,6 +159,89 @@ def _mean_normal(points, normals, cell_start, grid_origin, cell, dims, q, ref, r
     return sx, sy, sz, len(near)
 
 
+#: A neighbourhood whose facing samples have a mean resultant length below this (the length of
+#: the mean of their unit normals: 1 when all are parallel, about 0.998 on a face with 3° of scan
+#: noise, 0.71-0.9 across a box's edge) may hold two faces of an edge and is tried for a split.
+SPLIT_RESULTANT = 0.98
+
+#: A split stands where its two groups' mean normals are at least 45° apart (this cosine) ...
+SPLIT_COS = math.cos(math.radians(45.0))
+
+#: ... the smaller group holds at least this share of the samples (a few samples of an
+#: outlying triangle are not a face) ...
+SPLIT_SHARE = 0.2
+
+#: ... and each group is a face: its mean resultant length is at least this (about 0.998 on a
+#: face with scan-like noise; noise scattered widely over a curved surface splits into two loose
+#: halves instead).
+SPLIT_GROUP_RESULTANT = 0.98
+
+
+@njit(cache=True, inline="always")
+def _face_of_point(points, normals, near, q):
+    """Two-means split of the normals of the samples ``near`` (grid indices) of ``q``: the plain
+    mean normal of the group whose plane (through its samples' centroid, along their mean
+    normal) passes nearer to ``q``, as (x, y, z, count), or count 0 where the groups are not two
+    faces (:data:`SPLIT_COS`, :data:`SPLIT_SHARE`, :data:`SPLIT_GROUP_RESULTANT`). The groups
+    start from the normal of the sample nearest to ``q`` and the one most unlike it. Scalars
+    only: it runs inside a parallel loop."""
+    m = len(near)
+    nearest, nearest_d2 = 0, np.inf
+    for j in range(m):
+        k = near[j]
+        d2 = (points[k, 0] - q[0]) ** 2 + (points[k, 1] - q[1]) ** 2 + (points[k, 2] - q[2]) ** 2
+        if d2 < nearest_d2:
+            nearest, nearest_d2 = j, d2
+    k = near[nearest]
+    ax, ay, az = normals[k, 0], normals[k, 1], normals[k, 2]
+    far, far_dot = 0, np.inf
+    for j in range(m):
+        k = near[j]
+        dot = normals[k, 0] * ax + normals[k, 1] * ay + normals[k, 2] * az
+        if dot < far_dot:
+            far, far_dot = j, dot
+    k = near[far]
+    bx, by, bz = normals[k, 0], normals[k, 1], normals[k, 2]
+    count_a, length_a, length_b = 0, 0.0, 0.0
+    pax, pay, paz, pbx, pby, pbz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for _ in range(4):
+        sax, say, saz, sbx, sby, sbz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        pax, pay, paz, pbx, pby, pbz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        count_a = 0
+        for j in range(m):
+            k = near[j]
+            nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]
+            if nx * ax + ny * ay + nz * az >= nx * bx + ny * by + nz * bz:
+                sax, say, saz = sax + nx, say + ny, saz + nz
+                pax, pay, paz = pax + points[k, 0], pay + points[k, 1], paz + points[k, 2]
+                count_a += 1
+            else:
+                sbx, sby, sbz = sbx + nx, sby + ny, sbz + nz
+                pbx, pby, pbz = pbx + points[k, 0], pby + points[k, 1], pbz + points[k, 2]
+        length_a = math.sqrt(sax * sax + say * say + saz * saz)
+        length_b = math.sqrt(sbx * sbx + sby * sby + sbz * sbz)
+        if count_a == 0 or count_a == m or length_a == 0.0 or length_b == 0.0:
+            return 0.0, 0.0, 0.0, 0
+        ax, ay, az = sax / length_a, say / length_a, saz / length_a
+        bx, by, bz = sbx / length_b, sby / length_b, sbz / length_b
+    count_b = m - count_a
+    if min(count_a, count_b) < SPLIT_SHARE * m:
+        return 0.0, 0.0, 0.0, 0
+    if length_a < SPLIT_GROUP_RESULTANT * count_a or length_b < SPLIT_GROUP_RESULTANT * count_b:
+        return 0.0, 0.0, 0.0, 0
+    if ax * bx + ay * by + az * bz > SPLIT_COS:
+        return 0.0, 0.0, 0.0, 0
+    off_a = abs(
+        (q[0] - pax / count_a) * ax + (q[1] - pay / count_a) * ay + (q[2] - paz / count_a) * az
+    )
+    off_b = abs(
+        (q[0] - pbx / count_b) * bx + (q[1] - pby / count_b) * by + (q[2] - pbz / count_b) * bz
+    )
+    if off_a <= off_b:
+        return ax, ay, az, count_a
+    return bx, by, bz, count_b
+
+
 @njit(cache=True, parallel=True)
 def _neighbourhood_normals(
     points, normals, cell_start, grid_origin, cell, dims, queries, references, radius, power,
@@ -169,6 +261,15 @@ def _neighbourhood_normals(
         if n == 0 or length == 0.0:
             continue
         first = np.array([sx / length, sy / length, sz / length])
+        if length < SPLIT_RESULTANT * n:
+            near = _facing_near(
+                points, normals, cell_start, grid_origin, cell, dims, q, ref, radius
+            )
+            fx, fy, fz, fn = _face_of_point(points, normals, near, q)
+            if fn > 0:
+                out[i, 0], out[i, 1], out[i, 2] = fx, fy, fz
+                counts[i] = fn
+                continue
         sx, sy, sz, n = _mean_normal(
             points, normals, cell_start, grid_origin, cell, dims, q, first, radius, power
         )
