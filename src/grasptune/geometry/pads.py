@@ -300,6 +300,180 @@ def _outside_a_plane(poly, lo, hi):
     return False
 
 
+@njit(cache=True)
+def _clipped_surface(centroids, cell_start, grid_origin, cell, dims, corners, radii, rot, origin,
+                     lo, hi, query, depth, x0, x1, z0, z1):  # fmt: skip
+    """The triangles that reach into one grasp's closing-region box (``lo``, ``hi``, grasp
+    frame), clipped to it, and the extremes along y over them.
+
+    Returns ``(live, polys, sizes, triangle_of, low, high, span, y_min, y_max, in_min,
+    in_max)``: the first ``live`` rows of ``polys`` (P, _MAX_KEPT, 3) are the clipped polygons
+    (``sizes`` vertices each, grasp frame) of the sorted triangles ``triangle_of``, each with its
+    extent along y (``low``, ``high``) and along x and z (``span``: lo, hi, lo, hi); ``y_min`` and
+    ``y_max`` are the extremes over the whole pad face, ``in_min`` and ``in_max`` over the face
+    less its border (``x0..x1``, ``z0..z1``). ``live`` is 0 where nothing reaches into the box.
+    """
+    held = visit_box(
+        centroids, cell_start, grid_origin, cell, dims, rot, origin, query[0], query[1],
+        _NO_POINTS, 0, True,
+    )  # fmt: skip
+    n = max(held, 0)
+    polys = np.empty((n, _MAX_KEPT, 3), np.float64)
+    sizes = np.empty(n, np.int64)
+    triangle_of = np.empty(n, np.int64)
+    low = np.empty(n, np.float64)
+    high = np.empty(n, np.float64)
+    span = np.empty((n, 4), np.float64)
+    y_min, y_max, in_min, in_max = np.inf, -np.inf, np.inf, -np.inf
+    if n == 0:
+        return 0, polys, sizes, triangle_of, low, high, span, y_min, y_max, in_min, in_max
+    hits = np.empty((n, 4), np.float64)
+    n = visit_box(
+        centroids, cell_start, grid_origin, cell, dims, rot, origin, query[0], query[1], hits, 0
+    )
+    tmp = np.empty((_MAX_VERTICES, 3), np.float64)
+    inner = np.empty((_MAX_VERTICES, 3), np.float64)
+    live = 0
+    # A centroid in the box is a point of the surface there, so the extremes lie at least that
+    # far out: triangles wholly short of both bounds cannot change them or a patch.
+    reach_lo, reach_hi = _needed_reach(hits, n, lo, hi, x0, x1, z0, z1, depth)
+    for h in range(n):
+        t = int(hits[h, 3])
+        r = radii[t]  # the triangle reaches at most r from its centroid
+        if hits[h, 0] < lo[0] - r or hits[h, 0] > hi[0] + r:
+            continue
+        if hits[h, 2] < lo[2] - r or hits[h, 2] > hi[2] + r:
+            continue
+        if hits[h, 1] - r > reach_lo and hits[h, 1] + r < reach_hi:
+            continue
+        poly = polys[live]
+        for v in range(3):
+            px = corners[t, v, 0] - origin[0]
+            py = corners[t, v, 1] - origin[1]
+            pz = corners[t, v, 2] - origin[2]
+            poly[v, 0] = rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz
+            poly[v, 1] = rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz
+            poly[v, 2] = rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz
+        if _outside_a_plane(poly, lo, hi):
+            continue
+        m = 3
+        if not _inside(poly, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]):
+            for v in range(3):
+                tmp[v, 0], tmp[v, 1], tmp[v, 2] = poly[v, 0], poly[v, 1], poly[v, 2]
+            m = _clip_xz(tmp, 3, lo[0], hi[0], lo[2], hi[2], inner)
+            m = _clip(tmp, m, 1, lo[1], True, inner)
+            m = _clip(inner, m, 1, hi[1], False, tmp)
+            if m == 0:
+                continue
+            for v in range(m):
+                poly[v, 0], poly[v, 1], poly[v, 2] = tmp[v, 0], tmp[v, 1], tmp[v, 2]
+        k = live
+        live += 1
+        sizes[k] = m
+        triangle_of[k] = t
+        low[k], high[k] = np.inf, -np.inf
+        span[k, 0], span[k, 1], span[k, 2], span[k, 3] = np.inf, -np.inf, np.inf, -np.inf
+        for v in range(m):
+            low[k] = min(low[k], poly[v, 1])
+            high[k] = max(high[k], poly[v, 1])
+            span[k, 0] = min(span[k, 0], poly[v, 0])
+            span[k, 1] = max(span[k, 1], poly[v, 0])
+            span[k, 2] = min(span[k, 2], poly[v, 2])
+            span[k, 3] = max(span[k, 3], poly[v, 2])
+        y_min = min(y_min, low[k])
+        y_max = max(y_max, high[k])
+        if span[k, 0] >= x0 and span[k, 1] <= x1 and span[k, 2] >= z0 and span[k, 3] <= z1:
+            in_min = min(in_min, low[k])  # wholly inside the face less its border
+            in_max = max(in_max, high[k])
+            continue
+        if span[k, 1] < x0 or span[k, 0] > x1 or span[k, 3] < z0 or span[k, 2] > z1:
+            continue  # wholly in the border
+        for v in range(m):
+            inner[v, 0], inner[v, 1], inner[v, 2] = poly[v, 0], poly[v, 1], poly[v, 2]
+        mi = _clip_xz(inner, m, x0, x1, z0, z1, tmp)
+        for v in range(mi):
+            in_min = min(in_min, inner[v, 1])
+            in_max = max(in_max, inner[v, 1])
+    return live, polys, sizes, triangle_of, low, high, span, y_min, y_max, in_min, in_max
+
+
+@njit(cache=True)
+def _side_contact(polys, sizes, triangle_of, low, high, span, live, side, extreme, depth,
+                  face_ids, inner_lo, inner_hi):  # fmt: skip
+    """One pad's contact over a grasp's :func:`_clipped_surface` (side 0: the −y pad, whose
+    extreme is the smallest y; 1: the +y pad).
+
+    Returns ``(x, y, z, area, face, rim_axis)``: the contact in the grasp frame (the patch's
+    area-weighted centroid, or its point nearest the centroid where that lies farther than
+    :data:`SNAP_DISTANCE` from it), the patch's area (m²), the mesh face nearest the contact
+    and the rim side the extreme lies at (:func:`_rim_axis`; meaningful only where the rim
+    touches first).
+    """
+    sign = -1.0 if side == 0 else 1.0  # the patch: sign · (y − extreme) ≥ −depth
+    bound = extreme - sign * depth
+    near = np.empty(live, np.int64)
+    inner = np.empty((_MAX_VERTICES, 3), np.float64)
+    count = 0  # the polygons reaching into the patch
+    for k in range(live):
+        if (low[k] <= bound) if side == 0 else (high[k] >= bound):
+            near[count] = k
+            count += 1
+    # Where the extreme lies: the mean of the vertices tied at it.
+    sx, sz, ties = 0.0, 0.0, 0
+    for j in range(count):
+        k = near[j]
+        for v in range(sizes[k]):
+            if sign * (polys[k, v, 1] - extreme) >= -EXTREME_TIE:
+                sx += polys[k, v, 0]
+                sz += polys[k, v, 2]
+                ties += 1
+    sx /= ties
+    sz /= ties
+    rim_axis = _rim_axis(sx, sz, inner_lo, inner_hi)
+    area, cx, cy, cz = 0.0, 0.0, 0.0, 0.0
+    for j in range(count):
+        k = near[j]
+        m = _patch_part(polys[k], sizes[k], low[k], high[k], bound, side, inner)
+        for i in range(1, m - 1):
+            ux = inner[i, 0] - inner[0, 0]
+            uy = inner[i, 1] - inner[0, 1]
+            uz = inner[i, 2] - inner[0, 2]
+            wx = inner[i + 1, 0] - inner[0, 0]
+            wy = inner[i + 1, 1] - inner[0, 1]
+            wz = inner[i + 1, 2] - inner[0, 2]
+            a = 0.5 * math.sqrt(
+                (uy * wz - uz * wy) ** 2 + (uz * wx - ux * wz) ** 2 + (ux * wy - uy * wx) ** 2
+            )
+            area += a
+            cx += a * (inner[0, 0] + inner[i, 0] + inner[i + 1, 0]) / 3.0
+            cy += a * (inner[0, 1] + inner[i, 1] + inner[i + 1, 1]) / 3.0
+            cz += a * (inner[0, 2] + inner[i, 2] + inner[i + 1, 2]) / 3.0
+    if area > 0.0:
+        cx, cy, cz = cx / area, cy / area, cz / area
+    else:  # the patch is an edge or a point seen edge-on
+        cx, cy, cz = sx, extreme, sz
+    best, bx, by, bz, face = np.inf, cx, cy, cz, -1
+    for j in range(count):
+        k = near[j]
+        # No point of a polygon is nearer than its bounding box.
+        dx = max(span[k, 0] - cx, 0.0, cx - span[k, 1])
+        dy = max(low[k] - cy, 0.0, cy - high[k])
+        dz = max(span[k, 2] - cz, 0.0, cz - span[k, 3])
+        if dx * dx + dy * dy + dz * dz >= best:
+            continue
+        m = _patch_part(polys[k], sizes[k], low[k], high[k], bound, side, inner)
+        if m == 0:
+            continue
+        d, qx, qy, qz = _closest_on_polygon(cx, cy, cz, inner, m)
+        if d < best:
+            best, bx, by, bz, face = d, qx, qy, qz, face_ids[triangle_of[k]]
+            if best == 0.0:
+                break
+    if best > SNAP_DISTANCE * SNAP_DISTANCE:
+        cx, cy, cz = bx, by, bz
+    return cx, cy, cz, area, face, rim_axis
+
+
 @njit(cache=True, parallel=True)
 def _sweep_pads(centroids, cell_start, grid_origin, cell, dims, corners, face_ids, radii,
                 rotations, origins, box, query, depth, inner_lo, inner_hi, out_local, out_areas,
@@ -307,162 +481,26 @@ def _sweep_pads(centroids, cell_start, grid_origin, cell, dims, corners, face_id
     lo, hi = box[0], box[1]
     x0, x1, z0, z1 = inner_lo[0], inner_hi[0], inner_lo[1], inner_hi[1]
     for g in prange(rotations.shape[0]):
-        rot, origin = rotations[g], origins[g]
-        held = visit_box(
-            centroids, cell_start, grid_origin, cell, dims, rot, origin, query[0], query[1],
-            _NO_POINTS, 0, True,
+        live, polys, sizes, triangle_of, low, high, span, y_min, y_max, in_min, in_max = (
+            _clipped_surface(
+                centroids, cell_start, grid_origin, cell, dims, corners, radii, rotations[g],
+                origins[g], lo, hi, query, depth, x0, x1, z0, z1,
+            )
         )  # fmt: skip
-        if held == 0:
-            continue
-        hits = np.empty((held, 4), np.float64)
-        n = visit_box(
-            centroids, cell_start, grid_origin, cell, dims, rot, origin, query[0], query[1],
-            hits, 0,
-        )  # fmt: skip
-        # The triangles that reach into the box, clipped to it: ``live`` of them, each with its
-        # extent along y (low, high) and along x and z (span: lo, hi, lo, hi).
-        polys = np.empty((n, _MAX_KEPT, 3), np.float64)
-        sizes = np.empty(n, np.int64)
-        triangle_of = np.empty(n, np.int64)
-        low = np.empty(n, np.float64)
-        high = np.empty(n, np.float64)
-        span = np.empty((n, 4), np.float64)
-        tmp = np.empty((_MAX_VERTICES, 3), np.float64)
-        inner = np.empty((_MAX_VERTICES, 3), np.float64)
-        live = 0
-        # A centroid in the box is a point of the surface there, so the extremes lie at least
-        # that far out: triangles wholly short of both bounds cannot change them or a patch.
-        reach_lo, reach_hi = _needed_reach(hits, n, lo, hi, x0, x1, z0, z1, depth)
-        y_min, y_max, in_min, in_max = np.inf, -np.inf, np.inf, -np.inf
-        for h in range(n):
-            t = int(hits[h, 3])
-            r = radii[t]  # the triangle reaches at most r from its centroid
-            if hits[h, 0] < lo[0] - r or hits[h, 0] > hi[0] + r:
-                continue
-            if hits[h, 2] < lo[2] - r or hits[h, 2] > hi[2] + r:
-                continue
-            if hits[h, 1] - r > reach_lo and hits[h, 1] + r < reach_hi:
-                continue
-            poly = polys[live]
-            for v in range(3):
-                px = corners[t, v, 0] - origin[0]
-                py = corners[t, v, 1] - origin[1]
-                pz = corners[t, v, 2] - origin[2]
-                poly[v, 0] = rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz
-                poly[v, 1] = rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz
-                poly[v, 2] = rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz
-            if _outside_a_plane(poly, lo, hi):
-                continue
-            m = 3
-            if not _inside(poly, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]):
-                for v in range(3):
-                    tmp[v, 0], tmp[v, 1], tmp[v, 2] = poly[v, 0], poly[v, 1], poly[v, 2]
-                m = _clip_xz(tmp, 3, lo[0], hi[0], lo[2], hi[2], inner)
-                m = _clip(tmp, m, 1, lo[1], True, inner)
-                m = _clip(inner, m, 1, hi[1], False, tmp)
-                if m == 0:
-                    continue
-                for v in range(m):
-                    poly[v, 0], poly[v, 1], poly[v, 2] = tmp[v, 0], tmp[v, 1], tmp[v, 2]
-            k = live
-            live += 1
-            sizes[k] = m
-            triangle_of[k] = t
-            low[k], high[k] = np.inf, -np.inf
-            span[k, 0], span[k, 1], span[k, 2], span[k, 3] = np.inf, -np.inf, np.inf, -np.inf
-            for v in range(m):
-                low[k] = min(low[k], poly[v, 1])
-                high[k] = max(high[k], poly[v, 1])
-                span[k, 0] = min(span[k, 0], poly[v, 0])
-                span[k, 1] = max(span[k, 1], poly[v, 0])
-                span[k, 2] = min(span[k, 2], poly[v, 2])
-                span[k, 3] = max(span[k, 3], poly[v, 2])
-            y_min = min(y_min, low[k])
-            y_max = max(y_max, high[k])
-            if span[k, 0] >= x0 and span[k, 1] <= x1 and span[k, 2] >= z0 and span[k, 3] <= z1:
-                in_min = min(in_min, low[k])  # wholly inside the face less its border
-                in_max = max(in_max, high[k])
-                continue
-            if span[k, 1] < x0 or span[k, 0] > x1 or span[k, 3] < z0 or span[k, 2] > z1:
-                continue  # wholly in the border
-            for v in range(m):
-                inner[v, 0], inner[v, 1], inner[v, 2] = poly[v, 0], poly[v, 1], poly[v, 2]
-            mi = _clip_xz(inner, m, x0, x1, z0, z1, tmp)
-            for v in range(mi):
-                in_min = min(in_min, inner[v, 1])
-                in_max = max(in_max, inner[v, 1])
         if live == 0:
             continue
         out_found[g] = True
         out_width[g] = y_max - y_min
         out_rim[g, 0] = in_min - y_min > RIM_LEAD
         out_rim[g, 1] = y_max - in_max > RIM_LEAD
-        near = np.empty(live, np.int64)
         for side in range(2):
-            sign = -1.0 if side == 0 else 1.0  # the patch: sign · (y − extreme) ≥ −depth
             extreme = y_min if side == 0 else y_max
-            bound = extreme - sign * depth
-            count = 0  # the polygons reaching into the patch
-            for k in range(live):
-                if (low[k] <= bound) if side == 0 else (high[k] >= bound):
-                    near[count] = k
-                    count += 1
-            # Where the extreme lies: the mean of the vertices tied at it.
-            sx, sz, ties = 0.0, 0.0, 0
-            for j in range(count):
-                k = near[j]
-                for v in range(sizes[k]):
-                    if sign * (polys[k, v, 1] - extreme) >= -EXTREME_TIE:
-                        sx += polys[k, v, 0]
-                        sz += polys[k, v, 2]
-                        ties += 1
-            sx /= ties
-            sz /= ties
+            cx, cy, cz, area, face, rim_axis = _side_contact(
+                polys, sizes, triangle_of, low, high, span, live, side, extreme, depth,
+                face_ids, inner_lo, inner_hi,
+            )  # fmt: skip
             if out_rim[g, side]:
-                out_axes[g, side] = _rim_axis(sx, sz, inner_lo, inner_hi)
-            area, cx, cy, cz = 0.0, 0.0, 0.0, 0.0
-            for j in range(count):
-                k = near[j]
-                m = _patch_part(polys[k], sizes[k], low[k], high[k], bound, side, inner)
-                for i in range(1, m - 1):
-                    ux = inner[i, 0] - inner[0, 0]
-                    uy = inner[i, 1] - inner[0, 1]
-                    uz = inner[i, 2] - inner[0, 2]
-                    wx = inner[i + 1, 0] - inner[0, 0]
-                    wy = inner[i + 1, 1] - inner[0, 1]
-                    wz = inner[i + 1, 2] - inner[0, 2]
-                    a = 0.5 * math.sqrt(
-                        (uy * wz - uz * wy) ** 2
-                        + (uz * wx - ux * wz) ** 2
-                        + (ux * wy - uy * wx) ** 2
-                    )
-                    area += a
-                    cx += a * (inner[0, 0] + inner[i, 0] + inner[i + 1, 0]) / 3.0
-                    cy += a * (inner[0, 1] + inner[i, 1] + inner[i + 1, 1]) / 3.0
-                    cz += a * (inner[0, 2] + inner[i, 2] + inner[i + 1, 2]) / 3.0
-            if area > 0.0:
-                cx, cy, cz = cx / area, cy / area, cz / area
-            else:  # the patch is an edge or a point seen edge-on
-                cx, cy, cz = sx, extreme, sz
-            best, bx, by, bz, face = np.inf, cx, cy, cz, -1
-            for j in range(count):
-                k = near[j]
-                # No point of a polygon is nearer than its bounding box.
-                dx = max(span[k, 0] - cx, 0.0, cx - span[k, 1])
-                dy = max(low[k] - cy, 0.0, cy - high[k])
-                dz = max(span[k, 2] - cz, 0.0, cz - span[k, 3])
-                if dx * dx + dy * dy + dz * dz >= best:
-                    continue
-                m = _patch_part(polys[k], sizes[k], low[k], high[k], bound, side, inner)
-                if m == 0:
-                    continue
-                d, qx, qy, qz = _closest_on_polygon(cx, cy, cz, inner, m)
-                if d < best:
-                    best, bx, by, bz, face = d, qx, qy, qz, face_ids[triangle_of[k]]
-                    if best == 0.0:
-                        break
-            if best > SNAP_DISTANCE * SNAP_DISTANCE:
-                cx, cy, cz = bx, by, bz
+                out_axes[g, side] = rim_axis
             out_local[g, side, 0], out_local[g, side, 1], out_local[g, side, 2] = cx, cy, cz
             out_areas[g, side] = area
             out_faces[g, side] = face
