@@ -122,7 +122,7 @@ def _edge_normals(name: str, points: np.ndarray) -> np.ndarray:
     if name == "box":
         half = np.array([0.03, 0.02, 0.04])
         gap = half - np.abs(points)  # (M, 3) distance to each axis' face
-        order = np.argsort(gap, axis=1)
+        order = np.argsort(gap, axis=1, kind="stable")
         rows = np.arange(len(points))
         second = order[:, 1]
         edge = gap[rows, second] <= EDGE_TOLERANCE

@@ -33,8 +33,9 @@ def test_a_point_inside_an_edge_gets_the_face_it_is_nearer_to(contacts):
     face is nearer to the y face, although |x| / 30 mm exceeds |y| / 20 mm."""
     point = np.array([[-0.03 + 0.00014, 0.02 - 0.00010, 0.016]])
     np.testing.assert_array_equal(contacts.analytic_normals("box", point), [[0.0, 1.0, 0.0]])
-    # The cylinder (radius 30 mm, half-height 45 mm): 0.1 mm inside the side, 0.2 mm below the cap.
-    point = np.array([[0.03 - 0.0001, 0.0, 0.045 - 0.0002]])
+    # The cylinder (radius 30 mm, half-height 45 mm): 0.10 mm inside the side, 0.12 mm below the
+    # cap, although |z| / 45 mm exceeds r / 30 mm.
+    point = np.array([[0.03 - 0.0001, 0.0, 0.045 - 0.00012]])
     np.testing.assert_allclose(contacts.analytic_normals("cylinder", point), [[1.0, 0.0, 0.0]])
     point = np.array([[0.03 - 0.0002, 0.0, 0.045 - 0.0001]])
     np.testing.assert_allclose(contacts.analytic_normals("cylinder", point), [[0.0, 0.0, 1.0]])

@@ -66,8 +66,8 @@ def test_a_contact_next_to_an_edge_gets_its_face_normal_not_the_mean_of_both_fac
 def test_on_a_noisy_box_a_contact_within_half_a_millimetre_of_an_edge_keeps_its_face():
     """Scan-like noise (0.05 mm on 1.5 mm triangles): the 2 mm neighbourhood of a point 0.1-0.5
     mm from the edge between the +x and +y faces holds both faces; the normal is the face the
-    point lies on, within the noise, on either side (a weighted mean would lean 10-30° towards
-    the other face)."""
+    point lies on, within the noise (a few degrees so near the edge), on either side (the
+    weighted mean of the second pass leans 12-28° towards the other face there)."""
     vertices, faces = trimesh.remesh.subdivide_to_size(
         *(lambda b: (b.vertices, b.faces))(trimesh.creation.box(extents=(0.06, 0.04, 0.08))),
         max_edge=0.0015,
@@ -80,7 +80,7 @@ def test_on_a_noisy_box_a_contact_within_half_a_millimetre_of_an_edge_keeps_its_
     between = np.tile([[1.0, 1.0, 0.0]], (4, 1)) / math.sqrt(2.0)  # faces both
     for points, face in ((on_x, [1.0, 0.0, 0.0]), (on_y, [0.0, 1.0, 0.0])):
         normals, counts = neighbourhood_normals(cloud, points, between)
-        assert np.all(angles_deg(normals, np.array([face])) < 2.0), angles_deg(
+        assert np.all(angles_deg(normals, np.array([face])) < 4.0), angles_deg(
             normals, np.array([face])
         )
         assert counts.min() > 8

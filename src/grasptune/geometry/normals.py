@@ -24,12 +24,17 @@ edge:
    to the next);
 3. except where the neighbourhood holds two faces of a sharp edge: where the first pass's
    samples spread (:data:`SPLIT_RESULTANT`), their normals are split in two groups
-   (two-means), and if both are tight, at least 45° apart and each a fifth of the samples, the
-   normal is the plain mean of the group whose plane passes nearer to the point. Within half a
-   millimetre of a box's edge the second pass still leans 10-30° towards the other face; the
-   split gives the face the point lies on, and changes only where the point crosses the edge,
-   as the surface's own normal does. Curved and noisy surfaces do not split into two tight
-   groups and keep the second pass.
+   (two-means), and if both are tight, at least 45° apart and each a fifth of the samples (and
+   at least :data:`SPLIT_MIN_SAMPLES`), the normal is the plain mean of the group whose plane
+   passes nearer to the point. Within half a millimetre of a box's edge the second pass still
+   leans 10-30° towards the other face; the split gives the face the point lies on, and jumps
+   between the faces where the point crosses the edge (within a few hundredths of a
+   millimetre of it the nearer plane can change more than once, and a few points there get
+   the other face), as the surface's own normal does. It needs faces whose triangles tilt by
+   less than about 11° (the groups' tightness): with scan-like noise on 1.5-3 mm triangles
+   they do; where the noise is large against the triangles (0.1 mm on 1.5 mm) the groups are
+   loose, the split rarely stands and the second pass applies. Curved surfaces do not split
+   into two tight groups either.
 
 Where no sample passes, the reference is returned (count 0).
 
@@ -171,6 +176,10 @@ SPLIT_COS = math.cos(math.radians(45.0))
 #: outlying triangle are not a face) ...
 SPLIT_SHARE = 0.2
 
+#: ... and at least this many samples (a group of one or two triangles' samples is always
+#: tight: it would give back the single triangle's normal that the neighbourhood replaces) ...
+SPLIT_MIN_SAMPLES = 8
+
 #: ... and each group is a face: its mean resultant length is at least this (about 0.998 on a
 #: face with scan-like noise; noise scattered widely over a curved surface splits into two loose
 #: halves instead).
@@ -182,7 +191,8 @@ def _face_of_point(points, normals, near, q):
     """Two-means split of the normals of the samples ``near`` (grid indices) of ``q``: the plain
     mean normal of the group whose plane (through its samples' centroid, along their mean
     normal) passes nearer to ``q``, as (x, y, z, count), or count 0 where the groups are not two
-    faces (:data:`SPLIT_COS`, :data:`SPLIT_SHARE`, :data:`SPLIT_GROUP_RESULTANT`). The groups
+    faces (:data:`SPLIT_COS`, :data:`SPLIT_SHARE`, :data:`SPLIT_MIN_SAMPLES`,
+    :data:`SPLIT_GROUP_RESULTANT`). The groups
     start from the normal of the sample nearest to ``q`` and the one most unlike it. Scalars
     only: it runs inside a parallel loop."""
     m = len(near)
@@ -225,7 +235,7 @@ def _face_of_point(points, normals, near, q):
         ax, ay, az = sax / length_a, say / length_a, saz / length_a
         bx, by, bz = sbx / length_b, sby / length_b, sbz / length_b
     count_b = m - count_a
-    if min(count_a, count_b) < SPLIT_SHARE * m:
+    if min(count_a, count_b) < max(SPLIT_SHARE * m, SPLIT_MIN_SAMPLES):
         return 0.0, 0.0, 0.0, 0
     if length_a < SPLIT_GROUP_RESULTANT * count_a or length_b < SPLIT_GROUP_RESULTANT * count_b:
         return 0.0, 0.0, 0.0, 0
