@@ -64,17 +64,25 @@ MODELS = {
 }
 
 
+#: The primitives, metres: the box's half extents, the cylinder's radius and half height, the
+#: sphere's radius.
+BOX_HALF = np.array([0.03, 0.02, 0.04])
+CYLINDER_RADIUS, CYLINDER_HALF_HEIGHT = 0.03, 0.045
+SPHERE_RADIUS = 0.035
+
+
 def primitive(name: str) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     """(coarse 1.5-3 mm triangulation, fine copy for the truth) of a primitive at the origin."""
     if name == "box":
-        exact = trimesh.creation.box(extents=(0.06, 0.04, 0.08))
+        exact = trimesh.creation.box(extents=2 * BOX_HALF)
         coarse = exact
     elif name == "cylinder":
-        exact = trimesh.creation.cylinder(radius=0.03, height=0.09, sections=1024)
-        coarse = trimesh.creation.cylinder(radius=0.03, height=0.09, sections=80)
+        size = {"radius": CYLINDER_RADIUS, "height": 2 * CYLINDER_HALF_HEIGHT}
+        exact = trimesh.creation.cylinder(**size, sections=1024)
+        coarse = trimesh.creation.cylinder(**size, sections=80)
     elif name == "sphere":
-        exact = trimesh.creation.icosphere(subdivisions=7, radius=0.035)
-        coarse = trimesh.creation.icosphere(subdivisions=4, radius=0.035)
+        exact = trimesh.creation.icosphere(subdivisions=7, radius=SPHERE_RADIUS)
+        coarse = trimesh.creation.icosphere(subdivisions=4, radius=SPHERE_RADIUS)
     else:
         raise ValueError(name)
     vertices, faces = trimesh.remesh.subdivide_to_size(coarse.vertices, coarse.faces, 0.003)
@@ -83,9 +91,22 @@ def primitive(name: str) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     return coarse, exact
 
 
+def _box_gaps(points: np.ndarray) -> np.ndarray:
+    """(M, 3) distance of each of (M, 3) points inside the exact box to its face along each axis,
+    metres."""
+    return BOX_HALF - np.abs(points)
+
+
+def _radial(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (M, 3) points' components across the cylinder's axis (z), and their lengths (M,)."""
+    radial = points.copy()
+    radial[:, 2] = 0.0
+    return radial, np.linalg.norm(radial, axis=-1)
+
+
 def _nearer_cap(points: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """(M,) whether the exact cylinder's cap is nearer to each point than its side."""
-    return 0.045 - np.abs(points[:, 2]) < 0.03 - radius
+    return CYLINDER_HALF_HEIGHT - np.abs(points[:, 2]) < CYLINDER_RADIUS - radius
 
 
 def analytic_normals(name: str, points: np.ndarray) -> np.ndarray:
@@ -95,14 +116,11 @@ def analytic_normals(name: str, points: np.ndarray) -> np.ndarray:
     if name == "sphere":
         return points / np.linalg.norm(points, axis=-1, keepdims=True)
     if name == "box":
-        half = np.array([0.03, 0.02, 0.04])
-        axis = np.argmin(half - np.abs(points), axis=-1)
+        axis = np.argmin(_box_gaps(points), axis=-1)
         out = np.zeros_like(points)
         out[np.arange(len(points)), axis] = np.sign(points[np.arange(len(points)), axis])
         return out
-    radial = points.copy()
-    radial[:, 2] = 0.0
-    r = np.linalg.norm(radial, axis=-1)
+    radial, r = _radial(points)
     cap = _nearer_cap(points, r)
     out = radial / np.maximum(r, 1e-12)[:, None]
     out[cap] = np.array([0.0, 0.0, 1.0]) * np.sign(points[cap, 2])[:, None]
@@ -120,19 +138,16 @@ def _edge_normals(name: str, points: np.ndarray) -> np.ndarray:
     zero where there is none (a face, the sphere)."""
     out = np.zeros_like(points)
     if name == "box":
-        half = np.array([0.03, 0.02, 0.04])
-        gap = half - np.abs(points)  # (M, 3) distance to each axis' face
+        gap = _box_gaps(points)
         order = np.argsort(gap, axis=1, kind="stable")
         rows = np.arange(len(points))
         second = order[:, 1]
         edge = gap[rows, second] <= EDGE_TOLERANCE
         out[rows[edge], second[edge]] = np.sign(points[rows[edge], second[edge]])
     elif name == "cylinder":
-        radial = points.copy()
-        radial[:, 2] = 0.0
-        r = np.linalg.norm(radial, axis=-1)
-        edge = (np.abs(0.03 - r) <= EDGE_TOLERANCE) & (
-            np.abs(0.045 - np.abs(points[:, 2])) <= EDGE_TOLERANCE
+        radial, r = _radial(points)
+        edge = (np.abs(CYLINDER_RADIUS - r) <= EDGE_TOLERANCE) & (
+            np.abs(CYLINDER_HALF_HEIGHT - np.abs(points[:, 2])) <= EDGE_TOLERANCE
         )
         cap = _nearer_cap(points, r)  # the nearest is the cap: the other is radial
         other = np.where(

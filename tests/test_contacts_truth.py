@@ -42,9 +42,10 @@ def test_a_point_inside_an_edge_gets_the_face_it_is_nearer_to(contacts):
 
 
 def test_a_rim_across_an_edge_presses_perpendicular_to_both(contacts):
-    """A rim along (1, 0, 1)/sqrt(2) on the box's edge between its +x and +y faces, at a point
-    nearer the y face: the two faces lean opposite ways along the rim, so the normal is the
-    combination of +x and +y perpendicular to the rim, whichever face is nearer."""
+    """A rim along (1, -1, 0)/sqrt(2) on the box's edge between its +x and +y faces: the two
+    faces lean opposite ways along the rim, so the normal is the combination of +x and +y
+    perpendicular to the rim, at a point nearer the y face (where the old rule took the x face
+    for the nearest and missed the edge) and at one nearer the x face."""
     for point in ([0.03 - 0.00014, 0.02 - 0.00010, 0.0], [0.03 - 0.00010, 0.02 - 0.00014, 0.0]):
         rim = np.array([[1.0, -1.0, 0.0]]) / np.sqrt(2.0)
         normal = contacts.rim_truth_normals("box", np.array([point]), rim)[0]

@@ -68,10 +68,8 @@ def test_on_a_noisy_box_a_contact_within_half_a_millimetre_of_an_edge_keeps_its_
     mm from the edge between the +x and +y faces holds both faces; the normal is the face the
     point lies on, within the noise (a few degrees so near the edge), on either side (the
     weighted mean of the second pass leans 12-28° towards the other face there)."""
-    vertices, faces = trimesh.remesh.subdivide_to_size(
-        *(lambda b: (b.vertices, b.faces))(trimesh.creation.box(extents=(0.06, 0.04, 0.08))),
-        max_edge=0.0015,
-    )
+    solid = trimesh.creation.box(extents=(0.06, 0.04, 0.08))
+    vertices, faces = trimesh.remesh.subdivide_to_size(solid.vertices, solid.faces, 0.0015)
     box = noisy(trimesh.Trimesh(vertices, faces), 0.00005, seed=1)
     cloud = normal_cloud(box, 0.002, np.random.default_rng(2))
     gaps = np.array([0.0001, 0.0002, 0.0003, 0.0005])
@@ -140,26 +138,18 @@ def test_the_normal_cloud_gives_each_face_its_share_of_samples():
     np.testing.assert_allclose(samples.normals, mesh.face_normals[samples.faces])
 
 
-def test_stratified_samples_make_the_neighbourhood_normal_less_noisy():
+def test_stratified_samples_make_the_neighbourhood_normal_less_noisy(monkeypatch):
     """On a noisy sphere the same density of independently drawn samples adds the noise of
     multinomial counts per face to the mean; the stratified cloud's normals are closer to the
     radial truth."""
     import grasptune.geometry.normals as normals_module
-    from grasptune.geometry.surface import sample_count
 
     sphere = noisy(trimesh.creation.icosphere(subdivisions=6, radius=0.04), 0.00005, seed=3)
     probe = sample_uniform(sphere, 3000, np.random.default_rng(1))
     truth = probe.points / np.linalg.norm(probe.points, axis=1, keepdims=True)
     stratified = normal_cloud(sphere, 0.002, np.random.default_rng(2))
-    draws = sample_uniform(
-        sphere, sample_count(sphere.area, 0.0005, least=64), np.random.default_rng(2)
-    )
-    independent = stratified._replace(
-        grid=normals_module.build_grid(draws.points, stratified.grid.cell_size),
-    )
-    independent = independent._replace(
-        normals=np.ascontiguousarray(draws.normals[independent.grid.order], dtype=np.float64)
-    )
+    monkeypatch.setattr(normals_module, "sample_stratified", sample_uniform)
+    independent = normal_cloud(sphere, 0.002, np.random.default_rng(2))
     errors = {}
     for name, cloud in (("stratified", stratified), ("independent", independent)):
         normals, _ = neighbourhood_normals(cloud, probe.points, probe.normals)

@@ -264,17 +264,19 @@ def _neighbourhood_normals(
         counts[i] = 0
         if not (np.isfinite(q[0]) and np.isfinite(q[1]) and np.isfinite(q[2])):
             continue
-        sx, sy, sz, n = _mean_normal(
-            points, normals, cell_start, grid_origin, cell, dims, q, ref, radius, 0
-        )
+        # First pass: the plain mean of the samples facing like the reference.
+        near = _facing_near(points, normals, cell_start, grid_origin, cell, dims, q, ref, radius)
+        n = len(near)
+        sx, sy, sz = 0.0, 0.0, 0.0
+        for k in near:
+            sx += normals[k, 0]
+            sy += normals[k, 1]
+            sz += normals[k, 2]
         length = math.sqrt(sx * sx + sy * sy + sz * sz)
         if n == 0 or length == 0.0:
             continue
         first = np.array([sx / length, sy / length, sz / length])
         if length < SPLIT_RESULTANT * n:
-            near = _facing_near(
-                points, normals, cell_start, grid_origin, cell, dims, q, ref, radius
-            )
             fx, fy, fz, fn = _face_of_point(points, normals, near, q)
             if fn > 0:
                 out[i, 0], out[i, 1], out[i, 2] = fx, fy, fz

@@ -37,7 +37,13 @@ def sample_uniform(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator) 
     cdf = np.cumsum(areas)
     faces = np.searchsorted(cdf, rng.random(count) * cdf[-1], side="right")
     faces = np.minimum(faces, len(areas) - 1)
-    u, v = rng.random(count), rng.random(count)
+    return _on_faces(mesh, faces, rng)
+
+
+def _on_faces(mesh: trimesh.Trimesh, faces: np.ndarray, rng: np.random.Generator) -> SurfaceSamples:
+    """One point drawn uniformly in each of ``faces`` (N,) (barycentric sampling), with its face's
+    normal."""
+    u, v = rng.random(len(faces)), rng.random(len(faces))
     flip = u + v > 1.0
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
     tri = mesh.triangles[faces]  # (N, 3, 3)
@@ -64,13 +70,7 @@ def sample_stratified(
     share = count * areas / total
     per_face = np.floor(share).astype(np.int64)
     per_face += rng.random(len(share)) < share - per_face
-    faces = np.repeat(np.arange(len(per_face)), per_face)
-    u, v = rng.random(len(faces)), rng.random(len(faces))
-    flip = u + v > 1.0
-    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    tri = mesh.triangles[faces]  # (N, 3, 3)
-    points = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
-    return SurfaceSamples(points, mesh.face_normals[faces], faces)
+    return _on_faces(mesh, np.repeat(np.arange(len(per_face)), per_face), rng)
 
 
 def sample_even(mesh: trimesh.Trimesh, spacing: float, rng: np.random.Generator) -> SurfaceSamples:
