@@ -28,6 +28,9 @@ URDF's for pybullet objects):
     fewer views, each view's candidates picked under 4 (2) physics draws
     (``DataOptions.scene_draws``);
   - ``views_exec_96_6ep``: ``views_exec_96`` trained for 6 epochs (as many as the two rounds);
+  - ``views_exec_96_centreline``: ``views_exec_96`` on a dataset generated with the labels
+    before issue 15 (``generate --contacts centre-line --normal-radius 0``: contacts where the
+    closing axis meets the surface, each with its triangle's normal), the A/B of the labels;
 
   with ``--seeds``, each variant is fine-tuned once per seed (views, validation split,
   shuffling and dropout), and every model meets the same evaluation trials: a fine-tune's
@@ -97,24 +100,30 @@ VARIANTS = {
     "views_exec_24x4": {**EXECUTED, "scene_views": 24, "scene_draws": 4},
     "views_exec_48x2": {**EXECUTED, "scene_views": 48, "scene_draws": 2},
     "views_exec_96_6ep": {**EXECUTED, "scene_views": 96, "train": {"epochs": 6}},
+    "views_exec_96_centreline": {**EXECUTED, "scene_views": 96, "contacts": "centre-line"},
 }
 HEADLINE = "views_exec_96"
-STAGE = ("train", "rounds", "gravity_input")
+STAGE = ("train", "rounds", "gravity_input", "contacts")
 """Keys of a variant that are not :class:`DataOptions` fields."""
 
 
-def dataset(work: Path, name: str) -> tuple[Path, Path, float | None]:
-    """The object's mesh, its simulated orientation dataset (made when missing) and mass."""
+def dataset(work: Path, name: str, contacts: str = "pads") -> tuple[Path, Path, float | None]:
+    """The object's mesh, its simulated orientation dataset (made when missing) and mass.
+
+    ``contacts`` "centre-line" makes the dataset with the labels before issue 15: centre-line
+    contacts with their triangles' normals (``normal_radius`` 0)."""
     from grasptune.io.dataset import sim_groups
     from grasptune.pipeline import GenerateConfig, generate
     from grasptune.sim.runner import SimulateConfig, simulate
     from novel_objects import object_file
 
     mesh, mass = object_file(name, work)
-    path = work / f"{name}_orientation_mass.h5"
+    suffix = "" if contacts == "pads" else "_centreline"
+    path = work / f"{name}_orientation_mass{suffix}.h5"
     if not path.exists():
         print(f"  generating {path.name} (mass {mass} kg)", flush=True)
-        generate(mesh, path, GenerateConfig(mass=mass))
+        options = {} if contacts == "pads" else {"contact_model": contacts, "normal_radius": 0.0}
+        generate(mesh, path, GenerateConfig(mass=mass, **options))
     if not sim_groups(path):
         print(f"  simulating {path.name}", flush=True)
         simulate(path, SimulateConfig())
@@ -210,8 +219,11 @@ def main() -> int:
             started = time.perf_counter()
             if not out.exists():
                 spec = VARIANTS[variant]
+                source_path = path
+                if "contacts" in spec:
+                    source_path = dataset(work, name, spec["contacts"])[1]
                 finetune_model(
-                    [path],
+                    [source_path],
                     out,
                     base=base.path,
                     train_config=replace(FINETUNE_DEFAULTS, seed=seed, **spec.get("train", {})),
