@@ -360,5 +360,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry_point() -> None:
-    """Console-script entry point."""
-    sys.exit(main())
+    """Console-script entry point: runs the command, then ends the process without the
+    interpreter's teardown where nothing needs it (:func:`grasptune.shutdown.exit_process`)."""
+    from grasptune.shutdown import exit_process
+
+    exit_process(main())
