@@ -71,6 +71,17 @@ def test_ceiling_is_at_least_success_and_the_pick_does_not_change(brick_trials):
             assert b["executed"] <= 1 + 4
 
 
+def test_every_trial_records_how_wide_the_brick_lay(brick_trials):
+    """The 50 x 65 x 50 mm brick rests 50 mm wide in any pose, within the hand's 80 mm."""
+    _, with_k = brick_trials
+    for summary in with_k.values():
+        for r in summary["records"]:
+            assert abs(r["narrowest_span"] - 0.05) < 1e-6 and not r["wider_than_opening"]
+        assert summary["wider_than_opening"]["trials"] == 0
+        assert summary["within_opening"]["successes"] == summary["successes"]
+        assert summary["within_opening"]["ranking_gap"] == summary["ranking_gap"]
+
+
 def test_the_worst_ranking_leaves_a_gap_the_reference_closes(brick_trials):
     _, with_k = brick_trials
     fc, worst = with_k["fc"], with_k["worst"]

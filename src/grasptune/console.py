@@ -45,6 +45,27 @@ def exit_on_interrupt(bar, message: str = "interrupted"):
         raise typer.Exit(130) from None
 
 
+def span_note(summary: dict) -> str | None:
+    """One line on the trials whose object lay wider than the gripper opens in every
+    horizontal direction (:mod:`grasptune.geometry.footprint`), or None where the summary
+    does not split them or there were none."""
+    wide, rest = summary.get("wider_than_opening"), summary.get("within_opening")
+    if not wide or not rest or not wide["trials"]:
+        return None
+
+    def part(p: dict) -> str:
+        text = f"{p['successes']} held"
+        if summary.get("ceiling_k"):
+            text += f", ceiling {p['ceiling_trials']}, ranking gap {p['ranking_gap']}"
+        return text
+
+    return (
+        f"in {wide['trials']} of {summary['trials']} trials the object lay wider than the "
+        f"gripper opens in every horizontal direction (a gripper limit): {part(wide)}; "
+        f"in the other {rest['trials']}: {part(rest)}"
+    )
+
+
 SUCCESS_COLUMNS = ("successes", "rate", "95 % CI", "ceiling", "ranking gap", "failures")
 """Columns of :func:`success_cells`."""
 

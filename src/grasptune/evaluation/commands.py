@@ -17,6 +17,7 @@ from grasptune.console import (
     SUCCESS_COLUMNS,
     exit_on_interrupt,
     progress_bar,
+    span_note,
     stderr_console,
     success_cells,
 )
@@ -151,6 +152,9 @@ def register(app: typer.Typer) -> None:
 
         Console().print(view)
         for name, s in table["objects"].items():
+            note = span_note(s)
+            if note:
+                print(f"{name}: {note}")
             if "expected_success" in s:
                 print(
                     f"{name}: expected success {s['expected_success']:.1f} of {s['trials']}, "

@@ -205,6 +205,7 @@ def evaluate_object(
     Returns:
         scorer name → :func:`summarise` of its records.
     """
+    from grasptune.geometry.footprint import narrowest_horizontal_span
     from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
     from grasptune.plan.cloud import capture_cloud
@@ -218,6 +219,7 @@ def evaluate_object(
     if mass is None and config.density is None:
         mass = mesh.metadata.get("mass")  # a dataset's recorded mass
     sim = TabletopSim(mesh, gripper, mass=mass, density=config.density)
+    hull_vertices = np.asarray(mesh.convex_hull.vertices)
     surface = sample_even(mesh, TRUTH_SPACING, np.random.default_rng(0)).points
     boxes = gripper.boxes().collision
     sensor = get_sensor("d435")
@@ -259,8 +261,15 @@ def evaluate_object(
                     sim, pose, candidates, chosen, pool, config, trial
                 )
         shared = time.perf_counter() - started - sum(scoring.values())
+        span = narrowest_horizontal_span(hull_vertices, pose)
         for scorer_name in scorers:
-            record: dict[str, Any] = {"trial": trial, "candidates": 0, "physics": draw.to_dict()}
+            record: dict[str, Any] = {
+                "trial": trial,
+                "candidates": 0,
+                "physics": draw.to_dict(),
+                "narrowest_span": span,
+                "wider_than_opening": bool(span > gripper.max_opening),
+            }
             if scorer_name not in picks:
                 record.update(success=False, reason=NO_CANDIDATE, any_success=False, executed=0)
                 if config.ceiling_draws:
@@ -330,6 +339,18 @@ def _refine_blocks(outcomes: dict, candidates: Candidates, known: KnownObject) -
         outcomes[i] = replace(outcomes[i], blocked_by=DECOMPOSITION_BLOCK)
 
 
+def _counts(records: list[dict]) -> dict:
+    """{trials, successes, ceiling_trials, ranking_gap} of trial records."""
+    successes = sum(bool(r["success"]) for r in records)
+    reachable = sum(bool(r.get("any_success", r["success"])) for r in records)
+    return {
+        "trials": len(records),
+        "successes": int(successes),
+        "ceiling_trials": int(reachable),
+        "ranking_gap": int(reachable - successes),
+    }
+
+
 def summarise(records: list[dict], seconds: float) -> dict:
     """One scorer's summary of its trial records.
 
@@ -340,12 +361,14 @@ def summarise(records: list[dict], seconds: float) -> dict:
         held, including trials without candidates), reasons, blocked_by (block causes of the
         picks), seconds, records}; with ceiling draws also expected_success (the sum over the
         trials of the pick's hold rate, in trials), best_expected (the same for the best
-        candidate) and expected_gap (their difference).
+        candidate) and expected_gap (their difference); where the records say how wide the
+        object lay (``wider_than_opening``, :mod:`grasptune.geometry.footprint`), also
+        wider_than_opening and within_opening, each {trials, successes, ceiling_trials,
+        ranking_gap} over the trials whose resting object was wider than the gripper opens in
+        every horizontal direction, and over the others.
     """
-    n = len(records)
-    successes = sum(r["success"] for r in records)
-    reachable = sum(bool(r.get("any_success", r["success"])) for r in records)
-    gap = sum(bool(r.get("any_success", r["success"])) and not r["success"] for r in records)
+    counts = _counts(records)
+    n, successes, reachable = counts["trials"], counts["successes"], counts["ceiling_trials"]
     reasons: dict[str, int] = {}
     blocked_by: dict[str, int] = {}
     for r in records:
@@ -358,19 +381,22 @@ def summarise(records: list[dict], seconds: float) -> dict:
         mean = sum(r["expected"] for r in records)
         best = sum(r["best_expected"] for r in records)
         expected = {"expected_success": mean, "best_expected": best, "expected_gap": best - mean}
+    split = {}
+    if records and all("wider_than_opening" in r for r in records):
+        for key, wide in (("wider_than_opening", True), ("within_opening", False)):
+            part = [r for r in records if r["wider_than_opening"] == wide]
+            split[key] = _counts(part)
     return {
-        "trials": n,
-        "successes": int(successes),
+        **counts,
         "success_rate": successes / n if n else 0.0,
         "ci95": [lo, hi],
         "ceiling": reachable / n if n else 0.0,
-        "ceiling_trials": int(reachable),
         "ceiling_ci95": list(wilson_interval(reachable, n)),
-        "ranking_gap": int(gap),
         "no_success": int(n - reachable),
         "reasons": reasons,
         "blocked_by": blocked_by,
         **expected,
+        **split,
         "seconds": seconds,
         "records": records,
     }

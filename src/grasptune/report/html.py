@@ -321,6 +321,12 @@ def _evaluation(run: RunData) -> str:
             "(those force closure on the true mesh ranks best) held; the ranking gap counts "
             "the trials where one held but the pick failed.</p>"
         )
+    from grasptune.console import span_note
+
+    for label in ("before", "after"):
+        note = span_note(ev[label])
+        if note:
+            change += f"<p>{label.capitalize()}: {_e(note)}.</p>"
     return (
         title + '<table><tr><th>model</th><th class="l">file</th><th>successes / trials</th>'
         "<th>rate</th><th>95 % CI (Wilson)</th><th>ceiling</th><th>ranking gap</th>"

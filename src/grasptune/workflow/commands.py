@@ -14,7 +14,13 @@ from typing import Annotated
 import typer
 
 from grasptune import defaults
-from grasptune.console import SUCCESS_COLUMNS, exit_on_interrupt, stderr_console, success_cells
+from grasptune.console import (
+    SUCCESS_COLUMNS,
+    exit_on_interrupt,
+    span_note,
+    stderr_console,
+    success_cells,
+)
 
 
 class ConsoleHooks:
@@ -112,6 +118,10 @@ def _summary_tables(summary: dict, console) -> None:
                 f"(McNemar exact p = {paired['p_value']:.2g})"
             )
         console.print(view)
+        for label, key in (("base", "before"), ("fine-tuned", "after")):
+            note = span_note(evaluation[key])
+            if note:
+                console.print(f"{label}: {note}")
     console.print(f"total time this run: {summary['wall_s']:.1f} s")
 
 
