@@ -352,6 +352,29 @@ def markdown(results: dict) -> str:
                 f"{entry['paired'][v]['p_value']:.2g}",
             ]
         lines.append("| " + " | ".join(cells) + " |")
+    split = {
+        name: entry["success"]
+        for name, entry in results["novel"].items()
+        if entry["success"]["base"].get("wider_than_opening", {}).get("trials")
+    }
+    if split:
+        lines += [
+            "",
+            "Where the resting object was wider than the gripper opens in every horizontal "
+            "direction (a gripper limit, `geometry/footprint.py`) and where it was not: "
+            "successes / ceiling / ranking gap.",
+            "",
+            "| object | pose | trials | base | " + " | ".join(variants) + " |",
+            "|---|---|---|---|" + "---|" * len(variants),
+        ]
+        for name, s in split.items():
+            for key, label in (("wider_than_opening", "wider"), ("within_opening", "within")):
+                part = s["base"][key]
+                cells = [name, label, str(part["trials"])]
+                for scorer in ("base", *variants):
+                    p = s[scorer][key]
+                    cells.append(f"{p['successes']} / {p['ceiling_trials']} / {p['ranking_gap']}")
+                lines.append("| " + " | ".join(cells) + " |")
     if results.get("pooled"):
         lines += ["", "Pooled over the novel objects (paired trials won / lost, against the base):"]
         lines.append("")
