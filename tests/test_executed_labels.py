@@ -76,7 +76,7 @@ def test_every_trial_records_how_wide_the_brick_lay(brick_trials):
     _, with_k = brick_trials
     for summary in with_k.values():
         for r in summary["records"]:
-            assert abs(r["narrowest_span"] - 0.05) < 1e-6 and not r["wider_than_opening"]
+            assert abs(r["span_at_centre"] - 0.05) < 1e-3 and not r["wider_than_opening"]
         assert summary["wider_than_opening"]["trials"] == 0
         assert summary["within_opening"]["successes"] == summary["successes"]
         assert summary["within_opening"]["ranking_gap"] == summary["ranking_gap"]

@@ -1,4 +1,4 @@
-"""The narrowest horizontal span of a resting object (geometry/footprint.py)."""
+"""How wide a resting object is at its centre of mass (geometry/footprint.py)."""
 
 from __future__ import annotations
 
@@ -6,50 +6,59 @@ import numpy as np
 import trimesh
 
 from grasptune.evaluation.trials import summarise
-from grasptune.geometry.footprint import narrowest_horizontal_span, narrowest_width
+from grasptune.geometry.footprint import resting_span, span_at_centre
 
 CAN = (0.102, 0.084, 0.058)
 """A potted meat can's box, metres."""
+
+PAD = 0.018
 
 
 def rotation(angle: float, axis) -> np.ndarray:
     return trimesh.transformations.rotation_matrix(angle, axis)
 
 
+def surface(mesh: trimesh.Trimesh, count: int = 20_000) -> np.ndarray:
+    return trimesh.sample.sample_surface_even(mesh, count, seed=0)[0]
+
+
 def test_a_box_is_as_wide_as_its_narrower_side_on_the_table_in_any_heading():
     box = trimesh.creation.box(CAN)
+    points, centre = surface(box), np.zeros(3)
     for heading in np.linspace(0.0, np.pi, 7):
         turn = rotation(heading, [0, 0, 1])
-        assert np.isclose(narrowest_horizontal_span(box.vertices, turn), 0.084)  # on its face
-        upright = turn @ rotation(np.pi / 2, [1, 0, 0])  # the 0.084 side vertical
-        assert np.isclose(narrowest_horizontal_span(box.vertices, upright), 0.058)
-        on_end = turn @ rotation(np.pi / 2, [0, 1, 0])  # the 0.102 side vertical
-        assert np.isclose(narrowest_horizontal_span(box.vertices, on_end), 0.058)
+        on_face = resting_span(points, centre, turn, PAD)
+        upright = resting_span(points, centre, turn @ rotation(np.pi / 2, [1, 0, 0]), PAD)
+        on_end = resting_span(points, centre, turn @ rotation(np.pi / 2, [0, 1, 0]), PAD)
+        # 1° between the closing axes: within cos(0.5°) of the side's width
+        assert 0.0838 < on_face <= 0.0841
+        assert 0.0578 < upright <= 0.0581 and 0.0578 < on_end <= 0.0581
 
 
-def test_a_cylinder_lying_down_spans_its_diameter_and_standing_its_diameter_too():
-    cylinder = trimesh.creation.cylinder(radius=0.03, height=0.2, sections=128)
-    standing = narrowest_horizontal_span(cylinder.vertices, np.eye(4))
-    lying = narrowest_horizontal_span(cylinder.vertices, rotation(np.pi / 2, [1, 0, 0]))
-    assert abs(standing - 0.06) < 2e-5 and abs(lying - 0.06) < 1e-9
+def test_a_hammer_is_narrow_at_its_centre_of_mass_though_its_outline_is_wide():
+    """A T of a 300 x 30 mm handle and a 30 x 130 mm head lying flat: 130 mm across its
+    outline, but between pads at its centre of mass only the 30 mm handle."""
+    handle = trimesh.creation.box((0.30, 0.03, 0.03))
+    head = trimesh.creation.box((0.03, 0.13, 0.03))
+    head.apply_translation((0.165, 0.0, 0.0))
+    hammer = trimesh.util.concatenate([handle, head])
+    centre = np.array([0.0, 0.0, 0.0])  # within the handle
+    span = resting_span(surface(hammer), centre, np.eye(4), PAD)
+    assert abs(span - 0.03) < 2e-4
 
 
-def test_the_width_is_the_smallest_extent_over_all_directions():
+def test_the_span_is_the_smallest_extent_of_the_band_between_the_pads():
     rng = np.random.default_rng(0)
-    for _ in range(5):
-        points = rng.normal(size=(40, 2)) * rng.uniform(0.01, 0.1, size=2)
-        angles = np.linspace(0.0, np.pi, 20_001)
-        directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-        extents = points @ directions.T
-        brute = (extents.max(axis=0) - extents.min(axis=0)).min()
-        assert narrowest_width(points) <= brute + 1e-12
-        assert narrowest_width(points) > brute - 1e-4 * brute  # the sampled angles miss it
+    points = rng.uniform(-1.0, 1.0, size=(20_000, 2)) * (0.05, 0.03)  # a 100 x 60 mm rectangle
+    assert abs(span_at_centre(points, (0.0, 0.0), PAD) - 0.06) < 1e-3
+    # off-centre, near the short side, the band across the long axis is still 100 mm; across
+    # the short axis 60 mm
+    assert abs(span_at_centre(points, (0.045, 0.0), PAD) - 0.06) < 1e-3
 
 
-def test_too_few_collinear_or_damaged_points_have_no_width():
-    assert narrowest_width(np.zeros((2, 2))) == 0.0
-    assert narrowest_width(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])) == 0.0
-    assert narrowest_width(np.array([[0.0, 0.0], [1.0, 0.0], [np.nan, 1.0]])) == 0.0
+def test_no_finite_point_has_no_width():
+    assert span_at_centre(np.full((3, 2), np.nan), (0.0, 0.0), PAD) == 0.0
+    assert span_at_centre(np.zeros((0, 2)), (0.0, 0.0), PAD) == 0.0
 
 
 def record(trial: int, success: bool, any_success: bool, wide: bool) -> dict:
@@ -77,7 +86,6 @@ def test_the_summary_splits_success_ceiling_and_gap_by_how_wide_the_object_lay()
     assert rest == {"trials": 2, "successes": 1, "ceiling_trials": 2, "ranking_gap": 1}
     for key in ("trials", "successes", "ceiling_trials", "ranking_gap"):
         assert wide[key] + rest[key] == summary[key]
-    # records from before the split (no such key) give no split
-    assert "wider_than_opening" not in summarise([{**r} for r in records[:0]], 0.0)
+    # records written before the split (no such key) give no split
     old = [{k: v for k, v in r.items() if k != "wider_than_opening"} for r in records]
     assert "within_opening" not in summarise(old, 0.0)

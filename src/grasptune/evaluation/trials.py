@@ -205,7 +205,7 @@ def evaluate_object(
     Returns:
         scorer name → :func:`summarise` of its records.
     """
-    from grasptune.geometry.footprint import narrowest_horizontal_span
+    from grasptune.geometry.footprint import resting_span
     from grasptune.geometry.surface import sample_even
     from grasptune.gripper import load_gripper
     from grasptune.plan.cloud import capture_cloud
@@ -219,10 +219,11 @@ def evaluate_object(
     if mass is None and config.density is None:
         mass = mesh.metadata.get("mass")  # a dataset's recorded mass
     sim = TabletopSim(mesh, gripper, mass=mass, density=config.density)
-    hull_vertices = np.asarray(mesh.convex_hull.vertices)
     surface = sample_even(mesh, TRUTH_SPACING, np.random.default_rng(0)).points
     boxes = gripper.boxes().collision
     sensor = get_sensor("d435")
+    centre_of_mass = np.asarray(mesh.center_mass)
+    band = min(gripper.pad_length, gripper.pad_width)
     completed = completed or {}
     records: dict[str, list[dict]] = {s: list(completed.get(s, [])) for s in scorers}
     done = {len(r) for r in records.values()}
@@ -261,13 +262,13 @@ def evaluate_object(
                     sim, pose, candidates, chosen, pool, config, trial
                 )
         shared = time.perf_counter() - started - sum(scoring.values())
-        span = narrowest_horizontal_span(hull_vertices, pose)
+        span = resting_span(surface, centre_of_mass, pose, band)
         for scorer_name in scorers:
             record: dict[str, Any] = {
                 "trial": trial,
                 "candidates": 0,
                 "physics": draw.to_dict(),
-                "narrowest_span": span,
+                "span_at_centre": span,
                 "wider_than_opening": bool(span > gripper.max_opening),
             }
             if scorer_name not in picks:
@@ -364,8 +365,8 @@ def summarise(records: list[dict], seconds: float) -> dict:
         candidate) and expected_gap (their difference); where the records say how wide the
         object lay (``wider_than_opening``, :mod:`grasptune.geometry.footprint`), also
         wider_than_opening and within_opening, each {trials, successes, ceiling_trials,
-        ranking_gap} over the trials whose resting object was wider than the gripper opens in
-        every horizontal direction, and over the others.
+        ranking_gap} over the trials whose resting object was, at its centre of mass, wider
+        than the gripper opens for every horizontal closing axis, and over the others.
     """
     counts = _counts(records)
     n, successes, reachable = counts["trials"], counts["successes"], counts["ceiling_trials"]
