@@ -360,9 +360,9 @@ def markdown(results: dict) -> str:
     if split:
         lines += [
             "",
-            "Where the resting object was wider than the gripper opens in every horizontal "
-            "direction (a gripper limit, `geometry/footprint.py`) and where it was not: "
-            "successes / ceiling / ranking gap.",
+            "Where the resting object was, between pads at its centre of mass, wider than the "
+            "gripper opens for every horizontal closing axis (a gripper limit, "
+            "`geometry/footprint.py`) and where it was not: successes / ceiling / ranking gap.",
             "",
             "| object | pose | trials | base | " + " | ".join(variants) + " |",
             "|---|---|---|---|" + "---|" * len(variants),
