@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from grasptune.console import span_note
 from grasptune.evaluation.trials import summarise
 from grasptune.geometry.footprint import resting_span, span_at_centre
 
@@ -89,3 +90,12 @@ def test_the_summary_splits_success_ceiling_and_gap_by_how_wide_the_object_lay()
     # records written before the split (no such key) give no split
     old = [{k: v for k, v in r.items() if k != "wider_than_opening"} for r in records]
     assert "within_opening" not in summarise(old, 0.0)
+
+
+def test_the_note_names_both_parts_and_is_silent_without_wide_trials():
+    records = [record(0, True, True, False), record(1, False, True, True)]
+    note = span_note({**summarise(records, 0.0), "ceiling_k": 4})
+    assert note.startswith("in 1 of 2 trials the object lay wider")
+    assert "0 held, ceiling 1, ranking gap 1; in the other 1: 1 held, ceiling 1" in note
+    assert span_note(summarise([record(0, True, True, False)], 0.0)) is None
+    assert span_note({"trials": 3}) is None  # a summary from before the split

@@ -46,9 +46,10 @@ def exit_on_interrupt(bar, message: str = "interrupted"):
 
 
 def span_note(summary: dict) -> str | None:
-    """One line on the trials whose object lay wider than the gripper opens in every
-    horizontal direction (:mod:`grasptune.geometry.footprint`), or None where the summary
-    does not split them or there were none."""
+    """One line on the trials whose object lay, between pads at its centre of mass, wider
+    than the gripper opens for every horizontal closing axis
+    (:mod:`grasptune.geometry.footprint`), or None where the summary does not split them or
+    there were none."""
     wide, rest = summary.get("wider_than_opening"), summary.get("within_opening")
     if not wide or not rest or not wide["trials"]:
         return None
@@ -60,8 +61,8 @@ def span_note(summary: dict) -> str | None:
         return text
 
     return (
-        f"in {wide['trials']} of {summary['trials']} trials the object lay wider than the "
-        f"gripper opens in every horizontal direction (a gripper limit): {part(wide)}; "
+        f"in {wide['trials']} of {summary['trials']} trials the object lay wider at its "
+        f"centre of mass than the gripper opens (a gripper limit): {part(wide)}; "
         f"in the other {rest['trials']}: {part(rest)}"
     )
 
