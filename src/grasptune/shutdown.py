@@ -2,11 +2,12 @@
 
 After a command has returned, Python's own finalisation frees every module and object and
 unloads the libraries: with numba's compiled kernels, trimesh, scipy and h5py loaded that takes
-about 0.3 s, a tenth of a warm ``generate`` (``benchmarks/first_run.py``). Nothing a command
-writes depends on it: datasets are written to a temporary file, closed and renamed before the
-command returns. :func:`exit_process` therefore flushes the standard streams, runs the
-``atexit`` handlers (logging, Ray, multiprocessing and coverage register theirs there) and ends
-the process with ``os._exit``.
+0.3–0.5 s, more than a tenth of a warm ``generate`` (``benchmarks/RESULTS.md``, "A fresh
+install's first generate"). Nothing a command writes depends on it: every file grasptune
+writes is closed before the command returns (datasets are written to a temporary file, closed
+and renamed). :func:`exit_process` therefore runs the ``atexit`` handlers (logging, Ray,
+multiprocessing and coverage register theirs there), flushes the standard streams and ends the
+process with ``os._exit``.
 
 It falls back to the ordinary ``sys.exit`` (full teardown) whenever skipping it could lose
 something: another Python thread is still alive (the interpreter would wait for it), or an HDF5
