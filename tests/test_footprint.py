@@ -52,7 +52,7 @@ def test_the_span_is_the_smallest_extent_of_the_band_between_the_pads():
     rng = np.random.default_rng(0)
     points = rng.uniform(-1.0, 1.0, size=(20_000, 2)) * (0.05, 0.03)  # a 100 x 60 mm rectangle
     assert abs(span_at_centre(points, (0.0, 0.0), PAD) - 0.06) < 1e-3
-    # off-centre, near the short side, the band across the long axis is still 100 mm; across
+    # held 5 mm from a short side: closing along the long axis the band spans 100 mm, along
     # the short axis 60 mm
     assert abs(span_at_centre(points, (0.045, 0.0), PAD) - 0.06) < 1e-3
 

@@ -40,7 +40,8 @@ def span_at_centre(points: np.ndarray, centre: np.ndarray, band: float) -> float
         band: the pads' width across the closing axis, metres.
 
     Returns:
-        Metres; 0 where no point is finite.
+        Metres; 0 where no point is finite, inf where no axis's band holds a point (``centre``
+        off the points).
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     points = points[np.isfinite(points).all(axis=1)] - np.asarray(centre, dtype=np.float64)
@@ -57,7 +58,9 @@ def span_at_centre(points: np.ndarray, centre: np.ndarray, band: float) -> float
     return float(extent.min())
 
 
-def resting_span(surface: np.ndarray, centre_of_mass: np.ndarray, pose: np.ndarray, band: float):
+def resting_span(
+    surface: np.ndarray, centre_of_mass: np.ndarray, pose: np.ndarray, band: float
+) -> float:
     """:func:`span_at_centre` of a resting object seen from above, metres.
 
     Args:

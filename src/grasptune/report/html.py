@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from grasptune import __version__
+from grasptune.console import span_note
 from grasptune.defaults import REPORT_MAX_GRASPS as DEFAULT_MAX_GRASPS
 from grasptune.errors import GrasptuneError
 from grasptune.report.data import (
@@ -321,8 +322,6 @@ def _evaluation(run: RunData) -> str:
             "(those force closure on the true mesh ranks best) held; the ranking gap counts "
             "the trials where one held but the pick failed.</p>"
         )
-    from grasptune.console import span_note
-
     for label in ("before", "after"):
         note = span_note(ev[label])
         if note:
