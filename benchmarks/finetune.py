@@ -13,6 +13,8 @@ URDF's for pybullet objects):
   - ``views_exec``: + executed under physics drawn per view;
   - ``views_exec_96`` (the default of ``finetune``), ``views_exec_192``: the same with twice
     and four times the table views;
+  - ``views_fc_96``, ``views_exec_96_nominal``: ``views_fc`` and ``views_exec_nominal`` with
+    the default's 96 views (the ablation at the default's size);
   - ``views_exec_rank``: ``views_exec`` plus the within-view ranking loss (``rank_weight`` 1);
   - ``views_exec_96_distill``: ``views_exec_96`` with the replay's targets the base model's own
     predictions (``replay_distill`` 1);
@@ -90,6 +92,12 @@ VARIANTS = {
     },
     "views_exec": {**EXECUTED, "scene_views": 48},
     "views_exec_96": {**EXECUTED, "scene_views": 96},
+    "views_fc_96": {"scene_labels": "force-closure", "scene_views": 96},
+    "views_exec_96_nominal": {
+        "scene_labels": "executed",
+        "scene_physics": "nominal",
+        "scene_views": 96,
+    },
     "views_exec_192": {**EXECUTED, "scene_views": 192},
     "views_exec_rank": {**EXECUTED, "scene_views": 48, "train": {"rank_weight": 1.0}},
     "views_exec_96_distill": {**EXECUTED, "scene_views": 96, "train": {"replay_distill": 1.0}},
