@@ -2,7 +2,7 @@
 
 After a command has returned, Python's own finalisation frees every module and object and
 unloads the libraries: with numba's compiled kernels, trimesh, scipy and h5py loaded that takes
-0.3–0.5 s, more than a tenth of a warm ``generate`` (``benchmarks/RESULTS.md``, "A fresh
+0.3–0.46 s, more than a tenth of a warm ``generate`` (``benchmarks/RESULTS.md``, "A fresh
 install's first generate"). Nothing a command writes depends on it: every file grasptune
 writes is closed before the command returns (datasets are written to a temporary file, closed
 and renamed). :func:`exit_process` therefore runs the ``atexit`` handlers (logging, Ray,
