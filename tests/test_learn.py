@@ -413,7 +413,8 @@ def test_shipped_base_model_loads_if_present():
         pytest.skip("no shipped base model in this checkout")
     loaded = load_model(path)
     assert loaded.meta["kind"] == "base" and "replay" in loaded.extra
-    assert path.stat().st_size < 6_000_000
+    # Weights about 1 MB; the replay 15 objects x 800 examples x 256 points x 3 bytes.
+    assert path.stat().st_size < 12_000_000
 
 
 def test_collision_negatives_all_collide_with_the_object(franka, rng):

@@ -59,7 +59,7 @@ to :data:`TABLE_VIEW_MAX_REPEAT` times, :func:`grasptune.learn.data.weight_table
 replay then joins one to one, so an epoch is about 1/4 dataset grasps, 1/4 executed table-view
 candidates and 1/2 replay of the base model's objects."""
 TABLE_VIEW_MAX_REPEAT = 4
-REPLAY_PER_OBJECT = 400
+REPLAY_PER_OBJECT = 800
 """Examples per object kept in a model file for replay, half of them table-view candidates
 (:func:`grasptune.learn.data.make_replay`)."""
 ROUND_SEED_STEP = 7919
