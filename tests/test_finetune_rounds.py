@@ -167,6 +167,8 @@ def test_rounds_replaying_given_datasets_also_replay_the_previous_rounds_example
 
     monkeypatch.setattr(stages, "fit", recording)
     monkeypatch.setattr(stages, "replay_examples", kept)
+    # Fewer than the box's examples, so that round 1 keeps exactly this many of them.
+    monkeypatch.setattr(stages, "REPLAY_PER_OBJECT", 100)
     out = tmp_path / "m.pt"
     result = finetune_model(
         [box], out, base=base, train_config=FAST, data=VIEWS, replay_paths=[can], rounds=2
@@ -175,7 +177,7 @@ def test_rounds_replaying_given_datasets_also_replay_the_previous_rounds_example
     # dataset and the box examples round 1 kept
     assert kept_sets == [["box"]]
     assert list(replayed[0]) == ["can"] and replayed[0]["can"] > 0
-    assert list(replayed[1]) == ["can", "box"] and replayed[1]["box"] == stages.REPLAY_PER_OBJECT
+    assert list(replayed[1]) == ["can", "box"] and replayed[1]["box"] == 100
     assert len(result.meta["rounds"]) == 2
     assert load_model(out).extra["replay"]["names"] == ["can", "box"]
 
