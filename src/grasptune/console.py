@@ -67,33 +67,104 @@ def span_note(summary: dict) -> str | None:
     )
 
 
-SUCCESS_COLUMNS = ("successes", "rate", "95 % CI", "ceiling", "ranking gap", "failures")
+SUCCESS_COLUMNS = ("success", "95 % CI", "ceiling", "ranking gap", "failures")
 """Columns of :func:`success_cells`."""
+
+#: Readable names of the block causes of :func:`grasptune.sim.tabletop.check_picks` and of
+#: :data:`grasptune.learn.truth.DECOMPOSITION_BLOCK`.
+BLOCK_CAUSE_NAMES = {
+    "table_grasp": "table at the grasp",
+    "table_pregrasp": "table at the pre-grasp",
+    "object_grasp": "object at the grasp",
+    "object_pregrasp": "object at the pre-grasp",
+    "decomposition": "decomposition artefact (the true mesh is free)",
+}
+
+
+def _by_count(counts: dict[str, int]) -> list[tuple[str, int]]:
+    """``counts``' items, the largest first (ties by name)."""
+    return sorted(counts.items(), key=lambda item: (-item[1], item[0]))
 
 
 def success_cells(summary: dict) -> list[str]:
-    """Table cells of one evaluation summary (:func:`grasptune.evaluation.trials.summarise`)."""
-    causes = summary.get("blocked_by") or {}
+    """Table cells of one evaluation summary (:func:`grasptune.evaluation.trials.summarise`),
+    in the order of :data:`SUCCESS_COLUMNS`.
+
+    The failures cell lists each failure reason with its count, the most frequent first; what
+    blocked the blocked picks is :func:`blocked_note`'s line, and the ceiling's K is
+    :func:`success_table`'s caption, so that the table fits an 80-column terminal.
+    """
     failures = ", ".join(
-        f"{k} {v}"
-        + (
-            f" ({', '.join(f'{c} {n}' for c, n in causes.items())})"
-            if k == "blocked" and causes
-            else ""
-        )
-        for k, v in summary["reasons"].items()
-        if k != "held"
+        f"{reason.replace('_', ' ')} {count}"
+        for reason, count in _by_count(summary["reasons"])
+        if reason != "held"
     )
     if summary.get("ceiling_k"):
-        ceiling = f"{summary['ceiling_trials']}/{summary['trials']} (K={summary['ceiling_k']})"
+        ceiling = f"{summary['ceiling_trials']}/{summary['trials']}"
         gap = str(summary["ranking_gap"])
     else:
         ceiling = gap = "-"
     return [
-        f"{summary['successes']}/{summary['trials']}",
-        f"{summary['success_rate']:.0%}",
+        f"{summary['success_rate']:.0%} ({summary['successes']}/{summary['trials']})",
         f"{summary['ci95'][0]:.0%}–{summary['ci95'][1]:.0%}",
         ceiling,
         gap,
         failures or "-",
     ]
+
+
+#: The failures column's narrowest width, characters: "dropped 20," on one line.
+FAILURES_MIN_WIDTH = 11
+
+
+def success_table(
+    title: str, label: str, rows: list[tuple[str, dict]], caption: str = "", width: int = 80
+):
+    """A rich table of evaluation summaries, one row per ``(name, summary)`` of ``rows``.
+
+    The figures' columns get the width of their cells; the names and the failures share what
+    is left of ``width``, the names (one word for an object) kept whole where that leaves the
+    failures :data:`FAILURES_MIN_WIDTH` characters. A longer name folds onto the next line and
+    the failures wrap between reasons: nothing is cut.
+
+    Args:
+        title: above the table.
+        label: the header of the names' column (``model``, ``object``).
+        rows: each row's name and :func:`grasptune.evaluation.trials.summarise` summary.
+        caption: below the table, after the ceiling's K where the summaries have one.
+        width: the console's width, characters.
+    """
+    from rich.table import Table
+
+    ks = {s.get("ceiling_k") for _, s in rows} - {None, 0}
+    notes = [f"ceiling: trials where the pick or one of K = {k} more candidates held" for k in ks]
+    view = Table(title=title, caption="; ".join([*notes, caption] if caption else notes) or None)
+    cells = [success_cells(summary) for _, summary in rows]
+    # "ranking gap" heads one- or two-digit cells: its header wraps to "ranking" (7)
+    headers = [7 if c == "ranking gap" else len(c) for c in SUCCESS_COLUMNS[:-1]]
+    figures = [max([h, *(len(row[j]) for row in cells)]) for j, h in enumerate(headers)]
+    borders_and_padding = 3 * (len(SUCCESS_COLUMNS) + 1) + 1
+    left = width - borders_and_padding - sum(figures)
+    longest = max((len(word) for name, _ in rows for word in name.split()), default=1)
+    if left >= FAILURES_MIN_WIDTH + len(label):
+        names = max(min(longest, left - FAILURES_MIN_WIDTH), len(label))
+        view.add_column(label, min_width=names, max_width=max(names, longest), overflow="fold")
+        for column, cell_width in zip(SUCCESS_COLUMNS[:-1], figures, strict=True):
+            view.add_column(column, min_width=cell_width, max_width=cell_width)
+        view.add_column(SUCCESS_COLUMNS[-1], max_width=left - names, overflow="fold")
+    else:  # a narrower console than the figures need: rich wraps every column as it can
+        for column in (label, *SUCCESS_COLUMNS):
+            view.add_column(column, overflow="fold")
+    for (name, _), row in zip(rows, cells, strict=True):
+        view.add_row(name, *row)
+    return view
+
+
+def blocked_note(summary: dict) -> str | None:
+    """One line on what the blocked picks' open hands hit, the most frequent first, or None
+    where no pick was blocked or the summary does not say why."""
+    causes = summary.get("blocked_by") or {}
+    if not causes:
+        return None
+    listed = ", ".join(f"{BLOCK_CAUSE_NAMES.get(c, c)} {n}" for c, n in _by_count(causes))
+    return f"blocked {sum(causes.values())}: {listed}"

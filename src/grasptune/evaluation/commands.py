@@ -14,12 +14,12 @@ import typer
 
 from grasptune import defaults
 from grasptune.console import (
-    SUCCESS_COLUMNS,
+    blocked_note,
     exit_on_interrupt,
     progress_bar,
     span_note,
     stderr_console,
-    success_cells,
+    success_table,
 )
 from grasptune.errors import GrasptuneError
 
@@ -141,20 +141,20 @@ def register(app: typer.Typer) -> None:
         if as_json:
             print(text)
             return
-        from rich.table import Table
-
-        view = Table(title=f"grasp success in simulation · {model_name} · {physics} physics")
-        for column in ("object", *SUCCESS_COLUMNS):
-            view.add_column(column)
-        for name, s in table["objects"].items():
-            view.add_row(name, *success_cells(s))
         from rich.console import Console
 
-        Console().print(view)
+        stdout = Console()
+        view = success_table(
+            f"grasp success in simulation · {model_name} · {physics} physics",
+            "object",
+            list(table["objects"].items()),
+            width=stdout.width,
+        )
+        stdout.print(view)
         for name, s in table["objects"].items():
-            note = span_note(s)
-            if note:
-                print(f"{name}: {note}")
+            for note in (blocked_note(s), span_note(s)):
+                if note:
+                    print(f"{name}: {note}")
             if "expected_success" in s:
                 print(
                     f"{name}: expected success {s['expected_success']:.1f} of {s['trials']}, "

@@ -15,11 +15,11 @@ import typer
 
 from grasptune import defaults
 from grasptune.console import (
-    SUCCESS_COLUMNS,
+    blocked_note,
     exit_on_interrupt,
     span_note,
     stderr_console,
-    success_cells,
+    success_table,
 )
 
 
@@ -102,26 +102,26 @@ def _summary_tables(summary: dict, console) -> None:
 
     evaluation = summary.get("evaluation")
     if evaluation:
-        view = Table(
-            title=f"grasp success in simulation, {evaluation['trials']} paired trials "
-            f"on {Path(evaluation['object']).name}"
-        )
-        for column in ("model", *SUCCESS_COLUMNS):
-            view.add_column(column)
-        for label, key in (("base (before)", "before"), ("fine-tuned (after)", "after")):
-            view.add_row(label, *success_cells(evaluation[key]))
         paired = evaluation.get("paired")
+        caption = f"{evaluation.get('physics', 'nominal')} physics"
         if paired:
-            view.caption = (
-                f"{evaluation.get('physics', 'nominal')} physics; paired: fine-tuning won "
-                f"{paired['gains']} and lost {paired['losses']} trials "
-                f"(McNemar exact p = {paired['p_value']:.2g})"
+            caption += (
+                f"; paired: fine-tuning won {paired['gains']} and lost {paired['losses']} "
+                f"trials (McNemar exact p = {paired['p_value']:.2g})"
             )
+        view = success_table(
+            f"grasp success in simulation, {evaluation['trials']} paired trials "
+            f"on {Path(evaluation['object']).name}",
+            "model",
+            [("base (before)", evaluation["before"]), ("fine-tuned (after)", evaluation["after"])],
+            caption,
+            width=console.width,
+        )
         console.print(view)
         for label, key in (("base", "before"), ("fine-tuned", "after")):
-            note = span_note(evaluation[key])
-            if note:
-                console.print(f"{label}: {note}")
+            for note in (blocked_note(evaluation[key]), span_note(evaluation[key])):
+                if note:
+                    console.print(f"{label}: {note}")
     console.print(f"total time this run: {summary['wall_s']:.1f} s")
 
 
