@@ -33,7 +33,9 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 NUM_GRASPS, SIMULATED = 200, 80
 
 
-def _evaluation(successes: int, trials: int, failures: dict[str, int]) -> dict:
+def _evaluation(
+    successes: int, trials: int, failures: dict[str, int], blocked_by: dict[str, int] | None = None
+) -> dict:
     """An evaluation summary as ``evaluation.trials`` writes it (FIXTURE VALUES)."""
     assert successes + sum(failures.values()) == trials
     return {
@@ -42,6 +44,7 @@ def _evaluation(successes: int, trials: int, failures: dict[str, int]) -> dict:
         "success_rate": successes / trials,
         "ci95": list(wilson_interval(successes, trials)),
         "reasons": {"held": successes, **failures},
+        "blocked_by": blocked_by or {},
         "seconds": 1.5 * trials,
     }
 
@@ -123,7 +126,9 @@ def write_summary(root: Path, name: str, *, simulated=True, baseline=True, evalu
             ],
         }
         before = _evaluation(12, 30, {"dropped": 10, "no_candidate": 8})
-        after = _evaluation(21, 30, {"dropped": 6, "no_candidate": 3})
+        after = _evaluation(
+            21, 30, {"dropped": 4, "no_candidate": 3, "blocked": 2}, {"table_pregrasp": 2}
+        )
         data["evaluation"] = {
             "trials": 30,
             "seed": 0,
@@ -370,7 +375,8 @@ def test_page_is_self_contained_and_holds_every_section(report, run_dir):
         assert f'<section id="{section}">' in page
     assert page.count('<figure class="mpl"') == 4 and page.count("<svg") >= 4
     assert "40.0 % → 70.0 %" in page  # success before → after (fixture values)
-    assert "[24.6, 57.7] %" in page and "dropped 6, no_candidate 3" in page
+    assert "[24.6, 57.7] %" in page and "dropped 4, no_candidate 3, blocked 2" in page
+    assert "After: blocked 2: table at the pre-grasp 2." in page  # what the open hands hit
     assert "1.2 s" in page  # the paper's reference time
     data = embedded(page, "grasp-data")
     assert len(data["index"]) == 150 and len(data["skeleton"][0]) == 3 * SKELETON_POINTS

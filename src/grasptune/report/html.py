@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from grasptune import __version__
-from grasptune.console import span_note
+from grasptune.console import blocked_note, span_note
 from grasptune.defaults import REPORT_MAX_GRASPS as DEFAULT_MAX_GRASPS
 from grasptune.errors import GrasptuneError
 from grasptune.report.data import (
@@ -323,9 +323,9 @@ def _evaluation(run: RunData) -> str:
             "the trials where one held but the pick failed.</p>"
         )
     for label in ("before", "after"):
-        note = span_note(ev[label])
-        if note:
-            change += f"<p>{label.capitalize()}: {_e(note)}.</p>"
+        for note in (blocked_note(ev[label]), span_note(ev[label])):
+            if note:
+                change += f"<p>{label.capitalize()}: {_e(note)}.</p>"
     return (
         title + '<table><tr><th>model</th><th class="l">file</th><th>successes / trials</th>'
         "<th>rate</th><th>95 % CI (Wilson)</th><th>ceiling</th><th>ranking gap</th>"
