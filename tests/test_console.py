@@ -78,7 +78,8 @@ def test_the_run_summary_fits_an_80_column_terminal_without_cutting_words():
     assert max(len(line) for line in text.splitlines()) <= 80
     flat = " ".join(text.split())
     assert "one of K = 4 more candidates" in flat  # the ceiling's K, once, in the caption
-    assert "dropped 20," in text  # a reason and its count stay on one line
+    # a reason and its count stay on one line; the lines break between reasons
+    assert "dropped 20," in text and "blocked 2" in text and "missed 2" in text
     assert "base: blocked 2: decomposition artefact (the true mesh is free) 1" in flat
     assert "McNemar exact p = 1" in flat
 
@@ -106,3 +107,15 @@ def test_a_long_object_name_folds_and_nothing_is_cut_at_any_width(width):
     assert long_name in names and "006_mustard_bottle" in names
     if width >= 80:  # room for the whole of an 18-character name and "dropped 20," on a line
         assert "│ 006_mustard_bottle" in text and "dropped 20," in text
+
+
+def test_where_there_is_room_names_and_failures_stay_on_one_line():
+    rows = [("base (before)", demo_like_summary()), ("fine-tuned (after)", demo_like_summary())]
+    out = io.StringIO()
+    Console(file=out, width=100, color_system=None).print(
+        success_table("t", "model", rows, width=100)
+    )
+    text = out.getvalue()
+    assert whole_table(text)
+    assert "│ base (before)" in text and "│ fine-tuned (after)" in text
+    assert "dropped 20, blocked 2, missed 2" in text

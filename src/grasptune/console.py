@@ -123,9 +123,10 @@ def success_table(
     """A rich table of evaluation summaries, one row per ``(name, summary)`` of ``rows``.
 
     The figures' columns get the width of their cells; the names and the failures share what
-    is left of ``width``, the names (one word for an object) kept whole where that leaves the
-    failures :data:`FAILURES_MIN_WIDTH` characters. A longer name folds onto the next line and
-    the failures wrap between reasons: nothing is cut.
+    is left of ``width``: whole names where the failures then fit on one line, else names
+    broken between words, each word (an object's whole name) kept whole where that leaves the
+    failures :data:`FAILURES_MIN_WIDTH` characters. A longer word folds onto the next line and
+    the failures break between reasons: nothing is cut.
 
     Args:
         title: above the table.
@@ -145,19 +146,38 @@ def success_table(
     figures = [max([h, *(len(row[j]) for row in cells)]) for j, h in enumerate(headers)]
     borders_and_padding = 3 * (len(SUCCESS_COLUMNS) + 1) + 1
     left = width - borders_and_padding - sum(figures)
-    longest = max((len(word) for name, _ in rows for word in name.split()), default=1)
+    word = max((len(w) for name, _ in rows for w in name.split()), default=1)
+    full = max((len(name) for name, _ in rows), default=1)
+    one_line = max((len(row[-1]) for row in cells), default=1)  # the failures unbroken
     if left >= FAILURES_MIN_WIDTH + len(label):
-        names = max(min(longest, left - FAILURES_MIN_WIDTH), len(label))
-        view.add_column(label, min_width=names, max_width=max(names, longest), overflow="fold")
+        # whole names where the failures still fit on one line, else whole words (to 18+)
+        names = min(full, max(left - one_line, min(word, left - FAILURES_MIN_WIDTH)))
+        names = max(names, len(label))
+        view.add_column(label, min_width=names, max_width=names, overflow="fold")
         for column, cell_width in zip(SUCCESS_COLUMNS[:-1], figures, strict=True):
             view.add_column(column, min_width=cell_width, max_width=cell_width)
         view.add_column(SUCCESS_COLUMNS[-1], max_width=left - names, overflow="fold")
+        for row in cells:  # break the failures between reasons, never inside "dropped 22"
+            row[-1] = _pack(row[-1].split(", "), left - names)
     else:  # a narrower console than the figures need: rich wraps every column as it can
         for column in (label, *SUCCESS_COLUMNS):
             view.add_column(column, overflow="fold")
     for (name, _), row in zip(rows, cells, strict=True):
         view.add_row(name, *row)
     return view
+
+
+def _pack(phrases: list[str], width: int) -> str:
+    """``phrases`` joined by ", ", a new line started where the next one would pass ``width``
+    characters (a phrase longer than that is left to fold)."""
+    lines: list[str] = []
+    for i, phrase in enumerate(phrases):
+        piece = phrase + ("," if i < len(phrases) - 1 else "")
+        if lines and len(lines[-1]) + 1 + len(piece) <= width:
+            lines[-1] += " " + piece
+        else:
+            lines.append(piece)
+    return "\n".join(lines)
 
 
 def blocked_note(summary: dict) -> str | None:
