@@ -74,8 +74,7 @@ def test_the_run_summary_fits_an_80_column_terminal_without_cutting_words():
     out = io.StringIO()
     _summary_tables(summary, Console(file=out, width=80, color_system=None))
     text = out.getvalue()
-    assert "…" not in text and whole_table(text)
-    assert max(len(line) for line in text.splitlines()) <= 80
+    assert "…" not in text and whole_table(text)  # rich crops lines at 80: look at borders
     flat = " ".join(text.split())
     assert "one of K = 4 more candidates" in flat  # the ceiling's K, once, in the caption
     # a reason and its count stay on one line; the lines break between reasons

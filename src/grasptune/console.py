@@ -81,7 +81,7 @@ BLOCK_CAUSE_NAMES = {
 }
 
 
-def _by_count(counts: dict[str, int]) -> list[tuple[str, int]]:
+def most_frequent_first(counts: dict[str, int]) -> list[tuple[str, int]]:
     """``counts``' items, the largest first (ties by name)."""
     return sorted(counts.items(), key=lambda item: (-item[1], item[0]))
 
@@ -96,7 +96,7 @@ def success_cells(summary: dict) -> list[str]:
     """
     failures = ", ".join(
         f"{reason.replace('_', ' ')} {count}"
-        for reason, count in _by_count(summary["reasons"])
+        for reason, count in most_frequent_first(summary["reasons"])
         if reason != "held"
     )
     if summary.get("ceiling_k"):
@@ -141,8 +141,8 @@ def success_table(
     notes = [f"ceiling: trials where the pick or one of K = {k} more candidates held" for k in ks]
     view = Table(title=title, caption="; ".join([*notes, caption] if caption else notes) or None)
     cells = [success_cells(summary) for _, summary in rows]
-    # "ranking gap" heads one- or two-digit cells: its header wraps to "ranking" (7)
-    headers = [7 if c == "ranking gap" else len(c) for c in SUCCESS_COLUMNS[:-1]]
+    # a header wraps between its words ("ranking gap" heads one- or two-digit cells)
+    headers = [max(len(word) for word in c.split()) for c in SUCCESS_COLUMNS[:-1]]
     figures = [max([h, *(len(row[j]) for row in cells)]) for j, h in enumerate(headers)]
     borders_and_padding = 3 * (len(SUCCESS_COLUMNS) + 1) + 1
     left = width - borders_and_padding - sum(figures)
@@ -186,5 +186,11 @@ def blocked_note(summary: dict) -> str | None:
     causes = summary.get("blocked_by") or {}
     if not causes:
         return None
-    listed = ", ".join(f"{BLOCK_CAUSE_NAMES.get(c, c)} {n}" for c, n in _by_count(causes))
+    listed = ", ".join(f"{BLOCK_CAUSE_NAMES.get(c, c)} {n}" for c, n in most_frequent_first(causes))
     return f"blocked {sum(causes.values())}: {listed}"
+
+
+def summary_notes(summary: dict) -> list[str]:
+    """The lines printed under an evaluation summary's row: :func:`blocked_note` and
+    :func:`span_note`, those that apply."""
+    return [note for note in (blocked_note(summary), span_note(summary)) if note]

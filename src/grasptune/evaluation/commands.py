@@ -14,12 +14,11 @@ import typer
 
 from grasptune import defaults
 from grasptune.console import (
-    blocked_note,
     exit_on_interrupt,
     progress_bar,
-    span_note,
     stderr_console,
     success_table,
+    summary_notes,
 )
 from grasptune.errors import GrasptuneError
 
@@ -152,9 +151,8 @@ def register(app: typer.Typer) -> None:
         )
         stdout.print(view)
         for name, s in table["objects"].items():
-            for note in (blocked_note(s), span_note(s)):
-                if note:
-                    print(f"{name}: {note}")
+            for note in summary_notes(s):
+                print(f"{name}: {note}")
             if "expected_success" in s:
                 print(
                     f"{name}: expected success {s['expected_success']:.1f} of {s['trials']}, "

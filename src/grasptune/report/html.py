@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from grasptune import __version__
-from grasptune.console import blocked_note, span_note
+from grasptune.console import most_frequent_first, summary_notes
 from grasptune.defaults import REPORT_MAX_GRASPS as DEFAULT_MAX_GRASPS
 from grasptune.errors import GrasptuneError
 from grasptune.report.data import (
@@ -266,11 +266,8 @@ def _headline(run: RunData) -> str:
 def _reasons(reasons: Any) -> str:
     if not isinstance(reasons, dict):
         return "–"
-    failures = sorted(
-        ((k, int(v)) for k, v in reasons.items() if k != "held" and v),
-        key=lambda kv: (-kv[1], kv[0]),
-    )
-    return ", ".join(f"{_e(k)} {v}" for k, v in failures) or "none"
+    counts = {k: int(v) for k, v in reasons.items() if k != "held" and v}
+    return ", ".join(f"{_e(k)} {v}" for k, v in most_frequent_first(counts)) or "none"
 
 
 def _ceiling(r: dict) -> str:
@@ -323,9 +320,8 @@ def _evaluation(run: RunData) -> str:
             "the trials where one held but the pick failed.</p>"
         )
     for label in ("before", "after"):
-        for note in (blocked_note(ev[label]), span_note(ev[label])):
-            if note:
-                change += f"<p>{label.capitalize()}: {_e(note)}.</p>"
+        for note in summary_notes(ev[label]):
+            change += f"<p>{label.capitalize()}: {_e(note)}.</p>"
     return (
         title + '<table><tr><th>model</th><th class="l">file</th><th>successes / trials</th>'
         "<th>rate</th><th>95 % CI (Wilson)</th><th>ceiling</th><th>ranking gap</th>"

@@ -15,11 +15,10 @@ import typer
 
 from grasptune import defaults
 from grasptune.console import (
-    blocked_note,
     exit_on_interrupt,
-    span_note,
     stderr_console,
     success_table,
+    summary_notes,
 )
 
 
@@ -119,9 +118,8 @@ def _summary_tables(summary: dict, console) -> None:
         )
         console.print(view)
         for label, key in (("base", "before"), ("fine-tuned", "after")):
-            for note in (blocked_note(evaluation[key]), span_note(evaluation[key])):
-                if note:
-                    console.print(f"{label}: {note}")
+            for note in summary_notes(evaluation[key]):
+                console.print(f"{label}: {note}")
     console.print(f"total time this run: {summary['wall_s']:.1f} s")
 
 
