@@ -23,9 +23,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/grasptune warmup
 	touch $(STAMP)
 
-# The bundled mustard bottle at its published YCB mass (603 g, ../shared/objects/MASSES.md).
+# The bundled hammer at its published YCB mass (665 g, ../shared/objects/MASSES.md).
 demo: $(STAMP)
-	$(BIN)/grasptune run examples/006_mustard_bottle.obj --mass 0.603 --out runs/006_mustard_bottle
+	$(BIN)/grasptune run examples/048_hammer.obj --mass 0.665 --out runs/048_hammer
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -15,9 +15,9 @@ deliver them), and ``run`` gets the capture folder, so it reconstructs the mesh 
 
 Timings are reported, never asserted. Run from the repository root with nothing else running::
 
-    .venv/bin/python benchmarks/run.py                       # the bundled mustard bottle
+    .venv/bin/python benchmarks/run.py --mass 0.665          # the bundled hammer (make demo)
     .venv/bin/python benchmarks/run.py --captures            # ... from a synthetic capture
-    .venv/bin/python benchmarks/run.py --object ../shared/objects/048_hammer.obj
+    .venv/bin/python benchmarks/run.py --object examples/006_mustard_bottle.obj --mass 0.603
 """
 
 from __future__ import annotations
@@ -67,9 +67,7 @@ def timed_run(command: list[str]) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--object", type=Path, default=REPO_ROOT / "examples/006_mustard_bottle.obj"
-    )
+    parser.add_argument("--object", type=Path, default=REPO_ROOT / "examples/048_hammer.obj")
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--keep", type=Path, help="Keep the run folder here.")
     parser.add_argument("--captures", action="store_true", help="Start from a synthetic capture.")
