@@ -142,7 +142,15 @@ def main() -> None:
         s = evaluation[key]
         lines.append(
             f"- {label}: {s['successes']}/{s['trials']} = {s['success_rate']:.0%} "
-            f"(95 % CI {s['ci95'][0]:.0%}-{s['ci95'][1]:.0%}), reasons {s['reasons']}"
+            f"(95 % CI {s['ci95'][0]:.0%}-{s['ci95'][1]:.0%}), ceiling "
+            f"{s['ceiling_trials']}/{s['trials']} (K = {s['ceiling_k']}), ranking gap "
+            f"{s['ranking_gap']}, reasons {s['reasons']}"
+        )
+    paired = evaluation.get("paired")
+    if paired:
+        lines.append(
+            f"- paired, fine-tuned against base: won {paired['gains']}, lost {paired['losses']} "
+            f"(McNemar exact p = {paired['p_value']:.2g}); {evaluation['physics']} physics"
         )
     lines.append(f"- report.html: {report_bytes / 1e6:.1f} MB")
     text = "\n".join(lines)

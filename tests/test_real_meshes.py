@@ -10,7 +10,16 @@ from grasptune.samplers.antipodal import sample_antipodal_grasps
 from grasptune.samplers.candidates import SamplerContext, SamplingOptions
 from grasptune.samplers.orientation import sample_orientation_grasps
 
-MESHES = [*shared_meshes(), REPO / "examples" / "006_mustard_bottle.obj"]
+EXAMPLES = [REPO / "examples" / "048_hammer.obj", REPO / "examples" / "006_mustard_bottle.obj"]
+MESHES = [*shared_meshes(), *EXAMPLES]
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_bundled_example_needs_no_repair(path):
+    """The bundled meshes load as they are: closed, outward, one piece, in metres."""
+    obj = load_object(path)
+    assert obj.notes == ()
+    assert obj.watertight and obj.mesh.volume > 0
 
 
 @pytest.mark.parametrize("path", MESHES, ids=lambda p: p.stem)
