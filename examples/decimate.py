@@ -62,7 +62,7 @@ def close_by_remeshing(mesh: trimesh.Trimesh, pitch: float) -> trimesh.Trimesh:
     _, nearest = ndimage.distance_transform_edt(shell, return_indices=True)
     nodes = np.argwhere(shell)
     distance, _ = cKDTree(samples).query(low + nodes * pitch, workers=-1)
-    on_inside = inside[tuple(nearest)][tuple(nodes.T)]
+    on_inside = inside[tuple(nearest[(slice(None), *nodes.T)])]
     field = np.where(inside, -2 * pitch, 2 * pitch).astype(np.float32)
     field[tuple(nodes.T)] = np.where(on_inside, -distance, distance)
     vertices, faces, _, _ = marching_cubes(field, level=0.0, spacing=(pitch,) * 3)
@@ -73,18 +73,14 @@ def close_by_remeshing(mesh: trimesh.Trimesh, pitch: float) -> trimesh.Trimesh:
     return closed
 
 
-def decimate(source: Path, faces: int, close: float | None = None) -> tuple[trimesh.Trimesh, int]:
-    """The mesh at ``source`` (closed by :func:`close_by_remeshing` at pitch ``close``, metres,
-    if given), decimated to about ``faces`` triangles, its largest piece; and the face count the
-    scan had."""
-    mesh = trimesh.load(source, force="mesh", process=True)
-    before = len(mesh.faces)
+def decimate(mesh: trimesh.Trimesh, faces: int, close: float | None = None) -> trimesh.Trimesh:
+    """``mesh`` (closed by :func:`close_by_remeshing` at pitch ``close``, metres, if given),
+    decimated to about ``faces`` triangles, its largest piece."""
     if close:
         mesh = close_by_remeshing(mesh, close)
     small = mesh.simplify_quadric_decimation(face_count=faces)
     small.merge_vertices()
-    small = max(small.split(only_watertight=False), key=lambda piece: len(piece.faces))
-    return small, before
+    return max(small.split(only_watertight=False), key=lambda piece: len(piece.faces))
 
 
 def deviation_mm(a: trimesh.Trimesh, b: trimesh.Trimesh) -> tuple[float, float]:
@@ -100,11 +96,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--faces", type=int, default=4000, help="triangles to keep (about)")
     parser.add_argument("--close", type=float, metavar="PITCH", help="remesh watertight first")
     args = parser.parse_args(argv)
-    mesh, before = decimate(args.source, args.faces, args.close)
+    scan = trimesh.load(args.source, force="mesh", process=True)
+    mesh = decimate(scan, args.faces, args.close)
     body = trimesh.exchange.obj.export_obj(mesh, include_normals=False, include_texture=False)
     body = "\n".join(line for line in body.splitlines() if not line.startswith("#"))
     name = args.source.stem
-    header = CREDIT.format(name=name, before=before, after=len(mesh.faces))
+    header = CREDIT.format(name=name, before=len(scan.faces), after=len(mesh.faces))
     if args.close:
         header += (
             f"# Closed first: remeshed from its signed distance on a {args.close * 1e3:g} mm grid "
@@ -114,10 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         edges = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
         header += f"# Not closed: {edges} open edges along the scan's seams, as in the scan.\n"
     args.out.write_text(header + body + "\n")
-    scan = trimesh.load(args.source, force="mesh", process=True)
     p95, largest = deviation_mm(scan, mesh)
     print(
-        f"{args.out}: {len(mesh.faces):,} faces (from {before:,}), watertight "
+        f"{args.out}: {len(mesh.faces):,} faces (from {len(scan.faces):,}), watertight "
         f"{mesh.is_watertight}, volume {mesh.volume * 1e6:.1f} cm³ (scan {scan.volume * 1e6:.1f}); "
         f"scan to it: 95 % within {p95:.2f} mm, at most {largest:.2f} mm"
     )

@@ -26,7 +26,8 @@ def picks(reasons: list[str], causes: dict[int, str] | None = None) -> list[dict
 
 
 def demo_like_summary(ceiling_k: int = 4) -> dict:
-    """`make demo`'s outcome mix: 6 held, 20 dropped, 2 missed, 2 blocked by two causes."""
+    """The mustard bottle demo's outcome mix at `ac66acf`: 6 held, 20 dropped, 2 missed, 2
+    blocked by two causes."""
     reasons = ["held"] * 6 + ["dropped"] * 20 + ["missed"] * 2 + ["blocked"] * 2
     summary = summarise(picks(reasons, {28: "object_grasp", 29: "decomposition"}), 0.0)
     return {**summary, "ceiling_k": ceiling_k}

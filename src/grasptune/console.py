@@ -86,6 +86,13 @@ def most_frequent_first(counts: dict[str, int]) -> list[tuple[str, int]]:
     return sorted(counts.items(), key=lambda item: (-item[1], item[0]))
 
 
+def failure_counts(reasons: dict[str, int]) -> list[tuple[str, int]]:
+    """The failure reasons of a summary's ``reasons`` (every reason but ``held``, none with a
+    count of 0) and their counts, the most frequent first."""
+    counts = {reason: int(n) for reason, n in reasons.items() if reason != "held" and n}
+    return most_frequent_first(counts)
+
+
 def success_cells(summary: dict) -> list[str]:
     """Table cells of one evaluation summary (:func:`grasptune.evaluation.trials.summarise`),
     in the order of :data:`SUCCESS_COLUMNS`.
@@ -96,8 +103,7 @@ def success_cells(summary: dict) -> list[str]:
     """
     failures = ", ".join(
         f"{reason.replace('_', ' ')} {count}"
-        for reason, count in most_frequent_first(summary["reasons"])
-        if reason != "held"
+        for reason, count in failure_counts(summary["reasons"])
     )
     if summary.get("ceiling_k"):
         ceiling = f"{summary['ceiling_trials']}/{summary['trials']}"

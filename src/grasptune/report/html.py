@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from grasptune import __version__
-from grasptune.console import most_frequent_first, summary_notes
+from grasptune.console import failure_counts, summary_notes
 from grasptune.defaults import REPORT_MAX_GRASPS as DEFAULT_MAX_GRASPS
 from grasptune.errors import GrasptuneError
 from grasptune.report.data import (
@@ -266,8 +266,7 @@ def _headline(run: RunData) -> str:
 def _reasons(reasons: Any) -> str:
     if not isinstance(reasons, dict):
         return "–"
-    counts = {k: int(v) for k, v in reasons.items() if k != "held" and v}
-    return ", ".join(f"{_e(k)} {v}" for k, v in most_frequent_first(counts)) or "none"
+    return ", ".join(f"{_e(k)} {v}" for k, v in failure_counts(reasons)) or "none"
 
 
 def _ceiling(r: dict) -> str:
