@@ -34,17 +34,23 @@ def planner():
 @pytest.fixture(scope="module")
 def view():
     """A 5 × 7 × 12 cm box lying on the table z = 0, seen from 0.5 m at 50° elevation."""
+    return box_view(D435_COLOUR_640)
+
+
+def box_view(intrinsics, extents=(0.12, 0.07, 0.05), distance=0.5, azimuth_deg=30.0):
+    """A box of ``extents`` (metres) on the table z = 0 (centred over x = 0.02, y = -0.01),
+    rendered with the camera ``intrinsics`` from ``distance`` metres at 50° elevation."""
     from grasptune.sensing.camera import look_at
     from grasptune.sensing.render import Renderer
     from grasptune.sensing.views import table_scene
 
-    mesh = trimesh.creation.box((0.12, 0.07, 0.05))
+    mesh = trimesh.creation.box(extents)
     pose = np.eye(4)
-    pose[:3, 3] = [0.02, -0.01, 0.025]
+    pose[:3, 3] = [0.02, -0.01, extents[2] / 2]
     scene = table_scene(mesh.vertices, mesh.faces, pose)
-    target = np.array([0.02, -0.01, 0.025])
-    elevation, azimuth = np.deg2rad(50.0), np.deg2rad(30.0)
-    eye = target + 0.5 * np.array(
+    target = pose[:3, 3].copy()
+    elevation, azimuth = np.deg2rad(50.0), np.deg2rad(azimuth_deg)
+    eye = target + distance * np.array(
         [
             np.cos(elevation) * np.cos(azimuth),
             np.cos(elevation) * np.sin(azimuth),
@@ -53,7 +59,7 @@ def view():
     )
     camera = look_at(eye[None], target)[0]
     rendered = Renderer(scene).render(
-        D435_COLOUR_640, camera, get_sensor("d435"), np.random.default_rng(4)
+        intrinsics, camera, get_sensor("d435"), np.random.default_rng(4)
     )
     posed = mesh.copy()
     posed.apply_transform(pose)
@@ -155,6 +161,95 @@ def test_the_plan_pick_is_the_evaluation_pick_on_the_same_view(planner, view):
     )
     assert planned.candidate_index[0] == pick
     np.testing.assert_allclose(planned.poses_base[0], candidates.poses[pick], atol=1e-12)
+
+
+def hand_depth_in(mesh, poses: np.ndarray, gripper) -> float:
+    """How deep the deepest of the (K, 4, 4) hands' collision boxes reach into ``mesh``,
+    metres (0 when none enters it)."""
+    deepest = 0.0
+    for low, high in gripper.boxes().collision:
+        axes = [np.linspace(low[i], high[i], 7) for i in range(3)]
+        local = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        world = np.einsum("kij,sj->ksi", poses[:, :3, :3], local) + poses[:, None, :3, 3]
+        inside = trimesh.proximity.signed_distance(mesh, world.reshape(-1, 3))
+        deepest = max(deepest, float(inside.max()))
+    return deepest
+
+
+@pytest.mark.parametrize("width", [320, 214])
+def test_a_coarser_depth_image_keeps_the_box_faces(width):
+    """At 320 x 240 (a RealSense's decimated depth) and 214 x 160 the isolated-point filter keeps
+    the pixels on the box's faces (a fixed 5 mm radius dropped most of its steep ones)."""
+    from grasptune.plan.cloud import cloud_from_depth
+    from grasptune.sensing.camera import pixel_rays
+
+    intrinsics = D435_COLOUR_640.resized(width, width * 3 // 4)
+    coarse = box_view(intrinsics)
+    cloud = cloud_from_depth(coarse["depth"], intrinsics, coarse["camera_to_base"], crop_half=None)
+    seen = coarse["depth"] > 0
+    world = (coarse["depth"][seen][:, None] * pixel_rays(intrinsics)[seen]) @ coarse[
+        "camera_to_base"
+    ][:3, :3].T + coarse["camera_to_base"][:3, 3]
+    # Pixels on the box clear of the table margin (found from the truth) are kept.
+    on_box = (world[:, 2] > 0.008) & (surface_distance(coarse["mesh"], world) < SENSOR_NOISE)
+    assert on_box.sum() > 200
+    assert len(cloud) >= 0.95 * on_box.sum()
+
+
+def test_no_hand_enters_a_standing_box_at_320_x_240(planner):
+    """With the faces kept the hand search sees them: no candidate's hand reaches more than the
+    sensor noise into a 5 x 6 x 8 cm box seen from 0.7 m (with a fixed 5 mm radius the best
+    hands had a finger 25 mm inside it)."""
+    intrinsics = D435_COLOUR_640.resized(320, 240)
+    coarse = box_view(intrinsics, extents=(0.05, 0.06, 0.08), distance=0.7)
+    planned = planner.plan(
+        depth=coarse["depth"],
+        intrinsics=intrinsics,
+        camera_pose=coarse["camera_to_base"],
+        table=[0.0, 0.0, 1.0, 0.0],
+        top=None,
+        seed=1,
+    )
+    assert len(planned) > 50
+    assert hand_depth_in(coarse["mesh"], planned.poses_base, planner.gripper) < SENSOR_NOISE
+
+
+def test_the_isolated_point_radius_stays_5_mm_at_the_simulated_views():
+    """The simulated views (640 x 480, 0.45-0.7 m) keep the fixed radius; a bare cloud's is
+    measured from its own spacing."""
+    from grasptune.plan.cloud import OUTLIER_RADIUS, OUTLIER_SPACINGS, point_spacing
+
+    spacing = point_spacing(np.zeros((1, 3)), np.array([0.7]), D435_COLOUR_640)
+    assert OUTLIER_SPACINGS * spacing < OUTLIER_RADIUS
+    grid = np.stack(np.meshgrid(np.arange(50), np.arange(40), indexing="ij"), -1).reshape(-1, 2)
+    plane = np.column_stack([grid * 0.003, np.full(len(grid), 0.6)])  # 3 mm apart
+    assert point_spacing(plane, plane[:, 2]) == pytest.approx(0.003)
+
+
+def test_an_object_mask_leaves_the_table_to_be_found(planner, view, tmp_path, capsys):
+    """The table is fitted on every valid pixel, the grasps only on the masked object."""
+    from grasptune.sensing.camera import pixel_rays
+
+    depth = view["depth"]
+    rays = pixel_rays(D435_COLOUR_640)
+    world = (depth[..., None] * rays) @ view["camera_to_base"][:3, :3].T
+    world += view["camera_to_base"][:3, 3]
+    mask = (depth > 0) & (world[..., 2] > 0.004)  # the box's pixels
+    planned = planner.plan(
+        depth=depth,
+        intrinsics=D435_COLOUR_640,
+        camera_pose=view["camera_to_base"],
+        mask=mask,
+        top=5,
+        seed=1,
+    )
+    assert len(planned) == 5
+    assert surface_distance(view["mesh"], planned.contacts_base).max() < SENSOR_NOISE
+    assert abs(planned.table.normal @ invert_rigid(view["camera_to_base"])[:3, 2] - 1) < 1e-3
+    with pytest.raises(GrasptuneError, match="mask covers no valid"):
+        planner.plan(depth=depth, intrinsics=D435_COLOUR_640, mask=np.zeros_like(mask))
+    with pytest.raises(GrasptuneError, match="the mask is 640 pixels"):
+        planner.plan(depth=depth, intrinsics=D435_COLOUR_640, mask=mask[0])
 
 
 @pytest.fixture(scope="module")

@@ -59,6 +59,13 @@ NORMAL_RADIUS = 0.01
 #: (a 3σ tail: 0.1 % of the table) has ~0.3.
 OUTLIER_NEIGHBOURS = 10
 OUTLIER_RADIUS = 0.005
+#: The radius grows with the cloud's point spacing, to this many spacings (a pixel's footprint
+#: z / f of a depth image at the cloud's median depth, else the median distance to the nearest
+#: point), so that a coarser image keeps the same neighbours per surface patch: at 320 x 240 a
+#: fixed 5 mm would drop most of an object's steep faces. 4 x 1.14 mm (the D435's 640 x 480
+#: colour camera at 0.7 m) is under the 5 mm floor, which decides over the simulated views'
+#: 0.45-0.7 m.
+OUTLIER_SPACINGS = 4.0
 
 
 @dataclass(frozen=True)
@@ -177,7 +184,9 @@ def cloud_from_points(
         keep &= np.all((local >= box[0]) & (local <= box[1]), axis=1)
     index = np.flatnonzero(keep)
     if len(index):
-        index = index[_isolated_kept(world[index])]
+        spacing = point_spacing(world[index], camera_points[index, 2], intrinsics)
+        radius = max(OUTLIER_RADIUS, OUTLIER_SPACINGS * spacing)
+        index = index[_isolated_kept(world[index], radius)]
     if len(index) == 0:
         where = (
             f" within {crop_half:g} m of the target {np.round(target, 3).tolist()}"
@@ -367,13 +376,43 @@ def table_frame(table: Plane) -> np.ndarray:
     return pose
 
 
-def _isolated_kept(points: np.ndarray) -> np.ndarray:
+#: Points whose nearest-neighbour distance estimates a cloud's spacing (a random subset).
+SPACING_SAMPLES = 2000
+
+
+def point_spacing(
+    points: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics | None = None
+) -> float:
+    """A cloud's typical distance between neighbouring points, metres.
+
+    Args:
+        points: (N, 3) float, metres, N ≥ 1.
+        depth: (N,) their depth along the optical axis, metres.
+        intrinsics: the depth image's camera the points came from, or None (a bare cloud).
+
+    Returns:
+        With ``intrinsics``: a pixel's footprint at the median depth, median z / min(fx, fy).
+        Without: the median distance from up to :data:`SPACING_SAMPLES` points (evenly spread
+        over the array) to their nearest other point; 0 for a single point.
+    """
+    if intrinsics is not None:
+        return float(np.median(depth)) / min(intrinsics.fx, intrinsics.fy)
+    if len(points) < 2:
+        return 0.0
+    from scipy.spatial import cKDTree
+
+    probe = np.linspace(0, len(points) - 1, min(len(points), SPACING_SAMPLES)).astype(np.int64)
+    distances, _ = cKDTree(points).query(points[probe], k=2)
+    return float(np.median(distances[:, 1]))
+
+
+def _isolated_kept(points: np.ndarray, radius: float = OUTLIER_RADIUS) -> np.ndarray:
     """Sorted indices of the (N, 3) points with at least OUTLIER_NEIGHBOURS others within
-    OUTLIER_RADIUS."""
+    ``radius`` metres."""
     import open3d as o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    _, kept = pcd.remove_radius_outlier(nb_points=OUTLIER_NEIGHBOURS + 1, radius=OUTLIER_RADIUS)
+    _, kept = pcd.remove_radius_outlier(nb_points=OUTLIER_NEIGHBOURS + 1, radius=radius)
     return np.sort(np.asarray(kept, dtype=np.int64))
 
 

@@ -264,14 +264,18 @@ class GraspPlanner:
         if depth is not None:
             if intrinsics is None:
                 raise GrasptuneError("a depth image needs its camera intrinsics")
-            image, points = _depth_points(depth, intrinsics, mask)
+            image, points, masked = _depth_points(depth, intrinsics, mask)
             point_normals = None
         else:
             if mask is not None:
                 raise GrasptuneError("a pixel mask applies to a depth image, not to a point cloud")
             points, point_normals = _cloud_points(cloud, normals)
+            masked = None
         rng = np.random.default_rng(seed) if rng is None else rng
+        # The table is found among all valid pixels: an object mask leaves too little of it.
         plane_input = _table_plane(table, points, camera_pose, seed)  # input frame
+        if masked is not None:
+            points = points[masked]
         input_to_camera = np.eye(4) if camera_pose is None else invert_rigid(camera_pose)
         if plane_input is None:
             table_to_input, table_z = np.eye(4), -np.inf
@@ -393,8 +397,11 @@ def network_scorer(model: Any = None):
     return NetworkScorer(model)
 
 
-def _depth_points(depth, intrinsics: Intrinsics, mask) -> tuple[np.ndarray, np.ndarray]:
-    """Checked depth (H, W) metres and its valid pixels' (N, 3) camera-frame points."""
+def _depth_points(
+    depth, intrinsics: Intrinsics, mask
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Checked depth (H, W) metres, its valid pixels' (N, 3) camera-frame points, and (N,) bool
+    of those inside ``mask`` (None without a mask)."""
     depth = np.asarray(depth, dtype=np.float64)
     if depth.ndim != 2 or depth.shape != (intrinsics.height, intrinsics.width):
         raise GrasptuneError(
@@ -410,17 +417,20 @@ def _depth_points(depth, intrinsics: Intrinsics, mask) -> tuple[np.ndarray, np.n
     if (depth < 0).any():
         raise GrasptuneError("the depth image has negative values; invalid pixels must be 0")
     valid = depth > 0
+    if not valid.any():
+        raise GrasptuneError("the depth image has no valid pixel (all 0)")
+    masked = None
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != depth.shape:
+            shape = " x ".join(map(str, mask.shape[::-1]))
             raise GrasptuneError(
-                f"the mask is {mask.shape[1]} x {mask.shape[0]} pixels, the depth image "
-                f"{depth.shape[1]} x {depth.shape[0]}"
+                f"the mask is {shape} pixels, the depth image {depth.shape[1]} x {depth.shape[0]}"
             )
-        valid &= mask
-    if not valid.any():
-        raise GrasptuneError("the depth image has no valid pixel (all 0 or masked out)")
-    return depth, depth[valid][:, None] * pixel_rays(intrinsics)[valid]
+        masked = mask[valid]
+        if not masked.any():
+            raise GrasptuneError("the mask covers no valid depth pixel")
+    return depth, depth[valid][:, None] * pixel_rays(intrinsics)[valid], masked
 
 
 def _cloud_points(cloud, normals) -> tuple[np.ndarray, np.ndarray | None]:
