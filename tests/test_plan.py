@@ -378,6 +378,22 @@ def test_the_planner_refuses_inconsistent_input(planner, view):
         planner.plan(cloud=np.array([[0.0, 0.0, -1.0]] * 200))
     with pytest.raises(GrasptuneError, match="table"):
         planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, table="floor")
+    # pyrealsense2 hands out uint16 counts: not metres.
+    with pytest.raises(GrasptuneError, match="uint16 counts; give float metres"):
+        planner.plan(depth=view["depth_counts"], intrinsics=D435_COLOUR_640)
+    with pytest.raises(GrasptuneError, match=r"median depth is 0\.0005\d* m; depth must be"):
+        planner.plan(depth=view["depth"] / 1000, intrinsics=D435_COLOUR_640)
+
+
+def test_an_organised_clouds_missing_points_are_dropped(planner, view):
+    """RealSense's point cloud marks pixels without a return (0, 0, 0); they are not points."""
+    from grasptune.sensing.camera import pixel_rays
+
+    organised = (view["depth"][..., None] * pixel_rays(D435_COLOUR_640)).reshape(-1, 3)
+    assert (organised == 0).all(axis=1).any()
+    planned = planner.plan(cloud=organised, camera_pose=view["camera_to_base"], top=3, seed=3)
+    assert len(planned) == 3
+    assert surface_distance(view["mesh"], planned.contacts_base).max() < SENSOR_NOISE
 
 
 def test_plan_on_a_capture_frame_uses_its_pose_and_table(tmp_path, capsys):

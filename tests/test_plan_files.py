@@ -144,6 +144,14 @@ def _without(data: dict, key: str) -> dict:
         ({**CAMERA.to_dict(), "fx": -7.5}, r"cam\.json: .*positive focal lengths"),
         ({**CAMERA.to_dict(), "depth_scale": 1000}, r"'depth_scale' must be metres per"),
         ({**ROS1_CAMERA_INFO, "D": [0.1, 0, 0, 0, 0]}, r"distortion .*must be rectified"),
+        ({**CAMERA.to_dict(), "D": [0.2, -0.5, 0, 0, 0]}, r"'D' = .*must be rectified"),
+        ({**CAMERA.to_dict(), "coeffs": [0.1, 0, 0, 0, 0]}, r"'coeffs' = .*must be rectified"),
+        ({**CAMERA.to_dict(), "cx": -3.0}, r"principal point \(cx=-3, cy=2\.75\) lies outside"),
+        ({**CAMERA.to_dict(), "cy": 6.0}, r"principal point .* outside the 8 x 6 image"),
+        (
+            {"width": 640, "height": 480, "fx": 0.96, "fy": 1.28, "cx": 0.5, "cy": 0.5},
+            r"field of view over 170.*not normalised",
+        ),
         ({**CALIBRATION_FILE, "distortion_coefficients": {"data": [0, 0.2]}}, r"rectified"),
         ({**ROS1_CAMERA_INFO, "K": [0.0] * 9}, r"not a pinhole camera matrix.*not calibrated"),
         ({**ROS1_CAMERA_INFO, "K": K[:6]}, r"'K' must hold the 9 numbers"),
@@ -244,6 +252,8 @@ def _with(value, where=(np.s_[1, 1], np.s_[2, 4])):
         (".npy", _npy(_with(-0.5)), r"2 depth pixels are negative"),
         (".npy", _npy(counts().astype(np.int32) - 400), r"depth pixels are negative"),
         (".npy", _npy(counts() * 1.0), r"median depth is .* look like millimetres"),
+        (".npy", _npy(counts() * 5e-5), r"median depth is 0\.03.* nearer than any depth camera"),
+        (".png", _png(counts() // np.uint16(20)), r"nearer than any .*\(read as 0\.001 m per"),
         (".npy", _npy(counts() > 500), r"integer counts or float metres, got bool"),
         (".npy", _npy(np.ones((6, 8, 2))), r"single-channel .*2 channels"),
         (".npy", _npy(np.ones((2, 6, 8))), r"single-channel image, got an array of shape"),
@@ -368,11 +378,13 @@ def test_array_and_text_clouds(tmp_path):
     np.save(tmp_path / "xyz.npy", points)
     read_points, read_normals = read_cloud(tmp_path / "xyz.npy")
     assert np.array_equal(read_points, points) and read_normals is None
-    # Normals of any length are made unit; NaN points (no return) are dropped with their rows.
+    # Normals of any length are made unit; points without a return, NaN (PCL) or (0, 0, 0)
+    # (RealSense), are dropped with their rows.
     rows = np.concatenate([points, 3.0 * normals], axis=1)
     rows[[4, 9], 0] = np.nan
+    rows[17, :3] = 0.0
     keep = np.ones(50, bool)
-    keep[[4, 9]] = False
+    keep[[4, 9, 17]] = False
     np.save(tmp_path / "organised.npy", rows.reshape(5, 10, 6))
     read_points, read_normals = read_cloud(tmp_path / "organised.npy")
     assert np.array_equal(read_points, points[keep])
@@ -400,6 +412,7 @@ def test_zero_normals_mean_no_normals(tmp_path):
         ("none.npy", _npy(np.zeros((0, 3))), r"empty cloud: the file holds no points"),
         ("none.xyz", lambda p: p.write_text("# x y z\n"), r"empty cloud: the file holds no"),
         ("nan.npy", _npy(np.full((4, 3), np.nan)), r"empty cloud: none of its 4 points"),
+        ("zero.npy", _npy(np.zeros((4, 3))), r"none of its 4 points has finite, nonzero"),
         ("mm.npy", _npy(cloud()[0] * 1000), r"m across: the coordinates look like millimetres"),
         ("four.npy", _npy(np.ones((5, 4))), r"shape \(N, 3\) or \(N, 6\)"),
         ("words.txt", lambda p: p.write_text("a b c\n"), r"not a whitespace-separated table"),

@@ -59,6 +59,9 @@ DEFAULT_DEPTH_SCALE = 0.001
 
 #: Depths, translations and cloud sizes above this many metres are taken for millimetres.
 MAX_METRES = 20.0
+#: A median depth below this, metres, is nearer than any depth camera measures (the D405, made
+#: for close range, starts at 7 cm): the depth scale is wrong.
+MIN_MEDIAN_DEPTH = 0.05
 
 #: A quaternion whose norm is this close to 1 is normalised; any other is refused.
 QUATERNION_TOLERANCE = 1e-3
@@ -75,7 +78,7 @@ POSE_SUFFIXES = (*DOCUMENT_SUFFIXES, ".npy", ".txt")
 
 #: Keys of a camera matrix: ROS 1 and 2 CameraInfo, camera_calibration's file, Open3D's JSON.
 MATRIX_KEYS = ("K", "k", "camera_matrix", "intrinsic_matrix")
-DISTORTION_KEYS = ("D", "d", "distortion_coefficients")
+DISTORTION_KEYS = ("D", "d", "distortion_coefficients", "coeffs", "dist_coeffs", "distortion")
 ROI_KEYS = ("x_offset", "y_offset", "width", "height")
 
 _INTRINSICS_HELP = "fx, fy, cx, cy (pixels), width, height"
@@ -311,6 +314,7 @@ def _intrinsics_from(data: dict, path: Path) -> Intrinsics:
                 )
         values = tuple(_finite(data[k], k, path) for k in ("fx", "fy", "cx", "cy"))
         size = [_pixels(data[k], k, path) for k in ("width", "height")]
+        _check_no_distortion(data, path)
     try:
         return Intrinsics(size[0], size[1], *(float(v) for v in values))
     except GrasptuneError as exc:
@@ -452,6 +456,12 @@ def read_depth(path: str | Path, intrinsics: Intrinsics, depth_scale: float) -> 
                 "millimetre depth images)"
             )
         raise GrasptuneError(f"{path}: the median depth is {median:.4g} m: {hint}")
+    if median < MIN_MEDIAN_DEPTH:
+        unit = "metres" if kind == "f" else f"{scale:g} m per count"
+        raise GrasptuneError(
+            f"{path}: the median depth is {median:.4g} m, nearer than any depth camera "
+            f"measures: is the depth scale right? (read as {unit})"
+        )
     return depth
 
 
@@ -575,11 +585,12 @@ def read_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     else:
         points, normals = _columns(_load_text_table(path), path)
     total = len(points)
-    finite = np.isfinite(points).all(axis=1)
+    # Organised clouds mark pixels without a return NaN (PCL, ROS) or (0, 0, 0) (RealSense).
+    finite = np.isfinite(points).all(axis=1) & np.any(points != 0.0, axis=1)
     points = points[finite]
     if len(points) == 0:
         raise GrasptuneError(
-            f"{path}: empty cloud: none of its {total} points has finite coordinates"
+            f"{path}: empty cloud: none of its {total} points has finite, nonzero coordinates"
         )
     if normals is not None:
         normals = normals[finite]

@@ -402,7 +402,16 @@ def _depth_points(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Checked depth (H, W) metres, its valid pixels' (N, 3) camera-frame points, and (N,) bool
     of those inside ``mask`` (None without a mask)."""
-    depth = np.asarray(depth, dtype=np.float64)
+    from grasptune.plan.files import MAX_METRES, MIN_MEDIAN_DEPTH
+
+    depth = np.asarray(depth)
+    if depth.dtype.kind in "iub":
+        raise GrasptuneError(
+            f"the depth image holds {depth.dtype} counts; give float metres (counts times the "
+            "depth scale, e.g. depth * 0.001 for millimetres), or read the file with "
+            "grasptune.read_view"
+        )
+    depth = depth.astype(np.float64)
     if depth.ndim != 2 or depth.shape != (intrinsics.height, intrinsics.width):
         raise GrasptuneError(
             f"the depth image is {' x '.join(map(str, depth.shape[::-1]))} pixels but the "
@@ -419,6 +428,11 @@ def _depth_points(
     valid = depth > 0
     if not valid.any():
         raise GrasptuneError("the depth image has no valid pixel (all 0)")
+    median = float(np.median(depth[valid]))
+    if not MIN_MEDIAN_DEPTH <= median <= MAX_METRES:
+        raise GrasptuneError(
+            f"the median depth is {median:.4g} m; depth must be in metres along the optical axis"
+        )
     masked = None
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
@@ -438,10 +452,14 @@ def _cloud_points(cloud, normals) -> tuple[np.ndarray, np.ndarray | None]:
     points = np.asarray(cloud, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
         raise GrasptuneError(f"the cloud must be N x 3 points, got shape {points.shape}")
-    if len(points) == 0:
-        raise GrasptuneError("the point cloud is empty")
     if not np.isfinite(points).all():
         raise GrasptuneError("the point cloud has NaN or infinite coordinates; drop those points")
+    returned = np.any(points != 0.0, axis=1)  # (0, 0, 0): an organised cloud's missing pixel
+    if not returned.all():
+        points = points[returned]
+        normals = None if normals is None else np.asarray(normals)[returned]
+    if len(points) == 0:
+        raise GrasptuneError("the point cloud is empty")
     if normals is not None:
         normals = np.asarray(normals, dtype=np.float64)
         if normals.shape != points.shape or not np.isfinite(normals).all():

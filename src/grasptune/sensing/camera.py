@@ -17,6 +17,10 @@ from grasptune.errors import GrasptuneError
 #: Largest deviation of RᵀR from I (and of det R from 1) accepted for a rigid pose.
 RIGID_TOLERANCE = 1e-4
 
+#: Widest field of view accepted, radians: a focal length under width / (2 tan 85°) pixels is
+#: not a pinhole camera in pixels (most often intrinsics normalised by the image size).
+MAX_FIELD_OF_VIEW = float(np.deg2rad(170.0))
+
 #: Flips the y and z axes: OpenGL camera frame <-> OpenCV camera frame.
 GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -46,6 +50,19 @@ class Intrinsics:
             raise GrasptuneError(
                 f"camera intrinsics need width, height >= 2 pixels and positive focal lengths, "
                 f"got width={self.width}, height={self.height}, fx={self.fx}, fy={self.fy}"
+            )
+        if max(self.fov) > MAX_FIELD_OF_VIEW:
+            raise GrasptuneError(
+                f"camera intrinsics fx={self.fx:g}, fy={self.fy:g} give a field of view over "
+                f"{np.rad2deg(MAX_FIELD_OF_VIEW):.0f}° for {self.width} x {self.height} pixels: "
+                "the focal lengths must be in pixels (not normalised by the image size)"
+            )
+        # The image spans -0.5 .. width - 0.5 with pixel centres at integers.
+        if not (-0.5 <= self.cx <= self.width - 0.5 and -0.5 <= self.cy <= self.height - 0.5):
+            raise GrasptuneError(
+                f"the principal point (cx={self.cx:g}, cy={self.cy:g}) lies outside the "
+                f"{self.width} x {self.height} image: cx, cy must be pixels from the top-left "
+                "corner"
             )
 
     @property
