@@ -301,6 +301,49 @@ def test_plan_cli_writes_json_npy_and_pictures(view, view_files, tmp_path, capsy
     assert (tmp_path / "grasps.html").is_file()
 
 
+def test_npy_arrays_of_an_earlier_run_are_replaced_only_with_overwrite(
+    view_files, tmp_path, capsys
+):
+    common = ["plan", "--depth", view_files / "depth.png", "--intrinsics",
+              view_files / "cam.json", "--top", "3", "--npy", tmp_path / "a"]  # fmt: skip
+    code, _, err = run([*common, "--camera-pose", view_files / "pose.json", "--out",
+                        tmp_path / "g1.json"], capsys)  # fmt: skip
+    assert code == 0, err
+    assert (tmp_path / "a" / "poses_base.npy").is_file()
+    code, _, err = run([*common, "--out", tmp_path / "g2.json"], capsys)
+    refused(code, err, "already holds grasp arrays", "--overwrite")
+    assert not (tmp_path / "g2.json").exists()
+    # A view without a camera pose leaves no base-frame arrays of the earlier one.
+    code, _, err = run([*common, "--out", tmp_path / "g2.json", "--overwrite"], capsys)
+    assert code == 0, err
+    assert not (tmp_path / "a" / "poses_base.npy").exists()
+    assert np.load(tmp_path / "a" / "quaternions_camera.npy").shape == (3, 4)
+
+
+def test_nothing_is_written_when_an_output_cannot_be(view_files, tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    out = tmp_path / "g.json"
+    code, _, err = run(["plan", "--depth", view_files / "depth.png", "--intrinsics",
+                        view_files / "cam.json", "--out", out, "--npy",
+                        tmp_path / "afile" / "sub"], capsys)  # fmt: skip
+    refused(code, err, "afile is a file")
+    assert not out.exists()
+
+
+def test_a_view_without_a_grasp_writes_an_empty_list_and_exits_3(
+    view_files, tmp_path, capsys, monkeypatch
+):
+    import grasptune.plan.planner as planner_module
+
+    monkeypatch.setattr(planner_module, "view_candidates", lambda *args, **kwargs: None)
+    out = tmp_path / "g.json"
+    code, _, err = run(["plan", "--depth", view_files / "depth.png", "--intrinsics",
+                        view_files / "cam.json", "--out", out], capsys)  # fmt: skip
+    assert code == 3
+    assert "no grasp: 0 hand candidates" in err
+    assert json.loads(out.read_text())["grasps"] == []
+
+
 def test_the_json_round_trip_keeps_every_array(planner, view, tmp_path):
     from grasptune.plan.output import write_planned_json
 

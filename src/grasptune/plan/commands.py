@@ -1,7 +1,9 @@
 """CLI verb of the online path: ``plan`` (one camera view to ranked grasps).
 
 :func:`register` adds it to the ``grasptune`` Typer app (``grasptune.cli`` calls it). Bad input
-is a :class:`~grasptune.errors.GrasptuneError`: one line, exit status 2, nothing written.
+is a :class:`~grasptune.errors.GrasptuneError`: one line, exit status 2, nothing written. A
+view in which no hand fits writes its JSON with an empty list, says so on stderr and exits
+with status 3 (:data:`NO_GRASP_EXIT`).
 """
 
 from __future__ import annotations
@@ -155,8 +157,8 @@ def run_plan(
     pictures = (out.with_suffix(".png"), out.with_suffix(".html")) if show else ()
     for picture in pictures:
         check_output_path(picture, overwrite)
-    if npy is not None and npy.exists() and not npy.is_dir():
-        raise GrasptuneError(f"--npy must be a folder, and {npy} is a file")
+    if npy is not None:
+        _check_npy_folder(npy, overwrite)
 
     camera_intrinsics = depth_image = colour_image = pixel_mask = None
     points = normals = None
@@ -218,7 +220,7 @@ def run_plan(
         seed=seed,
     )
     inputs.update(model=planner.scorer.name, seed=seed, num_samples=num_samples, sensor=sensor)
-    write_planned_json(planned, out, inputs)
+    # The JSON, which robots read, comes last: it is there only when every output was written.
     if npy is not None:
         write_planned_npy(planned, npy)
     if show:
@@ -242,10 +244,49 @@ def run_plan(
             planned.scores,
             planner.gripper,
         )
+    write_planned_json(planned, out, inputs)
     if as_json:
         print(json.dumps(json.loads(out.read_text())))
-        return
-    _print_summary(planned, out, pictures if show else (), npy)
+    else:
+        _print_summary(planned, out, pictures if show else (), npy)
+    if len(planned) == 0:
+        from grasptune.console import stderr_console
+
+        stderr_console().print(
+            f"grasptune: no grasp: {planned.num_candidates} hand candidates fit the "
+            f"{0 if planned.cloud is None else len(planned.cloud)} object points of the view "
+            "(wrote an empty list); "
+            "is the object in view, within reach of the gripper, and the depth scale right?"
+        )
+        raise typer.Exit(NO_GRASP_EXIT)
+
+
+#: Exit status of a plan that found no grasp (the JSON is written, with an empty list).
+NO_GRASP_EXIT = 3
+
+
+def _check_npy_folder(npy: Path, overwrite: bool) -> None:
+    """Refuse an ``--npy`` folder that cannot be made or written, or that holds an earlier
+    run's arrays without ``--overwrite``, before any work."""
+    import os
+
+    from grasptune.plan.output import earlier_npy
+
+    if npy.exists() and not npy.is_dir():
+        raise GrasptuneError(f"--npy must be a folder, and {npy} is a file")
+    existing = npy
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise GrasptuneError(f"cannot make the --npy folder {npy}: {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise GrasptuneError(f"cannot write the --npy folder {npy}: {existing} is not writable")
+    stale = earlier_npy(npy)
+    if stale and not overwrite:
+        raise GrasptuneError(
+            f"{npy} already holds grasp arrays ({stale[0].name}, ...); pass --overwrite to "
+            "replace them"
+        )
 
 
 def _print_summary(planned, out: Path, pictures, npy: Path | None) -> None:

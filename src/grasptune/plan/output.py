@@ -9,9 +9,11 @@ ROS orders them; 4 × 4 poses row-major, grasp-to-frame):
   and ``base`` with a camera pose) ``pose``, ``position``, ``quaternion``, ``pregrasp_pose``,
   ``contacts`` (the −y and +y pads').
 
-The ``--npy`` folder holds the same arrays: ``poses_camera.npy`` (K, 4, 4),
-``pregrasp_camera.npy``, ``contacts_camera.npy`` (K, 2, 3), ``widths.npy`` (K,),
-``scores.npy`` (K,) and, with a camera pose, the ``*_base.npy`` ones.
+The ``--npy`` folder holds the same arrays: ``poses_camera.npy`` (K, 4, 4) (a grasp's
+``position`` is its pose's translation), ``pregrasp_camera.npy``, ``contacts_camera.npy``
+(K, 2, 3), ``quaternions_camera.npy`` (K, 4), ``widths.npy`` (K,), ``scores.npy`` (K,) and,
+with a camera pose, the ``*_base.npy`` ones. Writing them removes the files of these names an
+earlier run left, so that a view without a camera pose leaves no ``*_base.npy`` of another.
 """
 
 from __future__ import annotations
@@ -151,12 +153,25 @@ def read_planned_json(path: str | Path) -> dict[str, np.ndarray]:
     return out
 
 
+#: Every file stem the ``--npy`` folder can hold.
+NPY_STEMS = (
+    *(
+        f"{kind}_{frame}"
+        for frame in ("camera", "base")
+        for kind in ("poses", "pregrasp", "contacts", "quaternions")
+    ),
+    "widths",
+    "scores",
+)
+
+
 def planned_arrays(planned: PlannedGrasps) -> dict[str, np.ndarray]:
     """The arrays the ``--npy`` folder holds, by file stem."""
     arrays = {
         "poses_camera": planned.poses,
         "pregrasp_camera": planned.pregrasp_poses,
         "contacts_camera": planned.contacts,
+        "quaternions_camera": quaternions_xyzw(planned.poses[:, :3, :3]),
         "widths": planned.widths,
         "scores": planned.scores,
     }
@@ -165,16 +180,26 @@ def planned_arrays(planned: PlannedGrasps) -> dict[str, np.ndarray]:
             poses_base=planned.poses_base,
             pregrasp_base=planned.pregrasp_poses_base,
             contacts_base=planned.contacts_base,
+            quaternions_base=quaternions_xyzw(planned.poses_base[:, :3, :3]),
         )
     return arrays
 
 
+def earlier_npy(folder: str | Path) -> list[Path]:
+    """The grasp arrays an earlier run left in ``folder`` (none when it does not exist)."""
+    folder = Path(folder)
+    return [p for p in (folder / f"{stem}.npy" for stem in NPY_STEMS) if p.exists()]
+
+
 def write_planned_npy(planned: PlannedGrasps, folder: str | Path) -> list[Path]:
-    """Write one ``.npy`` per array into ``folder`` (created); returns the files."""
+    """Write one ``.npy`` per array into ``folder`` (created), removing the arrays of an earlier
+    run first (:data:`NPY_STEMS`); returns the files."""
     folder = Path(folder)
     written = []
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        for stale in earlier_npy(folder):
+            stale.unlink()
         for stem, array in planned_arrays(planned).items():
             target = folder / f"{stem}.npy"
             partial = folder / f".{stem}.npy.partial"
