@@ -428,6 +428,42 @@ def test_the_planner_refuses_inconsistent_input(planner, view):
         planner.plan(depth=view["depth"] / 1000, intrinsics=D435_COLOUR_640)
 
 
+def test_a_camera_pose_of_the_wrong_way_round_or_frame_is_named(planner, view):
+    """The usual mix-ups of a camera pose are named, with the table found or given."""
+    from grasptune.plan.planner import LINK_FROM_OPTICAL
+
+    pose = view["camera_to_base"]
+    mix_ups = {
+        "its inverse": invert_rigid(pose),
+        "camera_link": pose @ invert_rigid(LINK_FROM_OPTICAL),
+    }
+    for words, wrong in mix_ups.items():
+        with pytest.raises(GrasptuneError, match=f"tilted .* and with .*{words}.* it is level"):
+            planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, camera_pose=wrong)
+        with pytest.raises(GrasptuneError, match=r"table plane given \(base frame\) cannot be"):
+            planner.plan(
+                depth=view["depth"],
+                intrinsics=D435_COLOUR_640,
+                camera_pose=wrong,
+                table=[0.0, 0.0, 1.0, 0.0],
+            )
+    # A view cropped to the object by the user (no table pixels) stands on the given table.
+    rays = pixel_rays_of_view(view)
+    world = rays @ pose[:3, :3].T + pose[:3, 3]
+    cropped = np.where(world[..., 2] > 0.004, view["depth"], 0.0)
+    planned = planner.plan(
+        depth=cropped, intrinsics=D435_COLOUR_640, camera_pose=pose, table=[0, 0, 1, 0], top=2
+    )
+    assert len(planned) == 2
+
+
+def pixel_rays_of_view(view) -> np.ndarray:
+    """(H, W, 3) camera-frame points of the view's depth image, metres (0 where invalid)."""
+    from grasptune.sensing.camera import pixel_rays
+
+    return view["depth"][..., None] * pixel_rays(D435_COLOUR_640)
+
+
 def test_an_organised_clouds_missing_points_are_dropped(planner, view):
     """RealSense's point cloud marks pixels without a return (0, 0, 0); they are not points."""
     from grasptune.sensing.camera import pixel_rays

@@ -482,6 +482,15 @@ def test_pose_arrays_and_a_nearly_unit_quaternion(tmp_path):
     assert np.allclose(read_pose(write_json(tmp_path / "q.json", data)), POSE, atol=1e-12)
 
 
+def test_a_rotation_written_with_three_decimals_is_the_nearest_rotation(tmp_path):
+    rounded = np.round(POSE, 3)
+    assert np.abs(rounded[:3, :3].T @ rounded[:3, :3] - np.eye(3)).max() > 1e-4
+    pose = read_pose(write_json(tmp_path / "pose.json", rounded.tolist()))
+    np.testing.assert_allclose(pose[:3, :3].T @ pose[:3, :3], np.eye(3), atol=1e-12)
+    assert np.linalg.det(pose[:3, :3]) == pytest.approx(1.0)
+    np.testing.assert_allclose(pose, POSE, atol=2e-3)
+
+
 def _pose(change) -> list:
     pose = POSE.copy()
     change(pose)

@@ -313,6 +313,15 @@ TABLE_RANSAC_ITERATIONS = 1000
 TABLE_MAX_TILT = float(np.deg2rad(30.0))
 
 
+class TableTiltError(GrasptuneError):
+    """The largest plane of a view is too far from the expected "up" to be the table."""
+
+    def __init__(self, message: str, tilt: float) -> None:
+        super().__init__(message)
+        self.tilt = tilt
+        """The plane's angle from "up", radians."""
+
+
 def find_table(
     points: np.ndarray,
     viewpoint: np.ndarray,
@@ -331,7 +340,8 @@ def find_table(
         distance: inlier distance, metres.
 
     Raises:
-        GrasptuneError: with too few points, or when the plane found is not a table.
+        GrasptuneError: with too few points, or when no plane is found.
+        TableTiltError: when the plane found is tilted too far from ``up``.
     """
     import open3d as o3d
 
@@ -355,9 +365,10 @@ def find_table(
         up = np.asarray(up, dtype=float) / np.linalg.norm(up)
         tilt = float(np.arccos(np.clip(np.dot(normal, up), -1.0, 1.0)))
         if tilt > TABLE_MAX_TILT:
-            raise GrasptuneError(
+            raise TableTiltError(
                 f"the largest plane in the view is tilted {np.rad2deg(tilt):.0f}° from the "
-                "base's +z, so it is not the table; give the table plane (--table)"
+                "base's +z, so it is not the table; give the table plane (--table)",
+                tilt,
             )
     return Plane(point, normal)
 

@@ -38,7 +38,13 @@ from grasptune.geometry.plane import Plane
 from grasptune.geometry.rotations import pregrasp_pose
 from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.plan.candidates import Candidates, sample_candidates
-from grasptune.plan.cloud import SceneCloud, cloud_from_points, find_table, preprocess_cloud
+from grasptune.plan.cloud import (
+    SceneCloud,
+    TableTiltError,
+    cloud_from_points,
+    find_table,
+    preprocess_cloud,
+)
 from grasptune.plan.scoring import KnownObject, Scorer
 from grasptune.sensing.camera import Intrinsics, check_rigid, invert_rigid, pixel_rays
 from grasptune.sensing.sensor import SensorModel
@@ -485,11 +491,21 @@ def _table_plane(table, points: np.ndarray, camera_pose, seed: int) -> Plane | N
             )
         if table == "none":
             return None
-        frame_points, viewpoint, up = points, np.zeros(3), None
-        if camera_pose is not None:
-            frame_points = points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
-            viewpoint, up = camera_pose[:3, 3], np.array([0.0, 0.0, 1.0])
-        return find_table(frame_points, viewpoint, seed=seed, up=up)
+        if camera_pose is None:
+            return find_table(points, np.zeros(3), seed=seed)
+        try:
+            return _table_in_base(points, camera_pose, seed)
+        except TableTiltError as exc:
+            mix_up = _pose_mix_up(points, camera_pose, seed)
+            if mix_up is None:
+                raise
+            raise TableTiltError(
+                f"with this camera pose the largest plane in the view is tilted "
+                f"{np.rad2deg(exc.tilt):.0f}° from the base's +z, and with {mix_up} it is "
+                "level: give the camera-to-base pose of the optical frame (x right, y down, "
+                "z forward)",
+                exc.tilt,
+            ) from None
     if isinstance(table, Plane):
         plane = table
     else:
@@ -506,7 +522,81 @@ def _table_plane(table, points: np.ndarray, camera_pose, seed: int) -> Plane | N
     viewpoint = np.zeros(3) if camera_pose is None else camera_pose[:3, 3]
     if np.dot(viewpoint - plane.point, normal) < 0:
         normal = -normal  # the table's normal points to the camera's side
-    return Plane(np.asarray(plane.point, dtype=float), normal)
+    plane = Plane(np.asarray(plane.point, dtype=float), normal)
+    _check_given_table(points, camera_pose, plane)
+    return plane
+
+
+#: A given table plane is refused when fewer than this share of the view lies on it (within
+#: GIVEN_TABLE_BAND) and the view lies beyond it or the camera looks away from it.
+GIVEN_TABLE_ON = 0.05
+GIVEN_TABLE_BAND = 0.01
+#: ... "beyond it": more than this share of the points lies over GIVEN_TABLE_BAND below it.
+GIVEN_TABLE_BELOW = 0.1
+
+
+def _check_given_table(points: np.ndarray, camera_pose, plane: Plane) -> None:
+    """Refuse a given table plane that the view cannot be standing on: almost nothing lies on
+    it, and most of the view lies below it or the camera looks away from it (a camera pose
+    given the wrong way round, or of the wrong frame, or the plane in the wrong frame). A view
+    cropped to the object (no table pixels), seen from above the plane, passes.
+
+    Args:
+        points: (N, 3) camera-frame points, metres.
+        camera_pose: (4, 4) camera-to-base, or None (the plane is in the camera frame).
+        plane: the plane in that frame, normal towards the camera.
+    """
+    pose = np.eye(4) if camera_pose is None else camera_pose
+    world = points @ pose[:3, :3].T + pose[:3, 3]
+    height = (world - plane.point) @ plane.normal
+    on = float(np.mean(np.abs(height) < GIVEN_TABLE_BAND))
+    below = float(np.mean(height < -GIVEN_TABLE_BAND))
+    looks_away = float(pose[:3, 2] @ plane.normal) > 0.0
+    if on < GIVEN_TABLE_ON and (below > GIVEN_TABLE_BELOW or looks_away):
+        frame = "base" if camera_pose is not None else "camera"
+        why = (
+            f"{below:.0%} of the view lies below it"
+            if below > GIVEN_TABLE_BELOW
+            else "the camera looks away from it"
+        )
+        raise GrasptuneError(
+            f"the table plane given ({frame} frame) cannot be the view's: {on:.0%} of the "
+            f"points lie within {GIVEN_TABLE_BAND * 100:.0f} cm of it and {why}; check the "
+            "plane and the camera pose (camera-to-base of the optical frame: x right, y down, "
+            "z forward)"
+        )
+
+
+#: (4, 4) a ROS camera body frame (``camera_link``: x forward, y left, z up) from its optical
+#: frame (``camera_*_optical_frame``: x right, y down, z forward).
+LINK_FROM_OPTICAL = np.array(
+    [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def _table_in_base(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> Plane:
+    """The table plane, base frame, of (N, 3) camera-frame points seen from ``camera_pose``."""
+    frame_points = points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
+    return find_table(frame_points, camera_pose[:3, 3], seed=seed, up=np.array([0.0, 0.0, 1.0]))
+
+
+def _pose_mix_up(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> str | None:
+    """Which usual mix-up of a camera pose makes the view's largest plane level in the base
+    frame, in words, or None."""
+    mix_ups = (
+        ("its inverse (it is base-to-camera)", invert_rigid(camera_pose)),
+        ("the camera's body frame turned to its optical frame (it is the pose of ROS's "
+         "camera_link, x forward)", camera_pose @ LINK_FROM_OPTICAL),
+        ("its inverse turned to the optical frame (it is base-to-camera_link)",
+         invert_rigid(camera_pose) @ LINK_FROM_OPTICAL),
+    )  # fmt: skip
+    for name, pose in mix_ups:
+        try:
+            _table_in_base(points, pose, seed)
+        except GrasptuneError:
+            continue
+        return name
+    return None
 
 
 def _table_frame(plane: Plane) -> np.ndarray:
