@@ -191,8 +191,20 @@ def test_acronym_contacts_lie_on_the_hand_x_axis_at_the_pad_centre(dataset, tmp_
     assert np.all(to_local(data["transforms"], box_centre[None, None])[:, 0, 2] > 0)
 
 
+def graspnet_kept(dataset, grasps):
+    """The grasps a force-closure GraspNet export keeps: force-closed within its sweep."""
+    from grasptune.constants import GRASPNET_FRICTION_SWEEP
+    from grasptune.geometry.force_closure import sweep_labels
+
+    return grasps.take(
+        np.flatnonzero(sweep_labels(grasps.min_friction, GRASPNET_FRICTION_SWEEP) > 0)
+    )
+
+
 def test_graspnet_contacts_sit_on_its_finger_pads(dataset, tmp_path):
-    grasps, _ = read_grasps(dataset)
+    all_grasps, _ = read_grasps(dataset)
+    grasps = graspnet_kept(dataset, all_grasps)
+    assert len(grasps) > 20
     franka = load_gripper("franka")
     out = tmp_path / "box.npy"
     export_dataset(dataset, out, "graspnet")
@@ -202,10 +214,15 @@ def test_graspnet_contacts_sit_on_its_finger_pads(dataset, tmp_path):
     # graspnetAPI's gripper frame: q_g = (q - translation) @ R.
     local = np.einsum("nki,nij->nkj", grasps.contacts - translation[:, None], rotation)
     # Its fingers span x in (-depth_base, depth) with inner faces at y = +-width/2, and it
-    # closes its jaw line at x = depth: that is where grasptune's contacts are.
+    # closes its jaw line at x = depth: that is where grasptune's (centre-line) contacts are,
+    # 5 mm inside each finger's inner face (the width is the hand's opening, not the contact
+    # distance: GraspNet's evaluator counts a surface on the finger's face as a collision).
     np.testing.assert_allclose(local[..., 0], np.repeat(depth[:, None], 2, 1), atol=1e-6)
-    np.testing.assert_allclose(local[:, 0, 1], -width / 2, atol=1e-6)
-    np.testing.assert_allclose(local[:, 1, 1], width / 2, atol=1e-6)
+    np.testing.assert_allclose(local[:, 0, 1], -grasps.widths / 2, atol=1e-6)
+    np.testing.assert_allclose(local[:, 1, 1], grasps.widths / 2, atol=1e-6)
+    clear = np.minimum(formats.GRASPNET_WIDTH_CLEARANCE / 2, (0.08 - grasps.widths) / 2)
+    np.testing.assert_allclose(width / 2 - np.abs(local[..., 1]).max(axis=1), clear, atol=1e-6)
+    assert np.all(width <= 0.08 + 1e-7)
     assert np.all(np.abs(local[..., 2]) < rows[:, 2, None] / 2)
     # Its palm plate (x = -depth_base) lies on grasptune's palm face.
     palm = translation - formats.GRASPNET_DEPTH_BASE * rotation[:, :, 0]
@@ -256,22 +273,42 @@ def test_pointnetgpd_points_match_its_loaders_frame(dataset, tmp_path):
 
 
 def test_graspnet_file_layout_and_round_trip(dataset, tmp_path):
-    grasps, _ = read_grasps(dataset)
+    all_grasps, _ = read_grasps(dataset)
+    grasps = graspnet_kept(dataset, all_grasps)
     with h5py.File(dataset) as f:
         stored = f["scores/force_closure/graspnet_score"][()]
     out = tmp_path / "box.npy"
     result = export_dataset(dataset, out, "graspnet", object_id=7)
-    assert result.num_grasps == N_GRASPS and result.score_source == "force-closure"
+    assert result.num_grasps == len(grasps) and result.score_source == "force-closure"
     rows = np.load(out)  # what GraspGroup.from_npy does
-    assert rows.shape == (N_GRASPS, 17) and rows.dtype == np.float32
-    np.testing.assert_allclose(rows[:, 0], stored, atol=1e-6)  # 1.1 - mu as stored
-    np.testing.assert_allclose(rows[:, 1], grasps.widths, atol=1e-7)
+    assert rows.shape == (len(grasps), 17) and rows.dtype == np.float32
+    np.testing.assert_allclose(rows[:, 0], stored[stored != 0], atol=1e-6)  # 1.1 - mu as stored
+    assert np.all(rows[:, 0] >= -0.1 - 1e-6) and np.all(stored[all_grasps.min_friction > 1.2] == 0)
+    opening = np.minimum(grasps.widths + 0.01, 0.08)
+    np.testing.assert_allclose(rows[:, 1], opening, atol=1e-7)
     np.testing.assert_allclose(rows[:, 2], load_gripper("franka").pad_width)
     np.testing.assert_allclose(rows[:, 3], 0.0174, atol=1e-7)
     assert np.all(rows[:, 16] == 7)
     poses, widths = read_exported_grasps(out, "graspnet")
     np.testing.assert_allclose(poses, grasps.poses, atol=1e-6)  # float32, as graspnetAPI
-    np.testing.assert_allclose(widths, grasps.widths, atol=1e-7)
+    np.testing.assert_allclose(widths, opening, atol=1e-7)
+
+
+def test_graspnet_force_closure_export_leaves_out_grasps_outside_its_sweep(dataset, tmp_path):
+    """GraspNet's labels hold no grasp that is force-closed at none of 0.2 ... 1.2, and a score
+    of 0 would rank such a grasp above those labelled at 1.2 (score -0.1)."""
+    grasps, _ = read_grasps(dataset)
+    outside = grasps.min_friction > 1.2
+    assert outside.sum() > 10
+    out = tmp_path / "box.npy"
+    result = export_dataset(dataset, out, "graspnet", scores="force-closure")
+    assert result.num_grasps == N_GRASPS - outside.sum()
+    assert any(
+        f"{outside.sum()} grasp(s) not force-closed at mu = 1.2 left out" in note
+        for note in result.notes
+    )
+    poses, _ = read_exported_grasps(out, "graspnet")
+    np.testing.assert_allclose(poses, grasps.poses[~outside], atol=1e-6)
 
 
 def test_acronym_file_layout_and_round_trip(dataset, tmp_path):
@@ -291,7 +328,7 @@ def test_acronym_file_layout_and_round_trip(dataset, tmp_path):
             assert scale == d["object"].attrs["unit_scale"]
             np.testing.assert_allclose(f["object/com"][()], d["object"].attrs["com"])
             assert f["object/volume"][()] == pytest.approx(0.04 * 0.06 * 0.10)
-        assert f["gripper/type"][()].decode() == "franka"
+        assert f["gripper/type"][()].decode() == "panda"  # ACRONYM's name of the Franka hand
         np.testing.assert_allclose(f["gripper/configuration"][()], [0.04])
         assert "mass" not in f["object"]  # unknown without a simulation
         assert "grasps/qualities/flex/object_motion_during_closing_linear" not in f
@@ -386,7 +423,7 @@ def test_graspnet_scores_follow_the_simulation(sim_dataset, tmp_path):
     export_dataset(sim_dataset, static, "graspnet", scores="force-closure")
     with h5py.File(sim_dataset) as f:
         stored = f["scores/force_closure/graspnet_score"][()]
-    np.testing.assert_allclose(np.load(static)[:, 0], stored, atol=1e-6)
+    np.testing.assert_allclose(np.load(static)[:, 0], stored[stored != 0], atol=1e-6)
     with pytest.raises(GrasptuneError, match="no simulation results 'nope'"):
         export_dataset(sim_dataset, tmp_path / "x.npy", "graspnet", sim="nope")
 
@@ -431,11 +468,15 @@ def test_cli_exports_each_format(run, dataset, tmp_path, fmt, suffix):
     code, _, err = run("export", dataset, "--format", fmt, "--out", out)
     assert code == 0, err
     said = " ".join(err.split())  # rich wraps long lines
-    assert f"wrote {out}: {N_GRASPS} grasps, {fmt}, scores from force-closure" in said
     grasps, _ = read_grasps(dataset)
+    widths_written = grasps.widths
+    if fmt == "graspnet":  # force-closed within GraspNet's sweep, the hand's opening
+        grasps = graspnet_kept(dataset, grasps)
+        widths_written = np.minimum(grasps.widths + 0.01, 0.08)
+    assert f"wrote {out}: {len(grasps)} grasps, {fmt}, scores from force-closure" in said
     poses, widths = read_exported_grasps(out, fmt)
     np.testing.assert_allclose(poses, grasps.poses, atol=1e-6)
-    np.testing.assert_allclose(widths, grasps.widths, atol=1e-7)
+    np.testing.assert_allclose(widths, widths_written, atol=1e-7)
     # Existing output: refused without --overwrite, replaced with it.
     before = out.read_bytes()
     code, _, err = run("export", dataset, "--format", fmt, "--out", out)
@@ -510,3 +551,36 @@ def test_cli_interrupt_exits_130_and_writes_nothing(run, dataset, tmp_path, monk
     code, _, err = run("export", dataset, "-f", "graspnet", "-o", tmp_path / "a.npy")
     assert code == 130 and "interrupted; nothing was written" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_acronym_export_of_a_urdf_object_names_its_mesh_and_scale(tmp_path):
+    """ACRONYM's load_mesh reads object/file and applies object/scale; the grasps are in that
+    mesh's frame, so the URDF's origin is taken out of them."""
+    from test_urdf import write_urdf
+
+    urdf = write_urdf(tmp_path, xyz="0.1 0 0.02", rpy="0 0 1.5707963267948966")
+    dataset = tmp_path / "blob.h5"
+    generate(urdf, dataset, GenerateConfig(num_grasps=20, num_directions=256, num_rolls=8))
+    out = tmp_path / "blob_acronym.h5"
+    export_dataset(dataset, out, "acronym")
+    with h5py.File(out) as f:
+        mesh_file, scale = f["object/file"][()].decode(), f["object/scale"][()]
+        transforms = np.array(f["grasps/transforms"])
+    assert mesh_file == str(tmp_path / "body.obj") and scale == pytest.approx(0.001)
+    mesh = trimesh.load(mesh_file).apply_scale(scale)  # load_mesh's steps
+    grasps, _ = read_grasps(dataset)
+    # Each grasp's contacts, in the exported transform's frame, are where they are in the
+    # object frame's grasp frame: the mesh and the transforms agree.
+    object_to_mesh = np.linalg.inv(np.array(
+        [[0.0, -1.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.02], [0, 0, 0, 1.0]]
+    ))  # fmt: skip
+    contacts_mesh = grasps.contacts @ object_to_mesh[:3, :3].T + object_to_mesh[:3, 3]
+    assert np.abs(trimesh.proximity.signed_distance(mesh, contacts_mesh.reshape(-1, 3))).max() < (
+        1e-3
+    )
+    offset = formats.hand_base_offset("franka", 0.0463, 0.0178, load_gripper("franka").palm_depth)
+    np.testing.assert_allclose(
+        formats.from_acronym(transforms, offset), object_to_mesh @ grasps.poses, atol=1e-9
+    )
+    poses, _ = read_exported_grasps(out, "acronym")
+    np.testing.assert_allclose(poses, grasps.poses, atol=1e-9)

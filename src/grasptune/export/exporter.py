@@ -12,8 +12,12 @@ Per format:
 * **GraspNet** score column: the simulation's ``score`` (0 for failed and for unsimulated grasps),
   or GraspNet's force-closure score ``1.1 − μ`` as the dataset stores it
   (``scores/force_closure/graspnet_score``: μ the smallest of GraspNet's sweep 0.2 … 1.2 at which
-  the grasp is force-closed, 0 where none is). Width = contact distance; height = the pad width;
-  depth from :func:`~grasptune.export.formats.graspnet_depth`; object id = ``object_id``.
+  the grasp is force-closed); grasps force-closed at none of the sweep are left out of a
+  force-closure export, as graspnetAPI's ``loadGrasp`` leaves them out (a score for them would
+  rank them among GraspNet's). Width = the hand's opening
+  (:func:`~grasptune.export.formats.graspnet_opening`: the contact distance plus 10 mm);
+  height = the pad width; depth from :func:`~grasptune.export.formats.graspnet_depth`; object
+  id = ``object_id``.
 * **ACRONYM** ``grasps/qualities/flex/object_in_gripper``: whether the simulated trial held (the
   four ``object_motion_during_*`` arrays are the simulation's close shift and rotation and the
   slip and its rotation during the move, metres and radians, NaN for unsimulated grasps); without
@@ -21,7 +25,11 @@ Per format:
   :mod:`grasptune.learn.labels` uses it), and no motion arrays. The group's attributes say
   which: these numbers come from MuJoCo or force closure, not from NVIDIA FleX; the key names
   are ACRONYM's so that its tools read them. ``grasps/qualities/grasptune/`` holds the static
-  scores (and the simulation's score and failure codes).
+  scores (and the simulation's score and failure codes). ``object/file`` and ``object/scale``
+  are the mesh file and the scale ``load_mesh`` applies; for an object read from a URDF they
+  are its mesh and its (uniform) scale, and the transforms are in that mesh's frame (the URDF's
+  ``<origin>`` taken out; ``grasptune/`` attribute ``mesh_to_object``). The Franka hand's
+  ``gripper/type`` is ACRONYM's name for it, ``panda``.
 * **PointNetGPD** friction level (``grasps[:, 10]``): the PointNetGPD sweep label; grasps not
   force-closed at μ = 2.0 are left out, as PointNetGPD's generator never writes them; with a
   simulation, a grasp whose trial lost the object (:data:`grasptune.learn.labels.LOST_FAILURES`)
@@ -143,17 +151,30 @@ def _export(
     if result is not None:
         unsimulated = int((result["failure"] < 0).sum())
         if unsimulated:
+            kept_as = {
+                "graspnet": "score 0",
+                "acronym": "object_in_gripper 0, motion NaN",
+                "pointnetgpd": "their force-closure level kept",
+            }[fmt]
             notes.append(
-                f"{unsimulated} grasp(s) were not simulated (past simulate --limit): "
-                "not held, score 0"
+                f"{unsimulated} grasp(s) were not simulated (past simulate --limit): {kept_as}"
             )
 
     if fmt == "graspnet":
-        score = result["score"] if result else stored["graspnet_score"]
+        if result is not None:
+            keep, score = np.arange(len(grasps)), result["score"]
+        else:
+            keep = np.flatnonzero(stored["graspnet_force_closed"])
+            score = stored["graspnet_score"][keep]
+            if len(keep) < len(grasps):
+                notes.append(
+                    f"{len(grasps) - len(keep)} grasp(s) not force-closed at mu = 1.2 left out "
+                    "(GraspNet's loadGrasp leaves them out)"
+                )
         depth = formats.graspnet_depth(gripper.finger_length, gripper.pad_length)
         rows = formats.to_graspnet(
-            grasps.poses,
-            grasps.widths,
+            grasps.poses[keep],
+            formats.graspnet_opening(grasps.widths[keep], gripper.max_opening),
             score,
             depth=depth,
             height=gripper.pad_width,
@@ -231,18 +252,54 @@ def _stored_arrays(dataset: Path) -> dict[str, Any]:
             "pointnetgpd": fc["pointnetgpd"][()],
             "asymmetry_weight": f["scores/asymmetry/weight"][()],
         }
+        labels = sweep_labels(mu, GRASPNET_FRICTION_SWEEP)
+        out["graspnet_force_closed"] = labels > 0
         if "graspnet_score" in fc:
             out["graspnet_score"] = fc["graspnet_score"][()]
         else:  # written by every generate; derived the same way if a file lacks it
-            out["graspnet_score"] = graspnet_score(sweep_labels(mu, GRASPNET_FRICTION_SWEEP))
+            out["graspnet_score"] = graspnet_score(labels)
     return out
 
 
+#: ACRONYM's names of grasptune's built-in grippers (its dataset's ``gripper/type``).
+ACRONYM_GRIPPER_TYPES = {"franka": "panda"}
+
+
+def _acronym_mesh(obj_attrs: dict) -> tuple[str, float, np.ndarray]:
+    """The mesh file ACRONYM's ``load_mesh`` should read, the scale it applies, and (4, 4) the
+    pose of that scaled mesh's frame in the object frame (identity unless from a URDF)."""
+    source, unit_scale = str(obj_attrs.get("source", "")), float(obj_attrs.get("unit_scale", 1.0))
+    if Path(source).suffix.lower() != ".urdf":
+        return source, unit_scale, np.eye(4)
+    from grasptune.io.urdf import read_urdf
+
+    if not Path(source).is_file():
+        raise GrasptuneError(
+            f"the object was read from {source}, which is gone: the ACRONYM export names the "
+            "URDF's mesh file and scale, so it needs the URDF"
+        )
+    urdf = read_urdf(source)
+    scale = np.asarray(urdf.scale, dtype=float)
+    if not np.allclose(scale, scale[0], rtol=1e-9):
+        raise GrasptuneError(
+            f"{source} scales its mesh by {scale.tolist()} (not uniformly); ACRONYM's "
+            "object/scale is one number"
+        )
+    # object = unit_scale * origin * scale * mesh: a rigid pose of the mesh scaled by
+    # unit_scale * scale.
+    mesh_to_object = np.asarray(urdf.origin, dtype=float).copy()
+    mesh_to_object[:3, 3] *= unit_scale
+    return str(urdf.mesh_path), float(unit_scale * scale[0]), mesh_to_object
+
+
 def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> None:
+    from grasptune.sensing.camera import invert_rigid
+
     obj_attrs = stored["object"]
+    mesh_file, mesh_scale, mesh_to_object = _acronym_mesh(obj_attrs)
     obj: dict[str, Any] = {
-        "file": str(obj_attrs.get("source", "")),
-        "scale": float(obj_attrs.get("unit_scale", 1.0)),
+        "file": mesh_file,
+        "scale": mesh_scale,
         "volume": float(obj_attrs.get("volume", np.nan)),
         "com": np.asarray(obj_attrs.get("com", np.full(3, np.nan)), dtype=float),
     }
@@ -288,18 +345,19 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> Non
         }
     files.write_acronym(
         out,
-        formats.to_acronym(grasps.poses, offset),
+        formats.to_acronym(invert_rigid(mesh_to_object) @ grasps.poses, offset),
         qualities={"flex": flex, "grasptune": ours},
         quality_attrs={
             "flex": flex_attrs,
             "grasptune": {"min_friction": "smallest mu at which the grasp is force-closed"},
         },
         obj=obj,
-        gripper_type=gripper.name,
+        gripper_type=ACRONYM_GRIPPER_TYPES.get(gripper.name, gripper.name),
         gripper_configuration=np.array([gripper.max_opening / 2]),
         extras={"widths": grasps.widths, "contacts": grasps.contacts},
         extra_attrs={
             "base_offset": float(offset),
+            "mesh_to_object": mesh_to_object.tolist(),
             "frame": "ACRONYM gripper frame: origin at the hand base, z approach, x closing "
             "axis, y = z x x; grasp origin at base_offset metres along +z",
             "gripper_configuration": "each finger's opening from the centre line, metres "
@@ -364,8 +422,12 @@ def read_exported_grasps(path: str | Path, fmt: str) -> tuple[np.ndarray, np.nda
         return unpacked.poses, unpacked.widths
     if fmt == "acronym":
         data = files.read_acronym(path)
-        offset = float(data["grasptune_attrs"]["base_offset"])
-        return formats.from_acronym(data["transforms"], offset), data["grasptune"]["widths"]
+        attrs = data["grasptune_attrs"]
+        offset = float(attrs["base_offset"])
+        stored = attrs.get("mesh_to_object", np.eye(4).tolist())
+        mesh_to_object = np.asarray(json.loads(stored) if isinstance(stored, str) else stored)
+        poses = mesh_to_object @ formats.from_acronym(data["transforms"], offset)
+        return poses, data["grasptune"]["widths"]
     if fmt == "pointnetgpd":
         arrays = files.read_pointnetgpd(path)
         return formats.from_pointnetgpd(arrays["grasps"]), arrays["widths"]

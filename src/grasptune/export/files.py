@@ -2,8 +2,9 @@
 
 * GraspNet: one ``.npy`` holding the (N, 17) float32 ``GraspGroup`` array, as
   ``GraspGroup.save_npy`` writes it (``np.save``; graspnetAPI ``grasp.py``), so
-  ``GraspGroup().from_npy(path)`` loads it. float32 is graspnetAPI's dtype (``GraspGroup`` and
-  ``Grasp`` build their arrays as float32), so positions survive to about 1e-7 relative.
+  ``GraspGroup().from_npy(path)`` loads it. float32 is the dtype of the rows graspnetAPI's
+  ``loadGrasp`` builds (``GraspGroup`` and ``Grasp`` themselves start as float64 and keep what
+  they load), so positions survive to about 1e-7 relative.
 * ACRONYM: one ``.h5`` with the keys of :data:`ACRONYM_KEYS` that ``acronym_tools``' ``load_grasps``
   and ``load_mesh`` read (``load_grasps`` dispatches on the ``.h5`` suffix), plus grasptune's
   extras under ``/grasptune`` (ACRONYM readers ignore them).

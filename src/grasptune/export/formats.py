@@ -11,10 +11,11 @@ Layout facts, each with the public file it was read from:
 
 **GraspNet-1Billion** (repository graspnet/graspnetAPI)
 
-* ``graspnetAPI/grasp.py``: a grasp is one row of ``GRASP_ARRAY_LEN = 17`` float32 numbers,
+* ``graspnetAPI/grasp.py``: a grasp is one row of ``GRASP_ARRAY_LEN = 17`` numbers,
   ``[score, width, height, depth, rotation (3 × 3, row-major, 9), translation (3), object_id]``;
-  ``GraspGroup`` holds an (N, 17) float32 array, ``save_npy`` writes it with ``np.save`` and
-  ``from_npy`` reads it back with ``np.load``.
+  ``GraspGroup`` holds an (N, 17) array (``loadGrasp`` builds its rows as float32),
+  ``save_npy`` writes it with ``np.save`` and ``from_npy`` reads it back with ``np.load``, the
+  dtype kept; grasptune writes float32, as ``loadGrasp``'s rows.
 * ``graspnetAPI/utils/eval_utils.py`` ``collision_detection``: points go into the gripper frame as
   ``(q − translation) @ R``, so the rotation's columns are the gripper axes in the scene frame:
   column 0 the approach, column 1 the closing (width) direction, column 2 the height direction,
@@ -32,10 +33,13 @@ Layout facts, each with the public file it was read from:
 
 GraspNet's gripper closes its jaw line at the fingertips; grasptune's contacts are at the pad
 centre, L/2 behind its tips. The conversion keeps what the score was computed for: GraspNet's
-jaw line (``translation + depth · approach``) is grasptune's origin, its width is grasptune's
-width, so GraspNet's own force-closure evaluation closes on grasptune's contacts. ``depth`` is a
-free choice; :func:`graspnet_depth` picks the one that puts GraspNet's palm plate
-(``translation − depth_base · approach``) on grasptune's palm face.
+jaw line (``translation + depth · approach``) is grasptune's origin, so for grasps made with
+``--contacts centre-line`` GraspNet's own force-closure evaluation closes on grasptune's
+contacts (pad contacts lie anywhere on the pad face, up to L/2 off that line). Its width is the
+hand's opening, the contact distance plus :data:`GRASPNET_WIDTH_CLEARANCE`. ``depth`` is a free
+choice; :func:`graspnet_depth` picks the one that puts GraspNet's palm plate
+(``translation − depth_base · approach``) on grasptune's palm face. The rows are in the
+object's (mesh) frame; a scene's camera frame is ``GraspGroup.transform``'s business.
 
 **ACRONYM** (repository NVlabs/acronym, ``acronym_tools/acronym.py``)
 
@@ -89,6 +93,11 @@ GRASPNET_ARRAY_LEN = 17
 GRASPNET_DEPTH_BASE = 0.02
 #: The height graspnetAPI writes in every row (``GRASP_HEIGHT`` in ``graspnet.py``), metres.
 GRASPNET_HEIGHT = 0.02
+#: Added to the contact distance for GraspNet's width, metres: GraspNet's width is the hand's
+#: opening (its maintainers' reading), and its evaluator's finger boxes start at ±width/2, so an
+#: opening equal to the contact distance puts the object's surface in the fingers (5 mm clear
+#: on each side; capped at the gripper's maximum opening).
+GRASPNET_WIDTH_CLEARANCE = 0.01
 #: Columns of a PointNetGPD grasp row: dex-net configuration (10) + friction level + Canny.
 POINTNETGPD_ROW_LEN = 12
 #: ACRONYM's Franka hand: palm face (finger base) in front of the hand base, metres
@@ -162,6 +171,12 @@ def graspnet_depth(finger_length: float, pad_length: float) -> float:
     return max(finger_length - pad_length / 2 - GRASPNET_DEPTH_BASE, 0.0)
 
 
+def graspnet_opening(widths: np.ndarray, max_opening: float) -> np.ndarray:
+    """GraspNet's width of grasps whose contacts are ``widths`` (N,) apart: the contact
+    distance plus :data:`GRASPNET_WIDTH_CLEARANCE`, at most ``max_opening``, metres (N,)."""
+    return np.minimum(np.asarray(widths, dtype=float) + GRASPNET_WIDTH_CLEARANCE, max_opening)
+
+
 def to_graspnet(
     poses: np.ndarray,
     widths: np.ndarray,
@@ -175,7 +190,8 @@ def to_graspnet(
 
     Args:
         poses: (N, 4, 4) grasp poses, metres, object frame (origin at the pad centre).
-        widths: (N,) distance between the contacts, metres; becomes GraspNet's width.
+        widths: (N,) GraspNet's width, the hand's opening, metres (:func:`graspnet_opening`
+            of the contact distance).
         scores: (N,) quality, any scale; GraspNet's score column.
         depth: scalar or (N,) metres: how far ahead of the translation GraspNet's jaw line and
             fingertips are (:func:`graspnet_depth`).
