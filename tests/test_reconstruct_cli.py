@@ -99,6 +99,43 @@ def nothing_in_view(data, folder):
         write_image(folder / frame["depth"], np.zeros((150, 200), np.uint16))
 
 
+def opengl_poses_read_as_opencv(data, folder):
+    from grasptune.sensing.camera import GL_FROM_CV
+
+    for frame in data["frames"]:
+        frame["camera_to_world"] = (np.array(frame["camera_to_world"]) @ GL_FROM_CV).tolist()
+
+
+def world_to_camera_poses(data, folder):
+    from grasptune.sensing.camera import invert_rigid
+
+    for frame in data["frames"]:
+        frame["camera_to_world"] = invert_rigid(np.array(frame["camera_to_world"])).tolist()
+
+
+def millimetre_units(data, folder):
+    data["units"] = "mm"
+
+
+def millimetre_translations(data, folder):
+    for frame in data["frames"]:
+        pose = np.array(frame["camera_to_world"])
+        pose[:3, 3] *= 1000.0
+        frame["camera_to_world"] = pose.tolist()
+
+
+def depth_scale_too_small(data, folder):
+    data["depth_unit"] = 1e-4
+
+
+def distorted_intrinsics(data, folder):
+    data["intrinsics"]["coeffs"] = [0.12, -0.3, 0.0, 0.0, 0.0]
+
+
+def two_number_target(data, folder):
+    data["target"] = [0.5, 0.2]
+
+
 def table_above_everything(data, folder):
     data["table"]["point"][2] = 1.0
 
@@ -130,7 +167,14 @@ CASES = [
     (nan_pose, "frame 0 has NaN"),
     (missing_frames, "2 of 12 depth files are missing"),
     (nothing_in_view, "no frame has any valid depth"),
-    (table_above_everything, "nothing stands on the table"),
+    (table_above_everything, "cameras (first: frame 0) look up from the table plane"),
+    (opengl_poses_read_as_opencv, "12 of 12 cameras (first: frame 0) look up from the table"),
+    (world_to_camera_poses, "is in view of only 1 of 12 cameras: check the camera poses"),
+    (millimetre_units, "units 'mm' are not supported"),
+    (millimetre_translations, "the translations look like millimetres"),
+    (depth_scale_too_small, "with a depth scale of 0.0001 m per count: is the depth scale"),
+    (distorted_intrinsics, "the camera has distortion ('coeffs'"),
+    (two_number_target, "'target' must be 3 numbers"),
     (eight_bit_depth, "must be a single-channel 16-bit PNG"),
     (wrong_size, "but the intrinsics say 320 x 150"),
     (nan_intrinsics, "must be a finite number"),
@@ -162,6 +206,87 @@ def test_bad_json_and_missing_folder(made, tmp_path, capsys):
         capsys.readouterr()
         assert main(["reconstruct", str(target), "--out", str(tmp_path / "x.obj")]) == 2
         assert message in capsys.readouterr().err
+
+
+def nerf_copy(made, tmp_path, **top_level):
+    """The capture as a transforms.json with instant-ngp's depth keys, plus ``top_level``."""
+    folder = tmp_path / "nerf"
+    shutil.copytree(made / "captures", folder)
+    data = json.loads((folder / "capture.json").read_text())
+    from grasptune.sensing.camera import GL_FROM_CV
+
+    frames = [
+        {"file_path": f["color"], "depth_path": f["depth"],
+         "transform_matrix": (np.array(f["camera_to_world"]) @ GL_FROM_CV).tolist()}
+        for f in data["frames"]
+    ]  # fmt: skip
+    k = data["intrinsics"]
+    (folder / "capture.json").unlink()
+    document = {"fl_x": k["fx"], "fl_y": k["fy"], "cx": k["cx"] + 0.5, "cy": k["cy"] + 0.5,
+                "w": k["width"], "h": k["height"], "integer_depth_scale": 0.001,
+                "frames": frames, **top_level}  # fmt: skip
+    (folder / "transforms.json").write_text(json.dumps(document))
+    return folder
+
+
+def test_an_instant_ngp_capture_reads_its_depth_and_its_table(made, tmp_path, capsys):
+    from grasptune.reconstruct.capture import read_capture
+
+    table = {"point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}
+    capture = read_capture(nerf_copy(made, tmp_path, table=table, target=[0.0, 0.0, 0.03]))
+    original = read_capture(made / "captures")
+    assert capture.layout == "nerf"
+    assert [p.name for p in capture.depth_paths] == [p.name for p in original.depth_paths]
+    np.testing.assert_allclose(capture.camera_to_world, original.camera_to_world, atol=1e-12)
+    np.testing.assert_allclose(capture.table.normal, [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(capture.target, [0.0, 0.0, 0.03])
+
+
+@pytest.mark.parametrize(
+    ("top_level", "message"),
+    [
+        ({"k1": -0.12}, "the camera has distortion ('k1' = [-0.12])"),
+        ({"camera_model": "OPENCV_FISHEYE"}, "'OPENCV_FISHEYE' is not a pinhole camera"),
+        ({"frames": [{"transform_matrix": np.eye(4).tolist()}, 5]}, "frame 1 is not a JSON"),
+    ],
+)
+def test_bad_nerf_captures(made, tmp_path, capsys, top_level, message):
+    folder = nerf_copy(made, tmp_path, **top_level)
+    capsys.readouterr()
+    assert main(["reconstruct", str(folder), "--out", str(tmp_path / "x.obj")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_single_view_is_reported_as_mostly_guessed(made, tmp_path, capsys):
+    def one_frame(data, folder):
+        data["frames"] = data["frames"][:1]
+
+    folder = broken_copy(made, tmp_path, one_frame)
+    capsys.readouterr()
+    assert main(["reconstruct", str(folder), "--out", str(tmp_path / "one.obj"),
+                 "--voxel-size", "2"]) == 0  # fmt: skip
+    err = " ".join(capsys.readouterr().err.split())
+    assert "only 1 distinct camera position(s)" in err
+    assert "of the surface lies where a camera saw it" in err
+
+
+def test_an_interrupted_write_leaves_no_temporary_file(made, tmp_path, monkeypatch):
+    from grasptune.reconstruct import output
+    from grasptune.reconstruct.capture import read_capture
+    from grasptune.reconstruct.fusion import FusionConfig, fuse
+
+    capture = read_capture(made / "captures")
+    config = FusionConfig(voxel_size=0.004)
+    rec = fuse(capture, config)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(output, "write_observation", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        output.write_reconstruction(rec, capture, config, tmp_path / "m.obj")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_nerf_capture_without_depth_scale(made, tmp_path, capsys):

@@ -52,7 +52,7 @@ from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.geometry.plane import Plane
 from grasptune.reconstruct.capture import load_depth, read_capture, read_image
-from grasptune.sensing.camera import RIGID_TOLERANCE, Intrinsics, check_rigid
+from grasptune.sensing.camera import Intrinsics, check_rigid, nearest_rigid
 
 #: metres per depth count when the intrinsics do not say: millimetres (RealSense, ROS 16UC1).
 DEFAULT_DEPTH_SCALE = 0.001
@@ -686,27 +686,6 @@ def _pose_from(data: Any, path: Path, depth: int = 0) -> np.ndarray:
     return matrix
 
 
-#: A pose's rotation this close to orthonormal (largest entry of |RᵀR − I|) is taken to be a
-#: rotation written with few decimals (3 decimals give up to about 1e-3) and replaced by the
-#: nearest rotation; further off it is refused as scaled or sheared.
-ROUNDED_ROTATION_TOLERANCE = 5e-3
-
-
-def _nearest_rigid(matrix: np.ndarray) -> np.ndarray:
-    """``matrix`` (4, 4) with its rotation replaced by the nearest rotation (SVD) when it is
-    not rigid but within :data:`ROUNDED_ROTATION_TOLERANCE` of a rotation; else unchanged."""
-    if matrix.shape != (4, 4) or not np.isfinite(matrix).all():
-        return matrix
-    rotation = matrix[:3, :3]
-    error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
-    if not RIGID_TOLERANCE < error <= ROUNDED_ROTATION_TOLERANCE or np.linalg.det(rotation) <= 0:
-        return matrix  # rigid already (kept as given), or not a rotation
-    left, _, right = np.linalg.svd(rotation)
-    snapped = matrix.copy()
-    snapped[:3, :3] = left @ right
-    return snapped
-
-
 def read_pose(path: str | Path) -> np.ndarray:
     """Read the camera's pose: the rigid transform from the camera frame to the robot base.
 
@@ -717,7 +696,7 @@ def read_pose(path: str | Path) -> np.ndarray:
     Returns:
         (4, 4) float64 ``camera_to_base``: rotation and translation in metres, mapping OpenCV
         camera coordinates to base coordinates. A rotation written with few decimals is
-        replaced by the nearest rotation (:data:`ROUNDED_ROTATION_TOLERANCE`).
+        replaced by the nearest rotation (:func:`~grasptune.sensing.camera.nearest_rigid`).
     """
     path = _existing(path, "camera pose", POSE_SUFFIXES)
     suffix = path.suffix.lower()
@@ -727,7 +706,7 @@ def read_pose(path: str | Path) -> np.ndarray:
         matrix = _matrix(_load_text_table(path), "matrix", path)
     else:
         matrix = _pose_from(_load_document(path), path)
-    matrix = _nearest_rigid(matrix)
+    matrix = nearest_rigid(matrix)
     try:
         check_rigid(matrix[None], "pose")
     except GrasptuneError as exc:

@@ -9,7 +9,8 @@
 
     capture.json = {
       "format": "grasptune-capture", "version": 1,
-      "units": "m", "camera_convention": "opencv",        # x right, y down, z forward
+      "units": "m",                                        # only metres
+      "camera_convention": "opencv",   # x right, y down, z forward; or "opengl" (y up, z back)
       "depth_unit": 0.001,                                 # metres per PNG count (required)
       "intrinsics": {"width", "height", "fx", "fy", "cx", "cy"},   # pixels, depth aligned
       "frames": [{"depth": "depth/000000.png", "color": "color/000000.png",
@@ -23,9 +24,12 @@
 (or ``camera_angle_x``), ``cx``, ``cy``, ``w``, ``h``; ``frames[].file_path`` (colour; a path
 without a suffix gets ``.png``), ``frames[].transform_matrix`` (camera-to-world in the OpenGL
 camera convention: x right, y up, z backward; converted here). Depth is found per frame under
-``depth_file_path`` (nerfstudio's key), and its unit under the top-level
-``depth_unit_scale_factor`` (nerfstudio, metres per count) or ``integer_depth_scale``
-(instant-ngp, the same quantity). Poses must be in metres, not rescaled to a unit cube.
+``depth_file_path`` (nerfstudio's key) or ``depth_path`` (instant-ngp's), and its unit under
+the top-level ``depth_unit_scale_factor`` or ``integer_depth_scale`` (instant-ngp), metres per
+count: nerfstudio does not write the first (its dataparser option of that name defaults to
+0.001), so a nerfstudio file needs it added. ``camera_model`` must be a pinhole one with zero
+distortion (``k1`` … ``p2``); ``table`` and ``target`` may be given as in the grasptune layout.
+Poses must be in metres, not rescaled to a unit cube.
 
 Paths are relative to the JSON file's folder. Every problem is a :class:`GrasptuneError` naming the
 file and what is wrong.
@@ -43,13 +47,23 @@ import numpy as np
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.geometry.plane import Plane
-from grasptune.sensing.camera import Intrinsics, check_rigid, opengl_to_opencv
+from grasptune.sensing.camera import Intrinsics, check_rigid, nearest_rigid, opengl_to_opencv
 
 CAPTURE_FORMAT = "grasptune-capture"
 CAPTURE_VERSION = 1
 CAPTURE_FILE = "capture.json"
 NERF_FILE = "transforms.json"
 NERF_DEPTH_SCALE_KEYS = ("depth_unit_scale_factor", "integer_depth_scale")
+#: Per-frame depth image keys of the NeRF layout: nerfstudio's, instant-ngp's.
+NERF_DEPTH_KEYS = ("depth_file_path", "depth_path")
+#: NeRF camera models that are a pinhole once their distortion coefficients are zero.
+NERF_PINHOLE_MODELS = ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE")
+#: Distortion coefficients of the NeRF layout (nerfstudio / instant-ngp / COLMAP's OPENCV).
+NERF_DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "p1", "p2")
+#: Distortion keys of a grasptune capture's intrinsics (as the plan readers know them).
+DISTORTION_KEYS = ("D", "d", "distortion_coefficients", "coeffs", "dist_coeffs", "distortion")
+#: A camera farther than this from the world origin, metres, has a translation in millimetres.
+MAX_CAMERA_DISTANCE = 20.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +178,7 @@ def _depth_unit(value, where: Path, keys: str) -> float:
 
 
 def _poses(frames: list, key: str, where: Path) -> np.ndarray:
+    """The frames' (N, 4, 4) rigid poses under ``key``, metres (3-decimal rotations snapped)."""
     try:
         poses = np.array([frame[key] for frame in frames], dtype=float)
     except (KeyError, TypeError, ValueError):
@@ -174,11 +189,61 @@ def _poses(frames: list, key: str, where: Path) -> np.ndarray:
         raise GrasptuneError(f"{where}: every frame needs a 4x4 '{key}' ({detail})") from None
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
         raise GrasptuneError(f"{where}: every '{key}' must be a 4x4 matrix")
+    poses = nearest_rigid(poses)
     try:
         check_rigid(poses, "frame")
     except GrasptuneError as exc:
         raise GrasptuneError(f"{where}: {exc}") from None
+    far = np.linalg.norm(poses[:, :3, 3], axis=1)
+    if far.max() > MAX_CAMERA_DISTANCE:
+        raise GrasptuneError(
+            f"{where}: a camera is {far.max():.4g} m from the world origin: the translations "
+            "look like millimetres; poses must be in metres (divide them by 1000)"
+        )
     return poses
+
+
+def _frames_are_mappings(frames: list, where: Path) -> None:
+    bad = next((i for i, f in enumerate(frames) if not isinstance(f, dict)), None)
+    if bad is not None:
+        raise GrasptuneError(f"{where}: frame {bad} is not a JSON object ({frames[bad]!r})")
+
+
+def _no_distortion(values: dict, keys, where: Path) -> None:
+    """Refuse nonzero distortion coefficients under any of ``keys`` of ``values``."""
+    for key in keys:
+        coefficients = values.get(key)
+        if coefficients is None:
+            continue
+        try:
+            numbers = np.asarray(
+                coefficients.get("data", []) if isinstance(coefficients, dict) else coefficients,
+                dtype=float,
+            ).reshape(-1)
+        except (TypeError, ValueError):
+            raise GrasptuneError(
+                f"{where}: '{key}' must be numbers, got {coefficients!r}"
+            ) from None
+        if np.any(numbers != 0.0):
+            raise GrasptuneError(
+                f"{where}: the camera has distortion ('{key}' = {numbers.tolist()}); the depth "
+                "images must be rectified (depth aligned to an undistorted stream), with zero "
+                "distortion"
+            )
+
+
+def _target(value, where: Path) -> np.ndarray | None:
+    if value is None:
+        return None
+    try:
+        target = np.array(value, dtype=float).reshape(3)
+    except (TypeError, ValueError):
+        raise GrasptuneError(
+            f"{where}: 'target' must be 3 numbers [x, y, z], got {value!r}"
+        ) from None
+    if not np.isfinite(target).all():
+        raise GrasptuneError(f"{where}: 'target' must be finite, got {target.tolist()}")
+    return target
 
 
 def _resolve(root: Path, name, where: Path, what: str, index: int, default_suffix: str = ""):
@@ -227,8 +292,13 @@ def _read_grasptune(path: Path) -> Capture:
         raise GrasptuneError(f"{path}: not a grasptune capture ('format' must be {CAPTURE_FORMAT})")
     if data.get("version") != CAPTURE_VERSION:
         raise GrasptuneError(
-            f"{path}: capture version {data.get('version')} is not supported (this grasptune "
-            f"reads version {CAPTURE_VERSION})"
+            f"{path}: capture version {data.get('version')!r} is not supported (this grasptune "
+            f"reads version {CAPTURE_VERSION}, a number)"
+        )
+    if data.get("units", "m") not in ("m", "metre", "metres", "meter", "meters"):
+        raise GrasptuneError(
+            f"{path}: units {data.get('units')!r} are not supported; a capture's poses, table "
+            'and target are in metres ("units": "m")'
         )
     convention = data.get("camera_convention", "opencv")
     if convention not in ("opencv", "opengl"):
@@ -238,13 +308,16 @@ def _read_grasptune(path: Path) -> Capture:
     intr = data.get("intrinsics")
     if not isinstance(intr, dict):
         raise GrasptuneError(f"{path}: missing 'intrinsics' (width, height, fx, fy, cx, cy)")
+    size = [_number(intr, k, path) for k in ("width", "height")]
+    if any(v != int(v) for v in size):
+        raise GrasptuneError(f"{path}: the image width and height must be whole pixels: {size}")
+    _no_distortion(intr, DISTORTION_KEYS, path)
     intrinsics = Intrinsics(
-        int(_number(intr, "width", path)),
-        int(_number(intr, "height", path)),
-        *(_number(intr, k, path) for k in ("fx", "fy", "cx", "cy")),
+        int(size[0]), int(size[1]), *(_number(intr, k, path) for k in ("fx", "fy", "cx", "cy"))
     )
     depth_unit = _depth_unit(data.get("depth_unit"), path, "'depth_unit'")
     frames = _frames_list(data, path)
+    _frames_are_mappings(frames, path)
     poses = _poses(frames, "camera_to_world", path)
     if convention == "opengl":
         poses = opengl_to_opencv(poses)
@@ -256,9 +329,7 @@ def _read_grasptune(path: Path) -> Capture:
     )
     _check_files(depth, path, "depth")
     _check_files(color, path, "colour")
-    target = data.get("target")
-    if target is not None:
-        target = np.array(target, dtype=float).reshape(3)
+    target = _target(data.get("target"), path)
     return Capture(
         path,
         "grasptune",
@@ -276,6 +347,20 @@ def _read_grasptune(path: Path) -> Capture:
 def _read_nerf(path: Path) -> Capture:
     data = _read_json(path)
     frames = _frames_list(data, path)
+    _frames_are_mappings(frames, path)
+    per_frame = {"fl_x", "fl_y", "cx", "cy", "w", "h"} & {k for f in frames for k in f}
+    if per_frame:
+        raise GrasptuneError(
+            f"{path}: per-frame intrinsics ({', '.join(sorted(per_frame))}) are not supported; "
+            "all frames must share the top-level camera"
+        )
+    model = data.get("camera_model", "OPENCV")
+    if model not in NERF_PINHOLE_MODELS:
+        raise GrasptuneError(
+            f"{path}: camera_model {model!r} is not a pinhole camera; the depth images must be "
+            f"rectified ({', '.join(NERF_PINHOLE_MODELS)} with zero distortion)"
+        )
+    _no_distortion(data, NERF_DISTORTION_KEYS, path)
     for key in ("w", "h"):
         if key not in data:
             raise GrasptuneError(f"{path}: missing the image size '{key}'")
@@ -292,34 +377,38 @@ def _read_nerf(path: Path) -> Capture:
     cy = _number(data, "cy", path) if "cy" in data else height / 2.0
     # NeRF tools put pixel centres at half-integers; grasptune at integers.
     intrinsics = Intrinsics(width, height, fx, fy, cx - 0.5, cy - 0.5)
-    per_frame = {"fl_x", "fl_y", "cx", "cy", "w", "h"} & {k for f in frames for k in f}
-    if per_frame:
-        raise GrasptuneError(
-            f"{path}: per-frame intrinsics ({', '.join(sorted(per_frame))}) are not supported; "
-            "all frames must share the top-level camera"
-        )
     key = next((k for k in NERF_DEPTH_SCALE_KEYS if k in data), None)
     depth_unit = _depth_unit(
         data.get(key) if key else None, path, " or ".join(f"'{k}'" for k in NERF_DEPTH_SCALE_KEYS)
     )
     poses = opengl_to_opencv(_poses(frames, "transform_matrix", path))
     root = path.parent
-    no_depth = [i for i, f in enumerate(frames) if not f.get("depth_file_path")]
+    names = [next((f[k] for k in NERF_DEPTH_KEYS if f.get(k)), None) for f in frames]
+    no_depth = [i for i, name in enumerate(names) if name is None]
     if no_depth:
         raise GrasptuneError(
-            f"{path}: {len(no_depth)} frames have no 'depth_file_path' (first: frame "
-            f"{no_depth[0]}); reconstruction needs a depth image per frame"
+            f"{path}: {len(no_depth)} frames have no depth image ("
+            f"{' or '.join(repr(k) for k in NERF_DEPTH_KEYS)}; first: frame {no_depth[0]}); "
+            "reconstruction needs a depth image per frame"
         )
-    depth = tuple(
-        _resolve(root, f["depth_file_path"], path, "depth", i, ".png") for i, f in enumerate(frames)
-    )
+    depth = tuple(_resolve(root, name, path, "depth", i, ".png") for i, name in enumerate(names))
     color = tuple(
         _resolve(root, f["file_path"], path, "colour", i, ".png") if f.get("file_path") else None
         for i, f in enumerate(frames)
     )
     _check_files(depth, path, "depth")
     _check_files(color, path, "colour")
-    return Capture(path, "nerf", intrinsics, depth_unit, depth, color, poses)
+    return Capture(
+        path,
+        "nerf",
+        intrinsics,
+        depth_unit,
+        depth,
+        color,
+        poses,
+        _plane(data.get("table"), path),
+        _target(data.get("target"), path),
+    )
 
 
 def read_capture(path: str | Path) -> Capture:

@@ -54,7 +54,7 @@ from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.geometry.plane import Plane
 from grasptune.reconstruct.capture import Capture, load_depth
-from grasptune.reconstruct.observed import ObservedSurface, observation_normals
+from grasptune.reconstruct.observed import OBSERVED_RADIUS, ObservedSurface, observation_normals
 from grasptune.sensing.camera import back_project, invert_rigid, pixel_rays, project
 
 #: Pixel stride when sampling depth points for the table plane and the crop.
@@ -208,7 +208,9 @@ def find_table(points: np.ndarray, eyes: np.ndarray, config: FusionConfig) -> Pl
         raise GrasptuneError(
             f"no table plane found: the best plane holds only {len(inliers) / len(points):.0%} "
             f"of the depth points (at least {MIN_TABLE_SHARE:.0%} needed); record the table "
-            'in capture.json as "table": {"point": [...], "normal": [...]}'
+            'in the capture\'s JSON as "table": {"point": [...], "normal": [...]}, or check the '
+            "camera poses: camera-to-world, metres, of the optical frame (camera_convention "
+            "opencv: x right, y down, z forward; opengl: y up, z backward)"
         )
     normal = np.asarray(model[:3], dtype=float)
     norm = np.linalg.norm(normal)
@@ -427,6 +429,93 @@ def closed_field(
     return np.maximum(field, half_space[None, None, :])
 
 
+#: The median valid depth of a capture must lie within these bounds, metres (nearer than any
+#: depth camera measures, or farther than a table scene: the depth scale is wrong).
+DEPTH_MEDIAN_RANGE = (0.05, 20.0)
+#: A camera looking up from the table plane by more than this, radians, cannot be one of a
+#: tabletop capture: its pose is in another convention or the wrong way round.
+MAX_CAMERA_UPWARD = float(np.deg2rad(10.0))
+#: Fewer distinct camera positions than this (1 cm apart), or a smaller share of the surface
+#: within the observation radius of what the cameras saw, is reported: most of the mesh is
+#: then the fusion's guess.
+MIN_DISTINCT_VIEWS = 3
+MIN_OBSERVED_SHARE = 0.3
+
+
+def _check_depth_scale(capture: Capture, depths: list[np.ndarray]) -> None:
+    """Refuse a depth scale that puts the capture's median depth out of any camera's range."""
+    sample = np.concatenate([d[d > 0][:: max(1, int((d > 0).sum()) // 2000)] for d in depths])
+    median = float(np.median(sample))
+    low, high = DEPTH_MEDIAN_RANGE
+    if not low <= median <= high:
+        raise GrasptuneError(
+            f"{capture.source}: the median depth is {median:.4g} m with a depth scale of "
+            f"{capture.depth_unit:g} m per count: is the depth scale right? (0.001 for "
+            "millimetre depth images)"
+        )
+
+
+def _towards_cameras(plane: Plane, eyes: np.ndarray) -> Plane:
+    """The plane with its normal turned to the side most (M, 3) camera centres are on."""
+    side = np.sign(plane.height(eyes))
+    return plane if side.sum() >= 0 else Plane(plane.point, -plane.normal)
+
+
+def _check_cameras_see_the_table(capture: Capture, table: Plane) -> None:
+    """Refuse poses that put a camera below the table or looking up from it (a pose in the
+    OpenGL convention read as OpenCV, a ROS camera_link pose, world-to-camera given for
+    camera-to-world, or a wrong table plane)."""
+    poses = capture.camera_to_world
+    height = table.height(poses[:, :3, 3])
+    upward = poses[:, :3, 2] @ table.normal  # the optical axis along the table's normal
+    bad = np.flatnonzero((height <= 0) | (upward > np.sin(MAX_CAMERA_UPWARD)))
+    if len(bad):
+        below = int((height[bad] <= 0).sum())
+        raise GrasptuneError(
+            f"{capture.source}: {len(bad)} of {len(poses)} cameras (first: frame {bad[0]}) "
+            f"{'lie below' if below else 'look up from'} the table plane: check the camera "
+            "poses (camera-to-world, metres, of the optical frame; camera_convention opencv: "
+            "x right, y down, z forward, or opengl: y up, z backward) and the table"
+        )
+
+
+def _check_centre_in_view(capture: Capture, centre: np.ndarray) -> None:
+    """Refuse poses under which most cameras do not have the scene's centre (3,) in view, as
+    world-to-camera poses given for camera-to-world (or a wrong target) do."""
+    poses = capture.camera_to_world
+    local = np.einsum("nji,nj->ni", poses[:, :3, :3], centre[None] - poses[:, :3, 3])
+    u, v = project(local, capture.intrinsics)
+    k = capture.intrinsics
+    seen = (local[:, 2] > 0) & (u >= -0.5) & (u <= k.width - 0.5) & (v >= -0.5)
+    seen &= v <= k.height - 0.5
+    if seen.mean() < 0.5:
+        what = "the target" if capture.target is not None else "the middle of the depth points"
+        raise GrasptuneError(
+            f"{capture.source}: {what} {np.round(centre, 3).tolist()} is in view of only "
+            f"{int(seen.sum())} of {len(poses)} cameras: check the camera poses "
+            "(camera-to-world, not world-to-camera; metres; of the optical frame) and the target"
+        )
+
+
+def _coverage_notes(capture: Capture, vertex_observation: np.ndarray) -> list[str]:
+    """Notes when few distinct views were fused or little of the surface was seen."""
+    notes = []
+    eyes = capture.camera_to_world[:, :3, 3]
+    distinct = len(np.unique(np.round(eyes / 0.01).astype(np.int64), axis=0))
+    if distinct < MIN_DISTINCT_VIEWS:
+        notes.append(
+            f"only {distinct} distinct camera position(s): the far side of the object is the "
+            "fusion's guess; capture it from around"
+        )
+    share = float(np.mean(vertex_observation <= OBSERVED_RADIUS))
+    if share < MIN_OBSERVED_SHARE:
+        notes.append(
+            f"only {share:.0%} of the surface lies where a camera saw it; the rest is the "
+            "fusion's guess (generate keeps grasps on observed surface only)"
+        )
+    return notes
+
+
 def fuse(
     capture: Capture,
     config: FusionConfig | None = None,
@@ -449,18 +538,21 @@ def fuse(
         )
     if (valid == 0).any():
         notes.append(f"{int((valid == 0).sum())} of {len(depths)} frames have no valid depth")
+    _check_depth_scale(capture, depths)
     timings["load"] = time.perf_counter() - start
 
     start = time.perf_counter()
     points, point_depths = _sample_points(capture, depths)
     eyes = capture.camera_to_world[:, :3, 3]
     if capture.table is not None:
-        table = capture.table
+        table = _towards_cameras(capture.table, eyes)
         notes.append("table plane taken from the capture")
     else:
         table = find_table(points, eyes, config)
         notes.append(f"table plane found by RANSAC: normal {np.round(table.normal, 3).tolist()}")
+    _check_cameras_see_the_table(capture, table)
     centre = capture.target if capture.target is not None else np.median(points, axis=0)
+    _check_centre_in_view(capture, centre)
     world_from_table = table_frame(table, centre)
     table_from_world = invert_rigid(world_from_table)
     local = points @ table_from_world[:3, :3].T + table_from_world[:3, 3]
@@ -520,6 +612,7 @@ def fuse(
     normals = observation_normals(observations)
     vertex_observation = ObservedSurface(observations, normals).distance(vertices)
     timings["observation"] = time.perf_counter() - start
+    notes += _coverage_notes(capture, vertex_observation)
     return Reconstruction(
         np.asarray(vertices, dtype=np.float64),
         np.asarray(faces, dtype=np.int64),

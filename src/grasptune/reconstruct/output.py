@@ -138,10 +138,12 @@ def write_reconstruction(
         os.replace(tmp_mesh, out)
         os.replace(tmp_observed, observed)
         os.replace(tmp_side, side)
-    except OSError as exc:
+    except BaseException as exc:  # an interrupt too: no temporary file is left behind
         for tmp in (tmp_mesh, tmp_side, tmp_observed):
             tmp.unlink(missing_ok=True)
-        raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
+        if isinstance(exc, OSError):
+            raise GrasptuneError(f"cannot write {out}: {exc.strerror or exc}") from None
+        raise
     return side
 
 

@@ -152,6 +152,29 @@ def back_project(depth: np.ndarray, intrinsics: Intrinsics, camera_to_world: np.
     return points @ camera_to_world[:3, :3].T + camera_to_world[:3, 3]
 
 
+#: A rotation this close to orthonormal (largest entry of |RᵀR − I|) is taken to be one written
+#: with few decimals (3 decimals give up to about 1e-3) and replaced by the nearest rotation
+#: (:func:`nearest_rigid`); further off it is refused as scaled or sheared.
+ROUNDED_ROTATION_TOLERANCE = 5e-3
+
+
+def nearest_rigid(poses: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) or (4, 4) poses with each rotation that is not rigid (past
+    :data:`RIGID_TOLERANCE`) but within :data:`ROUNDED_ROTATION_TOLERANCE` of a rotation (det > 0)
+    replaced by the nearest rotation (SVD); every other pose unchanged, bit for bit."""
+    poses = np.array(poses, dtype=float)
+    if poses.shape[-2:] != (4, 4) or not np.isfinite(poses).all():
+        return poses
+    flat = poses.reshape(-1, 4, 4)
+    for pose in flat:
+        rotation = pose[:3, :3]
+        error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
+        if RIGID_TOLERANCE < error <= ROUNDED_ROTATION_TOLERANCE and np.linalg.det(rotation) > 0:
+            left, _, right = np.linalg.svd(rotation)
+            pose[:3, :3] = left @ right
+    return flat.reshape(poses.shape)
+
+
 def check_rigid(poses: np.ndarray, what: str = "pose") -> None:
     """Refuse anything that is not a finite 4×4 rigid transform (rotation with det +1).
 
