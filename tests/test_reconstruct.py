@@ -305,3 +305,28 @@ def test_transforms_json_with_camera_angle_and_suffixless_paths(box_capture, tmp
     }))  # fmt: skip
     nerf = read_capture(folder / "transforms.json")
     assert np.isclose(nerf.intrinsics.fx, k.fx) and nerf.depth_paths[0].suffix == ".png"
+
+
+def box_points(centre, extents, spacing=0.004):
+    """(N, 3) points filling a box of ``extents`` at ``centre``, table frame, metres."""
+    axes = [np.arange(-e / 2, e / 2 + 1e-9, spacing) + c for c, e in zip(centre, extents)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def test_the_crop_names_other_objects_and_an_object_it_may_cut():
+    from grasptune.reconstruct.fusion import _crop_notes, crop_object
+
+    config = FusionConfig()
+    near = box_points([0.0, 0.0, 0.04], [0.05, 0.05, 0.06])
+    other = box_points([0.09, 0.0, 0.03], [0.04, 0.04, 0.04])
+    points = np.concatenate([near, other])
+    box, others = crop_object(points, np.full(len(points), 0.3), 0.15, config)
+    assert box[1, 0] < 0.03 and len(others) == 1  # the object nearest the target, and one more
+    notes = _crop_notes(box, others, 0.15)
+    assert len(notes) == 1 and "left out another group above the table, 40 x 40 x 40" in notes[0]
+    bar = box_points([0.0, 0.0, 0.02], [0.5, 0.03, 0.03])
+    bar = bar[np.hypot(bar[:, 0], bar[:, 1]) < 0.15]  # what the crop radius lets through
+    box, others = crop_object(bar, np.full(len(bar), 0.3), 0.15, config)
+    notes = _crop_notes(box, others, 0.15)
+    assert others == [] and len(notes) == 1 and "may be cut" in notes[0]
+    assert _crop_notes(*crop_object(near, np.full(len(near), 0.3), 0.15, config), 0.15) == []

@@ -222,10 +222,16 @@ def find_table(points: np.ndarray, eyes: np.ndarray, config: FusionConfig) -> Pl
     return plane
 
 
+#: Another group above the table is named in a note when it holds at least this share of the
+#: object's points.
+OTHER_GROUP_SHARE = 0.05
+
+
 def crop_object(
     heights_points: np.ndarray, depths: np.ndarray, radius: float, config: FusionConfig
-) -> np.ndarray:
-    """Bounds (2, 3) of the connected group of points above the table nearest its origin.
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Bounds (2, 3) of the connected group of points above the table nearest its origin, and
+    the bounds of the other groups holding at least :data:`OTHER_GROUP_SHARE` of its points.
 
     Args:
         heights_points: (N, 3) float points in the table frame (z = height), metres.
@@ -264,7 +270,32 @@ def crop_object(
     horizontal[point_labels == 0] = np.inf
     main = point_labels[np.argmin(horizontal)]
     chosen = above[point_labels == main]
-    return np.stack([chosen.min(axis=0), chosen.max(axis=0)])
+    sizes = np.bincount(point_labels)
+    others = [
+        np.stack([above[point_labels == g].min(axis=0), above[point_labels == g].max(axis=0)])
+        for g in np.flatnonzero(sizes >= OTHER_GROUP_SHARE * len(chosen))
+        if g not in (0, main)
+    ]
+    return np.stack([chosen.min(axis=0), chosen.max(axis=0)]), others
+
+
+def _crop_notes(box: np.ndarray, others: list[np.ndarray], radius: float) -> list[str]:
+    """Notes on an object that reaches the crop radius (it may be cut) and on the other groups
+    above the table that were left out. Bounds in the table frame, metres."""
+    notes = []
+    if np.abs(box[:, :2]).max() > radius - 2 * CROP_CELL:
+        notes.append(
+            f"the object reaches the edge of the crop ({radius * 1000:.0f} mm around the "
+            "target, half the camera distance): it may be cut; capture it from farther away"
+        )
+    for other in sorted(others, key=lambda b: -np.prod(b[1] - b[0]))[:3]:
+        size = " x ".join(f"{v * 1000:.0f}" for v in other[1] - other[0])
+        centre = np.round((other[0] + other[1]) / 2, 3).tolist()
+        notes.append(
+            f"left out another group above the table, {size} mm, at {centre} m (table frame): "
+            "only the object nearest the target is reconstructed"
+        )
+    return notes
 
 
 def _sample_points(capture: Capture, depths: list[np.ndarray]):
@@ -557,7 +588,9 @@ def fuse(
     table_from_world = invert_rigid(world_from_table)
     local = points @ table_from_world[:3, :3].T + table_from_world[:3, 3]
     camera_distance = float(np.median(np.linalg.norm(eyes - world_from_table[:3, 3], axis=1)))
-    box = crop_object(local, point_depths, CROP_RADIUS_SHARE * camera_distance, config)
+    radius = CROP_RADIUS_SHARE * camera_distance
+    box, others = crop_object(local, point_depths, radius, config)
+    notes += _crop_notes(box, others, radius)
     bounds = np.array(
         [
             [box[0, 0] - config.margin, box[0, 1] - config.margin, -2 * config.trunc],
