@@ -356,6 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     except GrasptuneError as exc:
         print(f"grasptune: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before a command's own handling began (start-up, parsing)
+        print("grasptune: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

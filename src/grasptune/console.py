@@ -5,7 +5,9 @@ Progress goes to stderr and is drawn only on a terminal, so piped output and log
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from contextlib import contextmanager
 
 
@@ -28,8 +30,32 @@ def progress_bar(console, *, rate: bool = False):
 
 
 @contextmanager
+def interrupts_held():
+    """Hold Ctrl-C (SIGINT) during the block and raise it as ``KeyboardInterrupt`` after it.
+
+    For code that catches ``BaseException`` and would lose an interrupt: trimesh's optional
+    imports do, so a Ctrl-C in the first second of a command used to be ignored. Outside the
+    main thread (where Python delivers signals) the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
+
+
+@contextmanager
 def exit_on_interrupt(bar, message: str = "interrupted"):
     """Turn Ctrl-C inside the block into one stderr line and exit status 130.
+
+    The libraries whose imports would swallow a Ctrl-C (trimesh) are imported first, with
+    interrupts held (:func:`interrupts_held`).
 
     Args:
         bar: the running progress bar, stopped first so the line is not drawn over.
@@ -38,6 +64,8 @@ def exit_on_interrupt(bar, message: str = "interrupted"):
     import typer
 
     try:
+        with interrupts_held():
+            import trimesh  # noqa: F401
         yield
     except KeyboardInterrupt:
         bar.stop()
