@@ -344,12 +344,25 @@ register_export(app)
 register_report(app)
 
 
+def _import_held(args: list[str]) -> None:
+    """Import trimesh with Ctrl-C held (:func:`grasptune.console.interrupts_held`) before a
+    command runs: its imports catch ``BaseException``, so an interrupt there was lost (the
+    command ran on) and could leave trimesh without scipy or networkx. Skipped for help."""
+    if not args or any(a in ("--help", "-h", "--version") for a in args):
+        return
+    from grasptune.console import interrupts_held
+
+    with interrupts_held():
+        import trimesh  # noqa: F401
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (used by tests as ``main([...])``).
 
     Typer handles usage errors itself (usage text, status 2); package errors are printed here.
     """
     try:
+        _import_held(sys.argv[1:] if argv is None else argv)
         app(args=argv, prog_name="grasptune")
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)

@@ -54,9 +54,6 @@ def interrupts_held():
 def exit_on_interrupt(bar, message: str = "interrupted"):
     """Turn Ctrl-C inside the block into one stderr line and exit status 130.
 
-    The libraries whose imports would swallow a Ctrl-C (trimesh) are imported first, with
-    interrupts held (:func:`interrupts_held`).
-
     Args:
         bar: the running progress bar, stopped first so the line is not drawn over.
         message: what the user should know (e.g. that finished work is kept).
@@ -64,8 +61,6 @@ def exit_on_interrupt(bar, message: str = "interrupted"):
     import typer
 
     try:
-        with interrupts_held():
-            import trimesh  # noqa: F401
         yield
     except KeyboardInterrupt:
         bar.stop()
