@@ -56,6 +56,16 @@ def test_invalid_specs_are_refused(box_gripper, change, message):
         spec_from_dict(data, "test.yaml")
 
 
+def test_a_spec_file_without_a_name_is_named_by_its_file(box_gripper, tmp_path):
+    import yaml
+
+    data = box_gripper.to_dict()
+    del data["name"]
+    path = tmp_path / "my_hand.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert load_gripper(path).name == "my_hand"
+
+
 def test_missing_field_and_unknown_name():
     with pytest.raises(GrasptuneError, match="missing field"):
         spec_from_dict({"name": "x"}, "x.yaml")

@@ -447,6 +447,10 @@ def test_a_camera_pose_of_the_wrong_way_round_or_frame_is_named(planner, view):
                 camera_pose=wrong,
                 table=[0.0, 0.0, 1.0, 0.0],
             )
+    upside_down = np.eye(4)
+    upside_down[:3, 3] = pose[:3, 3]  # the camera looking up along the base's +z
+    with pytest.raises(GrasptuneError, match=r"largest plane faces down .* check the camera"):
+        planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, camera_pose=upside_down)
     # A view cropped to the object by the user (no table pixels) stands on the given table.
     rays = pixel_rays_of_view(view)
     world = rays @ pose[:3, :3].T + pose[:3, 3]

@@ -167,6 +167,8 @@ def spec_from_dict(data: dict, source: str) -> GripperSpec:
             f"gripper spec {source}: unknown field(s) {', '.join(unknown)}; "
             f"valid fields: {', '.join(sorted(known))}"
         )
+    if "name" not in data and source.lower().endswith((".yaml", ".yml")):
+        data = {**data, "name": Path(source).stem}  # a spec file names its gripper by default
     required = [f.name for f in fields(GripperSpec) if f.default is MISSING and f.name not in data]
     if required:
         raise GrasptuneError(f"gripper spec {source}: missing field(s) {', '.join(required)}")

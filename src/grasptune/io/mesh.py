@@ -219,14 +219,15 @@ def object_from_mesh(
         if units == "auto":
             notes.append(
                 f"the mesh is {diagonal:.1f} units across, too large for metres: read it as "
-                "millimetres and scaled by 0.001 (pass --units m to refuse this)"
+                "millimetres and scaled by 0.001 (generate --units m, or units='m' in Python, "
+                "refuses this)"
             )
         mesh.apply_scale(scale)
     if diagonal * scale > MAX_DIAGONAL:
         raise GrasptuneError(
             f"{path} has a bounding-box diagonal of {diagonal * scale:.2f} m, too large for a "
-            f"hand-held object (at most {MAX_DIAGONAL:g} m); if it is in millimetres, pass "
-            "--units mm"
+            f"hand-held object (at most {MAX_DIAGONAL:g} m); if it is in millimetres, read it "
+            "with generate --units mm (units='mm' in Python), or scale the file to metres"
         )
     if diagonal * scale < MIN_DIAGONAL:
         raise GrasptuneError(

@@ -497,6 +497,13 @@ def _table_plane(table, points: np.ndarray, camera_pose, seed: int) -> Plane | N
             return _table_in_base(points, camera_pose, seed)
         except TableTiltError as exc:
             mix_up = _pose_mix_up(points, camera_pose, seed)
+            if mix_up is None and exc.tilt > np.pi / 2:  # upside down: the pose, not the table
+                raise TableTiltError(
+                    f"with this camera pose the view's largest plane faces down (tilted "
+                    f"{np.rad2deg(exc.tilt):.0f}° from the base's +z): check the camera pose "
+                    "(camera-to-base of the optical frame: x right, y down, z forward)",
+                    exc.tilt,
+                ) from None
             if mix_up is None:
                 raise
             raise TableTiltError(
