@@ -220,6 +220,10 @@ def test_a_schema_1_dataset_is_still_read_simulated_and_exported(tmp_path, capsy
         assert f.attrs["schema_version"] == 1 and "contact_model" not in f["grasps"].attrs
     data = load_dataset(old)
     assert len(data) == 24 and data.mass == pytest.approx(0.1)
+    # The static labels by name, each one value per grasp (poses live in data.grasps).
+    assert {"min_friction", "pointnetgpd", "asymmetry_weight", "finger_travel"} <= set(data.scores)
+    assert "poses" not in data.scores
+    assert all(len(v) == 24 for v in data.scores.values())
     assert contact_model(old) == SCHEMA1_CONTACTS
     info = json.loads(run_cli(["info", old, "--json"], capsys)[1])
     assert info["schema_version"] == 1 and info["contacts"]["contact_model"] == "centre-line"

@@ -111,6 +111,13 @@ def test_a_crafted_model_file_runs_nothing_in_evaluate(small, tmp_path, capsys, 
     assert not marker.exists()
 
 
+def test_evaluate_refuses_a_gripper_the_model_was_not_trained_for(small, capsys, monkeypatch):
+    forbid(monkeypatch, "grasptune.evaluation.trials", "evaluate_objects")
+    args = ["evaluate", small["mesh"], "--gripper", "robotiq_2f85", "--trials", 1]
+    code, _, err = run_cli(args, capsys)
+    assert_refused(code, err, "trained for gripper 'franka', not 'robotiq_2f85'")
+
+
 def test_a_crafted_base_model_runs_nothing_in_finetune(small, tmp_path, capsys, monkeypatch):
     marker = tmp_path / "ran.txt"
     model = _crafted_model(tmp_path / "evil.pt", marker)

@@ -83,7 +83,10 @@ class Dataset:
         gripper: the :class:`~grasptune.gripper.GripperSpec` it was made for.
         grasps: poses (N, 4, 4), widths (N,), contacts (N, 2, 3), normals, min_friction.
         regions: closing regions: points (N, P, 3) in each grasp frame, counts (N,), ...
-        scores: the label arrays by name (force closure, asymmetry, simulation summaries).
+        scores: the static label arrays (N,) by name: every array under
+            ``/scores/force_closure`` (``min_friction``, ``pointnetgpd``, ``graspnet_score``)
+            and ``/scores/asymmetry`` (``asymmetry_weight``, ``finger_travel``); simulation
+            results are read by :meth:`simulation`.
         mass: the object's mass, kg, or None.
         simulations: names of the simulation results it holds (newest last).
     """
@@ -114,7 +117,6 @@ def load_dataset(path: str | Path) -> Dataset:
         read_grasps,
         read_gripper,
         read_mesh,
-        read_scores,
         sim_groups,
         verify,
     )
@@ -128,10 +130,24 @@ def load_dataset(path: str | Path) -> Dataset:
         gripper=read_gripper(path),
         grasps=grasps,
         regions=regions,
-        scores=read_scores(path),
+        scores=_static_scores(path),
         mass=object_mass(path),
         simulations=sim_groups(path),
     )
+
+
+def _static_scores(path: Path) -> dict[str, np.ndarray]:
+    """The arrays under ``/scores/force_closure`` and ``/scores/asymmetry`` (see
+    :class:`Dataset`), the asymmetry weight as ``asymmetry_weight``."""
+    from grasptune.io.dataset import open_dataset
+
+    scores: dict[str, np.ndarray] = {}
+    with open_dataset(path) as f:
+        for group, rename in (("force_closure", {}), ("asymmetry", {"weight": "asymmetry_weight"})):
+            for key, item in f[f"scores/{group}"].items():
+                if hasattr(item, "shape"):
+                    scores[rename.get(key, key)] = item[()]
+    return scores
 
 
 def load_model(path: str | Path | None = None):

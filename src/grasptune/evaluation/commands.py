@@ -71,6 +71,13 @@ def register(app: typer.Typer) -> None:
                 help=f"Object density, kg/m^3 (default {defaults.DENSITY:g} without mass)."
             ),
         ] = None,
+        gripper: Annotated[
+            str | None,
+            typer.Option(
+                help="Built-in gripper (franka, robotiq_2f85) or a YAML spec path (default: the "
+                f"model's, else {defaults.GRIPPER})."
+            ),
+        ] = None,
         out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
         details: Annotated[bool, typer.Option(help="Keep every trial in the JSON.")] = False,
@@ -88,6 +95,24 @@ def register(app: typer.Typer) -> None:
             raise GrasptuneError(f"--trials must be at most {MAX_TRIALS:,}, got {trials:,}")
         if out is not None:
             check_output_path(out, overwrite=True)  # before any trial, not after the last
+        trained_for = None
+        if scorer == "model":
+            loaded = load_default_or(model)
+            chosen = NetworkScorer(loaded.model)
+            model_name = str(loaded.path)
+            trained_for = loaded.meta.get("gripper")
+        else:
+            chosen = ForceClosureScorer(worst=scorer == "force-closure-worst")
+            model_name = scorer
+        hand = gripper if gripper is not None else (trained_for or defaults.GRIPPER)
+        if trained_for is not None:
+            from grasptune.gripper import load_gripper
+
+            if load_gripper(hand).name != trained_for:
+                raise GrasptuneError(
+                    f"{model_name} was trained for gripper '{trained_for}', not "
+                    f"'{load_gripper(hand).name}'; give a model of that gripper or drop --gripper"
+                )
         config = EvaluateConfig(
             trials=trials,
             seed=seed,
@@ -96,14 +121,8 @@ def register(app: typer.Typer) -> None:
             mass=mass,
             density=density,
             ceiling_draws=ceiling_draws,
+            gripper=hand,
         )
-        if scorer == "model":
-            loaded = load_default_or(model)
-            chosen = NetworkScorer(loaded.model)
-            model_name = str(loaded.path)
-        else:
-            chosen = ForceClosureScorer(worst=scorer == "force-closure-worst")
-            model_name = scorer
         console = stderr_console()
         with progress_bar(console) as bar:
             task = bar.add_task("grasping", total=len(objects) * trials)
