@@ -35,7 +35,7 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc
 
-# About a minute: the tests not marked slow.
+# The tests not marked slow (about 3.5 min on 2 cores; the README has the figure).
 test-fast: lint
 	$(BIN)/python -m pytest -m "not slow"
 

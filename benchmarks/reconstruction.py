@@ -69,8 +69,8 @@ class TruthJudge:
     own grasps; a stricter test with 1 mm samples is reported beside it. Contacts: each finger
     closes along the grasp's closing axis from the open pose and stops at the first true surface
     it meets; the contacts must be between ``min_width`` and the usable opening apart and
-    force-closed at ``MAX_FRICTION`` with the true mesh's *face* normals there, the normals
-    ``generate`` uses on any mesh (``RayCaster.face_normals``).
+    force-closed at ``MAX_FRICTION`` with the true mesh's *face* normals there
+    (``RayCaster.face_normals``; ``generate``'s own default is the mean normal within 2 mm).
     """
 
     def __init__(self, truth, gripper_name: str = "franka", seed: int = 0):

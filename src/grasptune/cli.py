@@ -29,7 +29,9 @@ app = typer.Typer(
 
 @app.command()
 def generate(
-    object_path: Annotated[Path, typer.Argument(help="Mesh file: OBJ, PLY, STL, OFF, GLB.")],
+    object_path: Annotated[
+        Path, typer.Argument(help="Mesh file: OBJ, PLY, STL, OFF, GLB/glTF, URDF.")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Dataset file to write (.h5).")],
     gripper: Annotated[
         str, typer.Option(help="Built-in gripper (franka, robotiq_2f85) or a YAML spec path.")

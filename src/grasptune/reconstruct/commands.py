@@ -93,7 +93,9 @@ def register(app: typer.Typer) -> None:
 
     @app.command("render-capture")
     def render_capture(
-        object_path: Annotated[Path, typer.Argument(help="True mesh: OBJ, PLY, STL, OFF, GLB.")],
+        object_path: Annotated[
+            Path, typer.Argument(help="True mesh: OBJ, PLY, STL, OFF, GLB/glTF, URDF.")
+        ],
         plan: Annotated[Path, typer.Option(help="Capture plan from capture-plan.")],
         out: Annotated[Path, typer.Option("--out", "-o", help="Capture folder to create.")],
         sensor: Annotated[str, typer.Option(help="Depth noise model: d435, d415, ideal.")] = (

@@ -155,7 +155,10 @@ def register(app: typer.Typer) -> None:
         density: Annotated[float | None, typer.Option(help="Object density, kg/m^3.")] = None,
         workers: Annotated[int, typer.Option(help="Simulation threads.")] = defaults.SIM_WORKERS,
         ray: Annotated[str | None, typer.Option(help="Ray address for the simulation.")] = None,
-        epochs: Annotated[int | None, typer.Option(help="Fine-tuning epochs.")] = None,
+        epochs: Annotated[
+            int | None,
+            typer.Option(help=f"Fine-tuning epochs (default {defaults.FINETUNE_EPOCHS})."),
+        ] = None,
         scene_views: Annotated[
             int, typer.Option(help="Simulated table views added to the fine-tuning data.")
         ] = defaults.SCENE_VIEWS,

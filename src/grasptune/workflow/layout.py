@@ -35,7 +35,7 @@ that has not run yet is absent from ``stages`` and leaves its fields ``null``:
   "funnel": {"tried": n, "removed": {"<filter>": n, ...}, "distinct": n, "kept": n},
   "baseline": {"num_grasps": n, "wall_s": s, "sample_s": s, "funnel": {...}} | null,
   "generate": {"wall_s": s, "sample_s": s},
-  "sim": {"group": "lift_turn_25N", "trials": n, "held": n, "outcomes": {"held": n, ...}},
+  "sim": {"group": "lift_turn_25N_<hash>", "trials": n, "held": n, "outcomes": {"held": n, ...}},
   "held_rate": 0-1,
   "training": {"epochs": n, "wall_s": s, "history": [per-epoch metrics]},
   "evaluation": {"trials": n, "seed": s, "base_model": "...",
