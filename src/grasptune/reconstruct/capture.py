@@ -327,21 +327,7 @@ def _read_grasptune(path: Path) -> Capture:
         _resolve(root, f["color"], path, "colour", i) if f.get("color") else None
         for i, f in enumerate(frames)
     )
-    _check_files(depth, path, "depth")
-    _check_files(color, path, "colour")
-    target = _target(data.get("target"), path)
-    return Capture(
-        path,
-        "grasptune",
-        intrinsics,
-        depth_unit,
-        depth,
-        color,
-        poses,
-        _plane(data.get("table"), path),
-        target,
-        dict(data.get("scene") or {}),
-    )
+    return _checked_capture(path, "grasptune", intrinsics, depth_unit, depth, color, poses, data)
 
 
 def _read_nerf(path: Path) -> Capture:
@@ -396,11 +382,17 @@ def _read_nerf(path: Path) -> Capture:
         _resolve(root, f["file_path"], path, "colour", i, ".png") if f.get("file_path") else None
         for i, f in enumerate(frames)
     )
+    return _checked_capture(path, "nerf", intrinsics, depth_unit, depth, color, poses, data)
+
+
+def _checked_capture(path, layout, intrinsics, depth_unit, depth, color, poses, data) -> Capture:
+    """The :class:`Capture` of a read layout, its files checked, with the optional ``table``,
+    ``target`` and ``scene`` of its JSON ``data``."""
     _check_files(depth, path, "depth")
     _check_files(color, path, "colour")
     return Capture(
         path,
-        "nerf",
+        layout,
         intrinsics,
         depth_unit,
         depth,
@@ -408,6 +400,7 @@ def _read_nerf(path: Path) -> Capture:
         poses,
         _plane(data.get("table"), path),
         _target(data.get("target"), path),
+        dict(data.get("scene") or {}),
     )
 
 
