@@ -163,6 +163,11 @@ def test_the_plan_pick_is_the_evaluation_pick_on_the_same_view(planner, view):
     np.testing.assert_allclose(planned.poses_base[0], candidates.poses[pick], atol=1e-12)
 
 
+HAND_TOLERANCE = 0.006
+"""How far a planned hand may reach into the true object, metres: the sensor noise plus half a
+3 mm voxel's diagonal, which a box corner can pass between the cloud's points."""
+
+
 def hand_depth_in(mesh, poses: np.ndarray, gripper) -> float:
     """How deep the deepest of the (K, 4, 4) hands' collision boxes reach into ``mesh``,
     metres (0 when none enters it)."""
@@ -179,12 +184,13 @@ def hand_depth_in(mesh, poses: np.ndarray, gripper) -> float:
 @pytest.mark.parametrize("width", [320, 214])
 def test_a_coarser_depth_image_keeps_the_box_faces(width):
     """At 320 x 240 (a RealSense's decimated depth) and 214 x 160 the isolated-point filter keeps
-    the pixels on the box's faces (a fixed 5 mm radius dropped most of its steep ones)."""
+    the pixels on a standing box's faces seen from 0.7 m: about 90 % (a fixed 5 mm radius kept
+    15 % and none)."""
     from grasptune.plan.cloud import cloud_from_depth
     from grasptune.sensing.camera import pixel_rays
 
     intrinsics = D435_COLOUR_640.resized(width, width * 3 // 4)
-    coarse = box_view(intrinsics)
+    coarse = box_view(intrinsics, extents=(0.05, 0.06, 0.08), distance=0.7)
     cloud = cloud_from_depth(coarse["depth"], intrinsics, coarse["camera_to_base"], crop_half=None)
     seen = coarse["depth"] > 0
     world = (coarse["depth"][seen][:, None] * pixel_rays(intrinsics)[seen]) @ coarse[
@@ -193,13 +199,13 @@ def test_a_coarser_depth_image_keeps_the_box_faces(width):
     # Pixels on the box clear of the table margin (found from the truth) are kept.
     on_box = (world[:, 2] > 0.008) & (surface_distance(coarse["mesh"], world) < SENSOR_NOISE)
     assert on_box.sum() > 200
-    assert len(cloud) >= 0.95 * on_box.sum()
+    assert len(cloud) >= 0.85 * on_box.sum()
 
 
 def test_no_hand_enters_a_standing_box_at_320_x_240(planner):
-    """With the faces kept the hand search sees them: no candidate's hand reaches more than the
-    sensor noise into a 5 x 6 x 8 cm box seen from 0.7 m (with a fixed 5 mm radius the best
-    hands had a finger 25 mm inside it)."""
+    """With the faces kept the hand search sees them: no candidate's hand reaches further than
+    the noise and the voxels allow into a 5 x 6 x 8 cm box seen from 0.7 m (with a fixed 5 mm
+    radius the best hands had a finger 25 mm inside it)."""
     intrinsics = D435_COLOUR_640.resized(320, 240)
     coarse = box_view(intrinsics, extents=(0.05, 0.06, 0.08), distance=0.7)
     planned = planner.plan(
@@ -211,15 +217,16 @@ def test_no_hand_enters_a_standing_box_at_320_x_240(planner):
         seed=1,
     )
     assert len(planned) > 50
-    assert hand_depth_in(coarse["mesh"], planned.poses_base, planner.gripper) < SENSOR_NOISE
+    assert hand_depth_in(coarse["mesh"], planned.poses_base, planner.gripper) < HAND_TOLERANCE
 
 
 def test_the_isolated_point_radius_stays_5_mm_at_the_simulated_views():
-    """The simulated views (640 x 480, 0.45-0.7 m) keep the fixed radius; a bare cloud's is
+    """The simulated views (640 x 480, 0.4-0.8 m) keep the fixed radius; a bare cloud's is
     measured from its own spacing."""
     from grasptune.plan.cloud import OUTLIER_RADIUS, OUTLIER_SPACINGS, point_spacing
 
-    spacing = point_spacing(np.zeros((1, 3)), np.array([0.7]), D435_COLOUR_640)
+    # The perturbed evaluation's cameras go out to 0.8 m.
+    spacing = point_spacing(np.zeros((1, 3)), np.array([0.8]), D435_COLOUR_640)
     assert OUTLIER_SPACINGS * spacing < OUTLIER_RADIUS
     grid = np.stack(np.meshgrid(np.arange(50), np.arange(40), indexing="ij"), -1).reshape(-1, 2)
     plane = np.column_stack([grid * 0.003, np.full(len(grid), 0.6)])  # 3 mm apart

@@ -62,10 +62,11 @@ OUTLIER_RADIUS = 0.005
 #: The radius grows with the cloud's point spacing, to this many spacings (a pixel's footprint
 #: z / f of a depth image at the cloud's median depth, else the median distance to the nearest
 #: point), so that a coarser image keeps the same neighbours per surface patch: at 320 x 240 a
-#: fixed 5 mm would drop most of an object's steep faces. 4 x 1.14 mm (the D435's 640 x 480
-#: colour camera at 0.7 m) is under the 5 mm floor, which decides over the simulated views'
-#: 0.45-0.7 m.
-OUTLIER_SPACINGS = 4.0
+#: fixed 5 mm would drop most of an object's steep faces. At the D435's 640 x 480 colour camera
+#: the 5 mm floor decides up to a median depth of 0.85 m (3.6 x 0.85 / 615 = 5 mm), beyond the
+#: simulated views' 0.45-0.7 m (training) and 0.4-0.8 m (perturbed evaluation), so those views
+#: are unchanged.
+OUTLIER_SPACINGS = 3.6
 
 
 @dataclass(frozen=True)
