@@ -111,6 +111,16 @@ def test_a_batch_writes_each_object_once_and_resumes(objects_dir, tmp_path):
     assert grasptune.load_dataset(out / "can.h5").mass is None
 
 
+def test_a_second_batch_into_a_folder_in_use_is_refused(objects_dir, tmp_path):
+    from grasptune.errors import GrasptuneError
+    from grasptune.locking import exclusive
+
+    out = tmp_path / "out"
+    with exclusive(out, "grasptune batch"), pytest.raises(GrasptuneError, match="grasptune"):
+        run_batch(batch_objects([objects_dir], {}), out, small_config())
+    assert not (out / MANIFEST).exists()
+
+
 def test_the_cli_reports_a_failed_object_and_goes_on(objects_dir, tmp_path, capsys):
     (objects_dir / "broken.obj").write_text("v 0 0 0\nf 1 2 3\n")
     out = tmp_path / "out"

@@ -144,6 +144,24 @@ def test_interrupted_run_resumes_where_it_stopped(dataset, tmp_path):
     assert not list(tmp_path.glob(".resumed.h5.*partial*")), "the checkpoint is removed at the end"
 
 
+def test_an_interrupted_quick_look_keeps_the_whole_runs_checkpoint(dataset, tmp_path):
+    """A --limit run has a checkpoint of its own: the whole run's finished chunks survive it."""
+    path = tmp_path / "looked.h5"
+    path.write_bytes(dataset.read_bytes())
+
+    def interrupt(done, total):
+        if done > 40:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        simulate(path, SimulateConfig(chunk_trials=40, workers=1), interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(path, SimulateConfig(chunk_trials=40, workers=1, limit=81), interrupt)
+    assert len(list(tmp_path.glob(".looked.h5.*partial.npz"))) == 2
+    result = simulate(path, SimulateConfig(chunk_trials=40, workers=1))
+    assert result.resumed == 40
+
+
 @pytest.mark.slow
 def test_ray_local_cluster_gives_the_same_outcomes(dataset, tmp_path):
     pytest.importorskip("ray")

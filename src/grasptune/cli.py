@@ -298,7 +298,11 @@ def simulate(
             rate = (done - base) / (now - first) if now > first else 0.0
             bar.update(task, completed=done, total=total, rate=f"{rate:.0f} trials/s")
 
-        with exit_on_interrupt(bar, "interrupted; finished chunks are kept and a re-run continues"):
+        with exit_on_interrupt(
+            bar,
+            "interrupted; the chunks of trials finished so far are kept (none before the first "
+            "ends) and a re-run continues from them",
+        ):
             result = run_simulate(
                 dataset, config, progress, overwrite=overwrite, status=console.print
             )

@@ -134,9 +134,26 @@ def run_batch(
 ) -> BatchResult:
     """Run every object not done yet; write its files and manifest entry as it finishes.
 
+    The folder is locked meanwhile (:func:`grasptune.locking.exclusive`): a second batch into
+    it fails at once.
+
     Raises:
-        GrasptuneError: on an unusable batch folder or Ray address (before any work).
+        GrasptuneError: on an unusable batch folder or Ray address (before any work), or when
+            another batch holds the folder.
     """
+    from grasptune.locking import exclusive
+
+    with exclusive(Path(out), "grasptune batch"):
+        return _run_batch(objects, out, config, progress)
+
+
+def _run_batch(
+    objects: list[BatchObject],
+    out: str | Path,
+    config: BatchConfig,
+    progress: ProgressFn | None,
+) -> BatchResult:
+    """:func:`run_batch`'s work, with the folder locked."""
     from grasptune.distributed import check_ray
     from grasptune.io.hashing import code_version
     from grasptune.io.paths import folder_writable

@@ -92,7 +92,11 @@ def _run_training(run, description: str):
         def on_round(round_number: int, rounds: int) -> None:
             console.print(f"round {round_number + 1} of {rounds}")
 
-        with exit_on_interrupt(bar, "interrupted; finished epochs are kept and a re-run continues"):
+        with exit_on_interrupt(
+            bar,
+            "interrupted; the epochs finished so far are kept (none before the first ends; the "
+            "table views are executed again) and a re-run continues from them",
+        ):
             result = run(
                 Callbacks(on_file=on_file, on_batch=on_batch, on_epoch=on_epoch, on_round=on_round)
             )

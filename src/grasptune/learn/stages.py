@@ -402,7 +402,7 @@ def finetune_model(
                 "stage": "finetune",
                 "parent": parent_sha,
                 "sources": dataset_shas,
-                "replay": [str(p) for p in replay_paths],
+                "replay": [file_sha256(p) for p in replay_paths],
                 "data": asdict(data),
                 "train": config_dict(train_config),
                 "versions": _versions(),

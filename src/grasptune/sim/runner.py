@@ -131,8 +131,11 @@ def result_name(protocol: SimProtocol, mass: float | None, density: float | None
     return f"{protocol.group_name}_{digest}"
 
 
-def _checkpoint_path(dataset: Path, group: str) -> Path:
-    return dataset.with_name(f".{dataset.name}.{group}.partial.npz")
+def _checkpoint_path(dataset: Path, group: str, n: int, n_all: int) -> Path:
+    """The checkpoint beside ``dataset``: one for the whole set, one per ``--limit`` (so that a
+    quick look with ``--limit`` does not replace the whole run's finished chunks)."""
+    first = f".first{n}" if n < n_all else ""
+    return dataset.with_name(f".{dataset.name}.{group}{first}.partial.npz")
 
 
 def _run_key(dataset_sha: str, recipe: SceneRecipe, n: int, chunk: int) -> str:
@@ -169,9 +172,11 @@ class _Checkpoint:
         try:
             np.savez(tmp, key=self.key, done=self.done, **self.arrays)
             os.replace(tmp, self.path)
-        except OSError:
+        except BaseException as exc:  # an interrupt too: no temporary file is left behind
             with contextlib.suppress(OSError):
                 tmp.unlink()
+            if not isinstance(exc, OSError):
+                raise
 
     def outcomes(self) -> TrialOutcomes:
         failure = self.arrays["failure"]
@@ -298,7 +303,7 @@ def _simulate(
     chunk = config.chunk_trials
     bounds = [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
     key = _run_key(file_sha256(dataset), recipe, n, chunk)
-    checkpoint = _Checkpoint(_checkpoint_path(dataset, group), key, n, len(bounds))
+    checkpoint = _Checkpoint(_checkpoint_path(dataset, group, n, n_all), key, n, len(bounds))
     resumed = int(sum(b - a for (a, b), d in zip(bounds, checkpoint.done) if d))
     if progress:
         progress(resumed, n)
