@@ -52,16 +52,19 @@ from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.geometry.plane import Plane
 from grasptune.reconstruct.capture import load_depth, read_capture, read_image
-from grasptune.sensing.camera import Intrinsics, check_rigid, nearest_rigid
+from grasptune.sensing.camera import (
+    DISTORTION_KEYS,
+    MAX_METRES,
+    MIN_MEDIAN_DEPTH,
+    Intrinsics,
+    check_no_distortion,
+    check_rigid,
+    nearest_rigid,
+)
 
 #: metres per depth count when the intrinsics do not say: millimetres (RealSense, ROS 16UC1).
 DEFAULT_DEPTH_SCALE = 0.001
 
-#: Depths, translations and cloud sizes above this many metres are taken for millimetres.
-MAX_METRES = 20.0
-#: A median depth below this, metres, is nearer than any depth camera measures (the D405, made
-#: for close range, starts at 7 cm): the depth scale is wrong.
-MIN_MEDIAN_DEPTH = 0.05
 
 #: A quaternion whose norm is this close to 1 is normalised; any other is refused.
 QUATERNION_TOLERANCE = 1e-3
@@ -78,7 +81,6 @@ POSE_SUFFIXES = (*DOCUMENT_SUFFIXES, ".npy", ".txt")
 
 #: Keys of a camera matrix: ROS 1 and 2 CameraInfo, camera_calibration's file, Open3D's JSON.
 MATRIX_KEYS = ("K", "k", "camera_matrix", "intrinsic_matrix")
-DISTORTION_KEYS = ("D", "d", "distortion_coefficients", "coeffs", "dist_coeffs", "distortion")
 ROI_KEYS = ("x_offset", "y_offset", "width", "height")
 
 _INTRINSICS_HELP = "fx, fy, cx, cy (pixels), width, height"
@@ -259,16 +261,7 @@ def _camera_matrix(data: dict, path: Path) -> tuple[np.ndarray, str]:
 
 def _check_no_distortion(data: dict, path: Path) -> None:
     """Refuse nonzero distortion coefficients and binning (K would not fit the image)."""
-    key = next((k for k in DISTORTION_KEYS if k in data), None)
-    if key is not None and data[key] is not None:
-        coefficients = _numbers(data[key], key, path)
-        if np.any(coefficients != 0.0):
-            raise GrasptuneError(
-                f"{path}: the camera has distortion coefficients '{key}' = "
-                f"{coefficients.tolist()}; the depth image must be rectified (aligned depth is "
-                "undistorted): give the camera_info of the rectified or aligned stream, whose "
-                f"'{key}' is all zeros"
-            )
+    check_no_distortion(data, DISTORTION_KEYS, path)
     for key in ("binning_x", "binning_y"):
         if key in data and _finite(data[key], key, path) not in (0.0, 1.0):
             raise GrasptuneError(

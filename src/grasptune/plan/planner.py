@@ -408,7 +408,7 @@ def _depth_points(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Checked depth (H, W) metres, its valid pixels' (N, 3) camera-frame points, and (N,) bool
     of those inside ``mask`` (None without a mask)."""
-    from grasptune.plan.files import MAX_METRES, MIN_MEDIAN_DEPTH
+    from grasptune.sensing.camera import MAX_METRES, MIN_MEDIAN_DEPTH
 
     depth = np.asarray(depth)
     if depth.dtype.kind in "iub":

@@ -47,7 +47,15 @@ import numpy as np
 from grasptune.errors import GrasptuneError
 from grasptune.extras import require
 from grasptune.geometry.plane import Plane
-from grasptune.sensing.camera import Intrinsics, check_rigid, nearest_rigid, opengl_to_opencv
+from grasptune.sensing.camera import (
+    DISTORTION_KEYS,
+    MAX_METRES,
+    Intrinsics,
+    check_no_distortion,
+    check_rigid,
+    nearest_rigid,
+    opengl_to_opencv,
+)
 
 CAPTURE_FORMAT = "grasptune-capture"
 CAPTURE_VERSION = 1
@@ -60,10 +68,6 @@ NERF_DEPTH_KEYS = ("depth_file_path", "depth_path")
 NERF_PINHOLE_MODELS = ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE")
 #: Distortion coefficients of the NeRF layout (nerfstudio / instant-ngp / COLMAP's OPENCV).
 NERF_DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "p1", "p2")
-#: Distortion keys of a grasptune capture's intrinsics (as the plan readers know them).
-DISTORTION_KEYS = ("D", "d", "distortion_coefficients", "coeffs", "dist_coeffs", "distortion")
-#: A camera farther than this from the world origin, metres, has a translation in millimetres.
-MAX_CAMERA_DISTANCE = 20.0
 
 
 @dataclass(frozen=True)
@@ -195,7 +199,7 @@ def _poses(frames: list, key: str, where: Path) -> np.ndarray:
     except GrasptuneError as exc:
         raise GrasptuneError(f"{where}: {exc}") from None
     far = np.linalg.norm(poses[:, :3, 3], axis=1)
-    if far.max() > MAX_CAMERA_DISTANCE:
+    if far.max() > MAX_METRES:
         raise GrasptuneError(
             f"{where}: a camera is {far.max():.4g} m from the world origin: the translations "
             "look like millimetres; poses must be in metres (divide them by 1000)"
@@ -207,29 +211,6 @@ def _frames_are_mappings(frames: list, where: Path) -> None:
     bad = next((i for i, f in enumerate(frames) if not isinstance(f, dict)), None)
     if bad is not None:
         raise GrasptuneError(f"{where}: frame {bad} is not a JSON object ({frames[bad]!r})")
-
-
-def _no_distortion(values: dict, keys, where: Path) -> None:
-    """Refuse nonzero distortion coefficients under any of ``keys`` of ``values``."""
-    for key in keys:
-        coefficients = values.get(key)
-        if coefficients is None:
-            continue
-        try:
-            numbers = np.asarray(
-                coefficients.get("data", []) if isinstance(coefficients, dict) else coefficients,
-                dtype=float,
-            ).reshape(-1)
-        except (TypeError, ValueError):
-            raise GrasptuneError(
-                f"{where}: '{key}' must be numbers, got {coefficients!r}"
-            ) from None
-        if np.any(numbers != 0.0):
-            raise GrasptuneError(
-                f"{where}: the camera has distortion ('{key}' = {numbers.tolist()}); the depth "
-                "images must be rectified (depth aligned to an undistorted stream), with zero "
-                "distortion"
-            )
 
 
 def _target(value, where: Path) -> np.ndarray | None:
@@ -311,7 +292,7 @@ def _read_grasptune(path: Path) -> Capture:
     size = [_number(intr, k, path) for k in ("width", "height")]
     if any(v != int(v) for v in size):
         raise GrasptuneError(f"{path}: the image width and height must be whole pixels: {size}")
-    _no_distortion(intr, DISTORTION_KEYS, path)
+    check_no_distortion(intr, DISTORTION_KEYS, path)
     intrinsics = Intrinsics(
         int(size[0]), int(size[1]), *(_number(intr, k, path) for k in ("fx", "fy", "cx", "cy"))
     )
@@ -346,7 +327,7 @@ def _read_nerf(path: Path) -> Capture:
             f"{path}: camera_model {model!r} is not a pinhole camera; the depth images must be "
             f"rectified ({', '.join(NERF_PINHOLE_MODELS)} with zero distortion)"
         )
-    _no_distortion(data, NERF_DISTORTION_KEYS, path)
+    check_no_distortion(data, NERF_DISTORTION_KEYS, path)
     for key in ("w", "h"):
         if key not in data:
             raise GrasptuneError(f"{path}: missing the image size '{key}'")

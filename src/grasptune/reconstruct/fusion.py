@@ -55,7 +55,14 @@ from grasptune.extras import require
 from grasptune.geometry.plane import Plane
 from grasptune.reconstruct.capture import Capture, load_depth
 from grasptune.reconstruct.observed import OBSERVED_RADIUS, ObservedSurface, observation_normals
-from grasptune.sensing.camera import back_project, invert_rigid, pixel_rays, project
+from grasptune.sensing.camera import (
+    MAX_METRES,
+    MIN_MEDIAN_DEPTH,
+    back_project,
+    invert_rigid,
+    pixel_rays,
+    project,
+)
 
 #: Pixel stride when sampling depth points for the table plane and the crop.
 POINT_STRIDE = 3
@@ -460,9 +467,6 @@ def closed_field(
     return np.maximum(field, half_space[None, None, :])
 
 
-#: The median valid depth of a capture must lie within these bounds, metres (nearer than any
-#: depth camera measures, or farther than a table scene: the depth scale is wrong).
-DEPTH_MEDIAN_RANGE = (0.05, 20.0)
 #: A camera looking up from the table plane by more than this, radians, cannot be one of a
 #: tabletop capture: its pose is in another convention or the wrong way round.
 MAX_CAMERA_UPWARD = float(np.deg2rad(10.0))
@@ -474,11 +478,11 @@ MIN_OBSERVED_SHARE = 0.3
 
 
 def _check_depth_scale(capture: Capture, depths: list[np.ndarray]) -> None:
-    """Refuse a depth scale that puts the capture's median depth out of any camera's range."""
+    """Refuse a depth scale that puts the capture's median depth out of any camera's range
+    (:data:`~grasptune.sensing.camera.MIN_MEDIAN_DEPTH` to ``MAX_METRES``)."""
     sample = np.concatenate([d[d > 0][:: max(1, int((d > 0).sum()) // 2000)] for d in depths])
     median = float(np.median(sample))
-    low, high = DEPTH_MEDIAN_RANGE
-    if not low <= median <= high:
+    if not MIN_MEDIAN_DEPTH <= median <= MAX_METRES:
         raise GrasptuneError(
             f"{capture.source}: the median depth is {median:.4g} m with a depth scale of "
             f"{capture.depth_unit:g} m per count: is the depth scale right? (0.001 for "

@@ -21,6 +21,16 @@ RIGID_TOLERANCE = 1e-4
 #: not a pinhole camera in pixels (most often intrinsics normalised by the image size).
 MAX_FIELD_OF_VIEW = float(np.deg2rad(170.0))
 
+#: Lengths above this, metres, are millimetres given for metres (a camera pose's translation, a
+#: cloud's size, a median depth), for the camera inputs of ``plan`` and ``reconstruct``.
+MAX_METRES = 20.0
+#: A median depth below this, metres, is nearer than any depth camera measures (the D405, made
+#: for close range, starts at 7 cm): the depth scale is wrong.
+MIN_MEDIAN_DEPTH = 0.05
+#: Keys under which camera descriptions (ROS CameraInfo, RealSense, OpenCV, our JSON) give
+#: distortion coefficients.
+DISTORTION_KEYS = ("D", "d", "distortion_coefficients", "coeffs", "dist_coeffs", "distortion")
+
 #: Flips the y and z axes: OpenGL camera frame <-> OpenCV camera frame.
 GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -166,13 +176,37 @@ def nearest_rigid(poses: np.ndarray) -> np.ndarray:
     if poses.shape[-2:] != (4, 4) or not np.isfinite(poses).all():
         return poses
     flat = poses.reshape(-1, 4, 4)
-    for pose in flat:
-        rotation = pose[:3, :3]
-        error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
-        if RIGID_TOLERANCE < error <= ROUNDED_ROTATION_TOLERANCE and np.linalg.det(rotation) > 0:
-            left, _, right = np.linalg.svd(rotation)
-            pose[:3, :3] = left @ right
+    rotations = flat[:, :3, :3]
+    error = np.abs(np.swapaxes(rotations, 1, 2) @ rotations - np.eye(3)).max(axis=(1, 2))
+    rounded = (error > RIGID_TOLERANCE) & (error <= ROUNDED_ROTATION_TOLERANCE)
+    rounded &= np.linalg.det(rotations) > 0
+    if rounded.any():
+        left, _, right = np.linalg.svd(rotations[rounded])
+        flat[rounded, :3, :3] = left @ right
     return flat.reshape(poses.shape)
+
+
+def check_no_distortion(values: dict, keys, where) -> None:
+    """Refuse nonzero distortion coefficients under any of ``keys`` of ``values`` (a list of
+    numbers, or a ``{data: [...]}`` matrix): grasptune's cameras are pinholes, so the depth must
+    come rectified."""
+    for key in keys:
+        coefficients = values.get(key)
+        if coefficients is None:
+            continue
+        data = coefficients.get("data", []) if isinstance(coefficients, dict) else coefficients
+        try:
+            numbers = np.asarray(data, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise GrasptuneError(
+                f"{where}: '{key}' must be numbers, got {coefficients!r}"
+            ) from None
+        if np.any(numbers != 0.0):
+            raise GrasptuneError(
+                f"{where}: the camera has distortion ('{key}' = {numbers.tolist()}); the depth "
+                "images must be rectified (depth aligned to an undistorted stream): give the "
+                f"camera of the rectified or aligned stream, whose '{key}' is all zeros"
+            )
 
 
 def check_rigid(poses: np.ndarray, what: str = "pose") -> None:
