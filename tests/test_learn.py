@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -189,6 +190,14 @@ def test_model_file_round_trip_and_bad_files(tmp_path):
     with torch.no_grad():
         assert torch.allclose(model(x, c), loaded.model(x, c))
     assert loaded.meta["kind"] == "test"
+    # readable by others as any file the user writes (mkstemp alone would leave it 0600)
+    umask = os.umask(0o022)
+    try:
+        save_model(tmp_path / "shared.pt", model, {})
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "shared.pt").stat().st_mode & 0o777 == 0o644
+    assert not list(tmp_path.glob(".*.tmp"))
     # a file written before the centroid input existed: its config has no such keys
     plain = build_model(ModelConfig(centroid_input=False))
     plain.eval()

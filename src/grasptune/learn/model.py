@@ -33,8 +33,6 @@ measured on this project's 2-core CPU:
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from importlib import resources
@@ -244,14 +242,10 @@ def save_model(path: str | Path, model, meta: dict[str, Any], extra: dict | None
             torch.load(buffer, map_location="cpu", weights_only=True)
     except Exception as error:
         raise ValueError(f"model metadata must be plain values and arrays: {error}") from None
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buffer.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from grasptune.io.dataset import atomic_path
+
+    with atomic_path(path) as tmp:  # the usual permissions, and no partial file on failure
+        tmp.write_bytes(buffer.getvalue())
 
 
 @dataclass
