@@ -118,7 +118,9 @@ def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run
     assert summary["evaluation"]["before"]["trials"] == 3
 
 
-def test_an_interrupted_evaluation_continues_from_its_checkpoint(finished_run, box_mesh):
+def test_an_interrupted_evaluation_continues_from_its_checkpoint(
+    finished_run, box_mesh, monkeypatch
+):
     run_dir, summary, _ = finished_run
     copy = run_dir.parent / "box_interrupted"
     shutil.copytree(run_dir, copy)
@@ -135,6 +137,24 @@ def test_an_interrupted_evaluation_continues_from_its_checkpoint(finished_run, b
         run_object(box_mesh, copy, SMALL, StopAfterFirstTrial())
     partial = (copy / ".evaluation.partial.jsonl").read_text().splitlines()
     assert len(partial) == 2  # the header and trial 0
+
+    # interrupted again while the checkpoint is rewritten at the start: the trial is kept
+    write_text = Path.write_text
+    torn = []
+
+    def torn_write(path, text, *args, **kwargs):
+        if ".evaluation.partial" not in path.name:
+            return write_text(path, text, *args, **kwargs)
+        torn.append(path)
+        with open(path, "w") as handle:
+            handle.write(text[: len(text) // 2])
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(Path, "write_text", torn_write)
+        with pytest.raises(KeyboardInterrupt):
+            run_object(box_mesh, copy, SMALL, Recorder())
+    assert torn and (copy / ".evaluation.partial.jsonl").read_text().splitlines() == partial
     hooks = Recorder()
     resumed = run_object(box_mesh, copy, SMALL, hooks)
     assert "evaluate: 1 trials read from the checkpoint" in hooks.notes

@@ -596,7 +596,10 @@ def _evaluate(ctx: RunContext) -> StageOutput:
     if completed:
         ctx.hooks.note(f"evaluate: {len(completed['before'])} trials read from the checkpoint")
     rows = [dict(zip(EVALUATED, pair)) for pair in zip(*(completed.get(n, []) for n in EVALUATED))]
-    partial.write_text("".join(json.dumps(r) + "\n" for r in [{"key": key}, *rows]))
+    from grasptune.io.dataset import atomic_path
+
+    with atomic_path(partial) as tmp:  # an interrupt here keeps the finished trials
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in [{"key": key}, *rows]))
     base = load_model(base_model_path(ctx))
     tuned = load_model(ctx.layout.model)
     scorers = {"before": NetworkScorer(base.model), "after": NetworkScorer(tuned.model)}
