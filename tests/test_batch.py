@@ -232,3 +232,21 @@ def test_a_two_node_cluster_survives_a_worker_dying_mid_task(objects_dir, tmp_pa
     b = dataset_arrays(tmp_path / "out" / f"{name}.h5")
     for key in a:
         np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_the_cli_passes_spacing_and_units_to_every_object(objects_dir, tmp_path, capsys):
+    import h5py
+
+    out = tmp_path / "out"
+    code = main(["batch", str(objects_dir), "--out", str(out), "--num-grasps", "40",
+                 "--no-simulate", "--workers", "1", "--spacing", "2.5"])  # fmt: skip
+    assert code == 0
+    with h5py.File(out / "box.h5") as f:
+        assert json.loads(f["grasps"].attrs["config"])["spacing"] == pytest.approx(0.0025)
+    # the box read as millimetres is 0.1 mm across: refused for each object, and the rest goes on
+    capsys.readouterr()
+    code = main(["batch", str(objects_dir / "box.obj"), "--out", str(tmp_path / "mm"),
+                 "--num-grasps", "40", "--no-simulate", "--units", "mm"])  # fmt: skip
+    assert code == 1
+    assert "mm across" in capsys.readouterr().out
+    assert main(["batch", str(objects_dir), "--out", str(out), "--units", "cm"]) == 2

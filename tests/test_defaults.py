@@ -37,7 +37,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
     """Per verb, per CLI option (Python name): the API's default and the factor from the CLI's
     unit to the API's (None: compared as is)."""
     from grasptune.batch.runner import BatchConfig
-    from grasptune.evaluation.trials import EvaluateConfig
+    from grasptune.evaluation.trials import EvaluateConfig, evaluate_objects
     from grasptune.export.exporter import export_dataset
     from grasptune.learn.model import ModelConfig
     from grasptune.learn.stages import DataOptions, finetune_model
@@ -112,6 +112,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "ceiling": (field(EvaluateConfig, "ceiling"), None),
             "ceiling_draws": (field(EvaluateConfig, "ceiling_draws"), None),
             "physics": (field(EvaluateConfig, "physics"), None),
+            "units": (param(evaluate_objects, "units"), None),
         },
         "plan": {
             "gripper": (param(GraspPlanner, "gripper"), None),
@@ -127,6 +128,8 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
             "method": (field(GenerateConfig, "method"), None),
             "num_grasps": (field(GenerateConfig, "num_grasps"), None),
             "seed": (field(GenerateConfig, "seed"), None),
+            "spacing": (field(GenerateConfig, "spacing"), MM),
+            "units": (field(GenerateConfig, "units"), None),
             "simulate": (True, None),
         },
         "run": {
@@ -137,6 +140,7 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
                 "seed",
                 "baseline",
                 "workers",
+                "units",
                 "scene_views",
                 "rounds",
                 "trials",
@@ -144,7 +148,8 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
                 "physics",
                 "report_max_grasps",
             )
-        },
+        }
+        | {"spacing": (field(RunConfig, "spacing"), MM)},
         "report": {"max_grasps": (param(write_report, "max_grasps"), None)},
         "export": {
             "scores": (param(export_dataset, "scores"), None),

@@ -386,6 +386,8 @@ def test_cli_errors_are_clear(box_and_can_datasets, tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["evaluate", str(mesh), "--scorer", "magic"]) == 2
     assert "--scorer must be one of" in capsys.readouterr().err
+    assert main(["evaluate", str(mesh), "--units", "mm", "--trials", "1"]) == 2  # 0.09 mm
+    assert "mm across" in capsys.readouterr().err
 
 
 def test_network_scorer_equals_the_network_on_the_full_750_points():

@@ -225,6 +225,10 @@ def test_bad_inputs_are_clear_errors(finished_run, box_mesh, tmp_path, capsys):
         RunConfig(trials=0)
     assert main(["run", str(tmp_path / "missing.obj"), "--out", str(tmp_path / "r")]) == 2
     assert "input not found" in capsys.readouterr().err
+    assert main(["run", str(box_mesh), "--out", str(tmp_path / "r"), "--spacing", "0.1"]) == 2
+    assert "--spacing" in capsys.readouterr().err
+    assert main(["run", str(box_mesh), "--out", str(tmp_path / "r"), "--units", "cm"]) == 2
+    assert "--units" in capsys.readouterr().err
     assert not (tmp_path / "r" / "summary.json").exists()
 
 
@@ -278,3 +282,17 @@ def test_run_refuses_rounds_its_table_views_cannot_give_a_view_each():
     with pytest.raises(GrasptuneError, match="--rounds must be at least 1"):
         RunConfig(rounds=0)
     assert RunConfig(scene_views=0, rounds=1).rounds == 1
+
+
+def test_spacing_and_units_reach_generate_and_the_evaluation(tmp_path, box_mesh):
+    from types import SimpleNamespace
+
+    from grasptune.workflow import stages
+
+    config = RunConfig(spacing=0.002, units="mm")
+    ctx = SimpleNamespace(config=config, mesh=box_mesh, captures=False)
+    generate = stages._generate_config(ctx, "orientation")
+    assert (generate.spacing, generate.units) == (0.002, "mm")
+    assert stages._evaluation_units(ctx) == "mm"
+    # a capture's true mesh (or its reconstruction) is read as generate reads it by default
+    assert stages._evaluation_units(SimpleNamespace(config=config, captures=True)) == "auto"

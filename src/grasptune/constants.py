@@ -24,6 +24,9 @@ PAD_CONTACT_DEPTH = 0.0005
 #: Contact models of ``generate`` (``--contacts``).
 CONTACT_MODELS = ("pads", "centre-line")
 
+#: Units a mesh file can be read in (``--units``): detected by size, metres, millimetres.
+MESH_UNITS = ("auto", "m", "mm")
+
 #: PointNetGPD's friction sweep (dex-net ``generate-dataset-canny.py``): a grasp's label is the
 #: smallest of these at which it is force-closed; not force-closed at 2.0 means discarded.
 POINTNETGPD_FRICTION_SWEEP = np.array([0.4, 0.45, 0.5, 0.8, 1.2, 1.6, 2.0])

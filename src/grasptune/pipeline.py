@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from grasptune import defaults
-from grasptune.constants import CONTACT_MODELS, MAX_LABELLED_FRICTION
+from grasptune.constants import CONTACT_MODELS, MAX_LABELLED_FRICTION, MESH_UNITS
 from grasptune.errors import GrasptuneError
 from grasptune.io.paths import check_output_path, folder_writable  # noqa: F401 (re-exported)
 
@@ -82,6 +82,10 @@ class GenerateConfig:
         _within("--rolls", self.num_rolls, 2, 1024)
         _within("--max-friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
         _within("--normal-radius", self.normal_radius * 1000, 0.0, 10.0, "mm")
+        if self.units not in MESH_UNITS:
+            raise GrasptuneError(
+                f"unknown --units '{self.units}'; use one of: {', '.join(MESH_UNITS)}"
+            )
         if self.contact_model not in CONTACT_MODELS:
             raise GrasptuneError(
                 f"unknown --contacts '{self.contact_model}'; use one of: "

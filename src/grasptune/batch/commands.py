@@ -43,6 +43,12 @@ def register(app: typer.Typer) -> None:
             int, typer.Option(help="Distinct grasps per object.")
         ] = defaults.NUM_GRASPS,
         seed: Annotated[int, typer.Option(help="Random seed of every object.")] = defaults.SEED,
+        spacing: Annotated[float, typer.Option(help="Surface sample spacing, millimetres.")] = (
+            defaults.SPACING * 1000.0
+        ),
+        units: Annotated[
+            str, typer.Option(help="Mesh units of every object: auto, m or mm.")
+        ] = defaults.MESH_UNITS,
         simulate: Annotated[
             bool, typer.Option(help="Rescore every grasp in MuJoCo (--no-simulate: skip).")
         ] = True,
@@ -64,7 +70,12 @@ def register(app: typer.Typer) -> None:
         found = batch_objects(objects, read_masses(masses) if masses else None)
         config = BatchConfig(
             generate=GenerateConfig(
-                gripper=gripper, method=method, num_grasps=num_grasps, seed=seed
+                gripper=gripper,
+                method=method,
+                num_grasps=num_grasps,
+                seed=seed,
+                spacing=spacing / 1000.0,
+                units=units,
             ),
             simulate=SimulateConfig(workers=workers) if simulate else None,
             baseline=baseline,

@@ -78,6 +78,9 @@ def register(app: typer.Typer) -> None:
                 f"model's, else {defaults.GRIPPER})."
             ),
         ] = None,
+        units: Annotated[
+            str, typer.Option(help="Units of the mesh files: auto, m or mm (as generate).")
+        ] = defaults.MESH_UNITS,
         out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
         details: Annotated[bool, typer.Option(help="Keep every trial in the JSON.")] = False,
@@ -131,7 +134,9 @@ def register(app: typer.Typer) -> None:
                 bar.update(task, advance=1, description=f"grasping {name}")
 
             with exit_on_interrupt(bar):
-                results = evaluate_objects(objects, {"s": chosen}, config, on_trial=on_trial)
+                results = evaluate_objects(
+                    objects, {"s": chosen}, config, on_trial=on_trial, units=units
+                )
         table = {
             "model": model_name,
             "trials": trials,

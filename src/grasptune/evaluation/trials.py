@@ -113,17 +113,24 @@ def ceiling_order(candidates: Candidates, known: KnownObject) -> np.ndarray:
     return np.lexsort((np.arange(len(mu)), mu, collided))
 
 
-def load_evaluation_object(path: str | Path):
+def load_evaluation_object(path: str | Path, units: str = "auto"):
     """A mesh file, a URDF (its mass kept in ``metadata["mass"]``) or a grasptune dataset (its
-    stored mesh and mass) → ``trimesh.Trimesh``."""
+    stored mesh and mass) → ``trimesh.Trimesh`` in metres.
+
+    ``units``: the mesh file's units, as :func:`grasptune.io.mesh.load_object` reads them
+    (``"auto"``, ``"m"`` or ``"mm"``); a dataset is in metres and takes only ``"auto"`` or
+    ``"m"``.
+    """
     path = Path(path)
     if path.suffix.lower() in (".h5", ".hdf5"):
         from grasptune.io.dataset import read_mesh
 
+        if units == "mm":
+            raise GrasptuneError(f"{path} is a grasptune dataset, in metres; drop --units mm")
         return read_mesh(path)
     from grasptune.io.mesh import load_object
 
-    obj = load_object(path)
+    obj = load_object(path, units=units)
     if obj.mass is not None:
         obj.mesh.metadata["mass"] = obj.mass  # a URDF's mass, used without --mass/--density
     return obj.mesh
@@ -409,14 +416,17 @@ def evaluate_objects(
     config: EvaluateConfig,
     *,
     on_trial: TrialFn | None = None,
+    units: str = "auto",
 ) -> dict[str, dict[str, dict]]:
-    """Every object file against every scorer: object name (file stem) → scorer → summary."""
+    """Every object file against every scorer: object name (file stem) → scorer → summary.
+
+    ``units``: the mesh files' units (:func:`load_evaluation_object`)."""
     if not paths:
         raise GrasptuneError("no object files given")
     names = [Path(p).stem for p in paths]
     if len(set(names)) != len(names):
         raise GrasptuneError("two object files share a name (file stem); rename one")
-    meshes = [load_evaluation_object(p) for p in paths]  # fail on a bad file before any trial
+    meshes = [load_evaluation_object(p, units) for p in paths]  # bad files fail first
     return {
         name: evaluate_object(mesh, scorers, config, name=name, on_trial=on_trial)
         for name, mesh in zip(names, meshes)

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from grasptune.constants import MILLIMETRE_DIAGONAL_THRESHOLD
+from grasptune.constants import MESH_UNITS, MILLIMETRE_DIAGONAL_THRESHOLD
 from grasptune.errors import GrasptuneError
 
 if TYPE_CHECKING:
@@ -97,8 +97,8 @@ def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
         units: ``"m"``, ``"mm"`` or ``"auto"`` (millimetres detected by size, then rescaled).
     """
     path = Path(path)
-    if units not in ("auto", "m", "mm"):
-        raise GrasptuneError(f"unknown units '{units}'; use one of: auto, m, mm")
+    if units not in MESH_UNITS:
+        raise GrasptuneError(f"unknown units '{units}'; use one of: {', '.join(MESH_UNITS)}")
     if not path.exists():
         raise GrasptuneError(f"object file not found: {path}")
     if not path.is_file():
@@ -165,8 +165,8 @@ def object_from_mesh(
     """
     import trimesh
 
-    if units not in ("auto", "m", "mm"):
-        raise GrasptuneError(f"unknown units '{units}'; use one of: auto, m, mm")
+    if units not in MESH_UNITS:
+        raise GrasptuneError(f"unknown units '{units}'; use one of: {', '.join(MESH_UNITS)}")
     if not isinstance(mesh, trimesh.Trimesh):
         raise GrasptuneError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
     path = label or name
@@ -219,7 +219,7 @@ def object_from_mesh(
         if units == "auto":
             notes.append(
                 f"the mesh is {diagonal:.1f} units across, too large for metres: read it as "
-                "millimetres and scaled by 0.001 (generate --units m, or units='m' in Python, "
+                "millimetres and scaled by 0.001 (--units m, or units='m' in Python, "
                 "refuses this)"
             )
         mesh.apply_scale(scale)
@@ -227,7 +227,7 @@ def object_from_mesh(
         raise GrasptuneError(
             f"{path} has a bounding-box diagonal of {diagonal * scale:.2f} m, too large for a "
             f"hand-held object (at most {MAX_DIAGONAL:g} m); if it is in millimetres, read it "
-            "with generate --units mm (units='mm' in Python), or scale the file to metres"
+            "with --units mm (units='mm' in Python), or scale the file to metres"
         )
     if diagonal * scale < MIN_DIAGONAL:
         raise GrasptuneError(

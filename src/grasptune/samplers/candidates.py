@@ -232,7 +232,7 @@ class SamplerContext:
             raise GrasptuneError(
                 f"spacing {options.spacing * 1000:.1f} mm is too coarse for gripper "
                 f"'{gripper.name}': the collision test needs at most half its thinnest part "
-                f"({thinnest * 1000:.1f} mm), so use generate --spacing "
+                f"({thinnest * 1000:.1f} mm), so use --spacing "
                 f"{thinnest / 2 * 1000:.1f} (mm) or less"
             )
         if gripper.max_opening - 2 * options.clearance <= options.min_width:

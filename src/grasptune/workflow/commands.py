@@ -145,6 +145,12 @@ def register(app: typer.Typer) -> None:
         max_friction: Annotated[
             float | None, typer.Option(help="generate's friction limit (default as generate).")
         ] = None,
+        spacing: Annotated[float, typer.Option(help="Surface sample spacing, millimetres.")] = (
+            defaults.SPACING * 1000.0
+        ),
+        units: Annotated[
+            str, typer.Option(help="Units of the mesh files (object, eval object): auto, m, mm.")
+        ] = defaults.MESH_UNITS,
         baseline: Annotated[
             bool, typer.Option(help="Also time the antipodal baseline (a few seconds).")
         ] = defaults.BASELINE,
@@ -190,6 +196,8 @@ def register(app: typer.Typer) -> None:
             num_grasps=num_grasps,
             seed=seed,
             max_friction=max_friction,
+            spacing=spacing / 1000.0,
+            units=units,
             baseline=baseline,
             force_limit=force_limit,
             mass=mass,

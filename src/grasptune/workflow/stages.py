@@ -73,6 +73,9 @@ class RunConfig:
         num_grasps: distinct grasps to generate (and for the baseline).
         seed: seeds generation, fine-tuning and evaluation (trial t uses ``(seed, t)``).
         max_friction: generate's friction limit (None: 2.0, or a reconstruction's advice).
+        spacing: generate's surface sample spacing, metres.
+        units: units of the mesh files read (the input mesh and ``eval_object``): ``auto``,
+            ``m`` or ``mm``, as ``generate --units``.
         baseline: also generate with the antipodal sampler, for the timing comparison.
         force_limit: finger force cap of the simulation, N (None: the gripper spec's).
         mass: object mass, kg (None: ``density`` × volume).
@@ -98,6 +101,8 @@ class RunConfig:
     num_grasps: int = defaults.NUM_GRASPS
     seed: int = defaults.SEED
     max_friction: float | None = None
+    spacing: float = defaults.SPACING
+    units: str = defaults.MESH_UNITS
     baseline: bool = defaults.BASELINE
     force_limit: float | None = None
     mass: float | None = None
@@ -161,6 +166,8 @@ def check_run(config: RunConfig) -> None:
         seed=config.seed,
         max_friction=friction,
         mass=config.mass,
+        spacing=config.spacing,
+        units=config.units,
     )
     if config.mass is not None and config.density is not None:
         raise GrasptuneError("give the object's --mass or its --density, not both")
@@ -309,6 +316,8 @@ def _generate_config(ctx: RunContext, method: str):
         seed=ctx.config.seed,
         max_friction=max_friction,
         mass=ctx.config.mass,
+        spacing=ctx.config.spacing,
+        units=ctx.config.units,
     )
 
 
@@ -538,6 +547,15 @@ def evaluation_object(ctx: RunContext) -> tuple[Path, str]:
     return ctx.layout.mesh, "the reconstruction (no true mesh known; pass --eval-object)"
 
 
+def _evaluation_units(ctx: RunContext) -> str:
+    """The units the evaluation reads its mesh in: ``--units`` for the files the user gave (the
+    input mesh, ``--eval-object``); a capture's true mesh or its reconstruction is read as
+    ``generate`` would read it by default."""
+    if ctx.captures and ctx.config.eval_object is None:
+        return defaults.MESH_UNITS
+    return ctx.config.units
+
+
 def _evaluate_key(ctx: RunContext) -> str:
     obj, _ = evaluation_object(ctx)
     return stage_key(
@@ -553,6 +571,8 @@ def _evaluate_key(ctx: RunContext) -> str:
             "density": ctx.config.density,
             "ceiling": ctx.config.ceiling,
             "physics": ctx.config.physics,
+            # only when given, so that the runs made before the option keep their evaluation
+            **({"units": ctx.config.units} if ctx.config.units != defaults.MESH_UNITS else {}),
             "v": code_version(),
         }
     )
@@ -625,7 +645,7 @@ def _evaluate(ctx: RunContext) -> StageOutput:
             pending.clear()
             ctx.hooks.advance(trial + 1, config.trials)
 
-    mesh = load_evaluation_object(obj)
+    mesh = load_evaluation_object(obj, _evaluation_units(ctx))
     results = evaluate_object(
         mesh, scorers, config, name=obj.stem, on_trial=on_trial, completed=completed or None
     )
