@@ -380,6 +380,7 @@ def refused(code, err, *words):
         ("empty_cloud", ("empty",)),
         ("missing_field", ("fy",)),
         ("non_rigid_pose", ("pose",)),
+        ("rectified_cloud", ("--rectified", "CameraInfo")),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(case, words, view, view_files, tmp_path, capsys):
@@ -409,6 +410,9 @@ def test_bad_input_is_one_line_and_exit_2(case, words, view, view_files, tmp_pat
     if case == "empty_cloud":
         np.save(tmp_path / "empty.npy", np.zeros((0, 3)))
         args = ["--cloud", tmp_path / "empty.npy"]
+    elif case == "rectified_cloud":
+        np.save(tmp_path / "cloud.npy", np.full((10, 3), 0.5))
+        args = ["--cloud", tmp_path / "cloud.npy", "--rectified"]
     else:
         args = ["--depth", depth, "--intrinsics", cam]
     if pose is not None:

@@ -128,6 +128,38 @@ def test_intrinsics_depth_scale(tmp_path):
     assert read_intrinsics(path) == (CAMERA, 1e-4)
 
 
+#: A Kinect-like image_rect camera_info: K and D of the raw image, P of the rectified one.
+RECTIFIED_INFO = {
+    **ROS1_CAMERA_INFO,
+    "D": [0.45, -2.6, 0.0003, -0.0001, 1.5, 0.33, -2.4, 1.4],
+    "distortion_model": "rational_polynomial",
+    "K": [7.9, 0.0, 3.6, 0.0, 7.8, 2.6, 0.0, 0.0, 1.0],
+}
+
+
+def test_a_rectified_image_takes_its_camera_from_p(tmp_path):
+    path = tmp_path / "rect.yaml"
+    path.write_text(yaml.safe_dump(RECTIFIED_INFO))
+    with pytest.raises(GrasptuneError, match=r"distortion .*pass --rectified .* P"):
+        read_intrinsics(path)  # K and D describe the raw image
+    assert read_intrinsics(path, rectified=True) == (CAMERA, 0.001)  # P: fx 7.5, cx 3.5, ...
+    ost = tmp_path / "ost.yaml"
+    p = {"rows": 3, "cols": 4, "data": RECTIFIED_INFO["P"]}
+    ost.write_text(yaml.safe_dump({**CALIBRATION_FILE, "projection_matrix": p}))
+    assert read_intrinsics(ost, rectified=True) == (CAMERA, 0.001)
+    for data, match in (
+        (_without(RECTIFIED_INFO, "P"), r"--rectified reads the projection matrix"),
+        ({**RECTIFIED_INFO, "P": [0.0] * 12}, r"not a pinhole projection.*not calibrated"),
+        ({**RECTIFIED_INFO, "P": RECTIFIED_INFO["P"][:9]}, r"12 numbers of a 3x4"),
+        ({**RECTIFIED_INFO, "P": [7.5, 0, 3.5, -0.37, 0, 7.25, 2.75, 0, 0, 0, 1, 0]},
+         r"translation \(Tx, Ty = -0\.37, 0\).*second camera"),
+        ({**RECTIFIED_INFO, "roi": {"x_offset": 2, "width": 4}}, r"region of interest"),
+    ):  # fmt: skip
+        bad = write_json(tmp_path / "bad.json", data)
+        with pytest.raises(GrasptuneError, match=match):
+            read_intrinsics(bad, rectified=True)
+
+
 def _without(data: dict, key: str) -> dict:
     return {k: v for k, v in data.items() if k != key}
 

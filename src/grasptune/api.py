@@ -166,6 +166,8 @@ def read_view(
     depth: str | Path,
     intrinsics: str | Path,
     camera_pose: str | Path | None = None,
+    *,
+    rectified: bool = False,
 ) -> dict[str, Any]:
     """One camera view from files, as keyword arguments of :meth:`GraspPlanner.plan`.
 
@@ -174,13 +176,15 @@ def read_view(
         intrinsics: a JSON (fx, fy, cx, cy, width, height, depth_scale) or a ROS CameraInfo
             YAML.
         camera_pose: a camera-to-base pose JSON (4 × 4, or position + quaternion x, y, z, w).
+        rectified: the depth image is a ROS ``image_rect`` one: the camera is the CameraInfo's
+            projection matrix ``P`` (:func:`grasptune.plan.files.read_intrinsics`).
 
     Returns:
         ``{"depth": (H, W) metres, "intrinsics": Intrinsics, "camera_pose": (4, 4) or None}``.
     """
     from grasptune.plan.files import read_depth, read_intrinsics, read_pose
 
-    camera, scale = read_intrinsics(intrinsics)
+    camera, scale = read_intrinsics(intrinsics, rectified)
     return {
         "depth": read_depth(depth, camera, scale),
         "intrinsics": camera,

@@ -53,6 +53,12 @@ def register(app: typer.Typer) -> None:
                 "depth_scale) or a ROS CameraInfo YAML."
             ),
         ] = None,
+        rectified: Annotated[
+            bool,
+            typer.Option(
+                help="The depth image is a ROS image_rect one: use the CameraInfo's P, not K and D."
+            ),
+        ] = False,
         cloud: Annotated[
             Path | None,
             typer.Option(help="Point cloud in the camera frame instead: .ply, .pcd or .npy."),
@@ -116,6 +122,7 @@ def run_plan(
     out: Path,
     depth: Path | None,
     intrinsics: Path | None,
+    rectified: bool,
     cloud: Path | None,
     capture: Path | None,
     frame: int,
@@ -165,10 +172,12 @@ def run_plan(
     table_plane: object = defaults.PLAN_TABLE if table is None else table
     base_pose = None
     inputs: dict = {}
+    if rectified and intrinsics is None:
+        raise GrasptuneError("--rectified applies to --intrinsics (a ROS CameraInfo)")
     if depth is not None:
         if intrinsics is None:
             raise GrasptuneError("--depth needs --intrinsics (JSON or ROS CameraInfo YAML)")
-        camera_intrinsics, depth_scale = files.read_intrinsics(intrinsics)
+        camera_intrinsics, depth_scale = files.read_intrinsics(intrinsics, rectified)
         depth_image = files.read_depth(depth, camera_intrinsics, depth_scale)
         inputs.update(depth=str(depth), intrinsics=str(intrinsics))
     elif cloud is not None:

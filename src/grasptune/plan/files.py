@@ -17,8 +17,10 @@ Formats:
   ``camera_calibration`` package writes it (``image_width``, ``image_height``,
   ``camera_matrix: {rows, cols, data}``, ``distortion_coefficients``); Open3D's
   ``PinholeCameraIntrinsic`` JSON (``intrinsic_matrix``, column-major). Distortion must be
-  absent or all zero: the depth image must be rectified (aligned depth is). Numbers may be
-  written as strings (PyYAML reads ``1e-3`` as one).
+  absent or all zero: the depth image must be rectified (aligned depth is). For a ROS
+  ``image_rect`` depth image, ``rectified`` takes the camera from the CameraInfo's projection
+  matrix ``P`` instead (``D`` and ``K`` describe the raw image). Numbers may be written as
+  strings (PyYAML reads ``1e-3`` as one).
 * **Depth** (:func:`read_depth`): a single-channel 16-bit PNG of counts of ``depth_scale``
   metres, 0 = invalid; ``.npy`` of integer counts (likewise) or of floats already in metres;
   ``.tif``/``.tiff`` of either kind when Pillow is installed (Open3D reads no TIFF).
@@ -81,6 +83,9 @@ POSE_SUFFIXES = (*DOCUMENT_SUFFIXES, ".npy", ".txt")
 
 #: Keys of a camera matrix: ROS 1 and 2 CameraInfo, camera_calibration's file, Open3D's JSON.
 MATRIX_KEYS = ("K", "k", "camera_matrix", "intrinsic_matrix")
+#: Keys of a CameraInfo's 3x4 projection matrix (the rectified image's camera): ROS 1, ROS 2,
+#: camera_calibration's file.
+PROJECTION_KEYS = ("P", "p", "projection_matrix")
 ROI_KEYS = ("x_offset", "y_offset", "width", "height")
 
 _INTRINSICS_HELP = "fx, fy, cx, cy (pixels), width, height"
@@ -259,9 +264,46 @@ def _camera_matrix(data: dict, path: Path) -> tuple[np.ndarray, str]:
     return matrix, key
 
 
+def _projection_camera(data: dict, path: Path) -> np.ndarray:
+    """fx, fy, cx, cy of a CameraInfo's projection matrix P: the camera of its rectified image
+    (a ROS ``image_rect`` topic), whose pixels the distortion ``D`` no longer describes."""
+    key = next((k for k in PROJECTION_KEYS if k in data), None)
+    if key is None:
+        raise GrasptuneError(
+            f"{path}: --rectified reads the projection matrix of a ROS CameraInfo "
+            f"({' or '.join(PROJECTION_KEYS)}), and there is none"
+        )
+    flat = _numbers(data[key], key, path)
+    if flat.size != 12:
+        raise GrasptuneError(
+            f"{path}: '{key}' must hold the 12 numbers of a 3x4 projection matrix, got {flat.size}"
+        )
+    p = flat.reshape(3, 4)
+    if p[2].tolist() != [0.0, 0.0, 1.0, 0.0] or p[0, 1] != 0.0 or p[1, 0] != 0.0:
+        raise GrasptuneError(
+            f"{path}: '{key}' is not a pinhole projection [fx, 0, cx, Tx, 0, fy, cy, Ty, 0, 0, "
+            f"1, 0] (got {flat.tolist()}); an all-zero matrix means the camera is not calibrated"
+        )
+    if p[0, 3] != 0.0 or p[1, 3] != 0.0:
+        raise GrasptuneError(
+            f"{path}: '{key}' has a translation (Tx, Ty = {p[0, 3]:g}, {p[1, 3]:g}): it is a "
+            "stereo pair's second camera; give the camera_info of the camera the depth image "
+            "is registered to"
+        )
+    return np.array([p[0, 0], p[1, 1], p[0, 2], p[1, 2]])
+
+
 def _check_no_distortion(data: dict, path: Path) -> None:
     """Refuse nonzero distortion coefficients and binning (K would not fit the image)."""
-    check_no_distortion(data, DISTORTION_KEYS, path)
+    try:
+        check_no_distortion(data, DISTORTION_KEYS, path)
+    except GrasptuneError as exc:
+        if any(k in data for k in PROJECTION_KEYS):
+            raise GrasptuneError(
+                f"{exc}; or, if the depth image is the rectified one (a ROS image_rect topic), "
+                "pass --rectified (rectified=True in Python) to use the camera_info's P"
+            ) from None
+        raise
     for key in ("binning_x", "binning_y"):
         if key in data and _finite(data[key], key, path) not in (0.0, 1.0):
             raise GrasptuneError(
@@ -283,9 +325,21 @@ def _check_full_image(data: dict, width: int, height: int, path: Path) -> None:
         )
 
 
-def _intrinsics_from(data: dict, path: Path) -> Intrinsics:
-    """The camera of an intrinsics mapping: plain fx, fy, cx, cy or a camera matrix."""
-    if any(k in data for k in MATRIX_KEYS):
+def _intrinsics_from(data: dict, path: Path, rectified: bool = False) -> Intrinsics:
+    """The camera of an intrinsics mapping: plain fx, fy, cx, cy, a camera matrix, or with
+    ``rectified`` a CameraInfo's projection matrix."""
+    if rectified:
+        values = tuple(_projection_camera(data, path))
+        size = []
+        for name in ("width", "height"):
+            size_key = next((k for k in (name, f"image_{name}") if k in data), None)
+            if size_key is None:
+                raise GrasptuneError(
+                    f"{path}: missing the image {name} ('{name}' or 'image_{name}')"
+                )
+            size.append(_pixels(data[size_key], size_key, path))
+        _check_full_image(data, *size, path)
+    elif any(k in data for k in MATRIX_KEYS):
         matrix, key = _camera_matrix(data, path)
         _check_no_distortion(data, path)
         size = []
@@ -314,11 +368,14 @@ def _intrinsics_from(data: dict, path: Path) -> Intrinsics:
         raise GrasptuneError(f"{path}: {exc}") from None
 
 
-def read_intrinsics(path: str | Path) -> tuple[Intrinsics, float]:
+def read_intrinsics(path: str | Path, rectified: bool = False) -> tuple[Intrinsics, float]:
     """Read a depth-aligned camera's intrinsics (see the module's formats).
 
     Args:
         path: a ``.json``, ``.yaml`` or ``.yml`` file.
+        rectified: the depth image is a ROS ``image_rect`` one: take the camera from the
+            CameraInfo's projection matrix ``P`` (its fx, fy, cx, cy) and ignore ``K`` and the
+            distortion ``D``, which describe the raw image.
 
     Returns:
         The intrinsics (pixels) and the depth scale: metres per count of the depth images
@@ -334,7 +391,7 @@ def read_intrinsics(path: str | Path) -> tuple[Intrinsics, float]:
     block = data
     if "fx" not in data and isinstance(data.get("intrinsics"), dict):
         block = data["intrinsics"]  # capture.json's layout
-    return _intrinsics_from(block, path), _depth_scale((block, data), path)
+    return _intrinsics_from(block, path, rectified), _depth_scale((block, data), path)
 
 
 # --- depth, mask, colour -------------------------------------------------------------------
