@@ -282,8 +282,9 @@ def test_graspnet_file_layout_and_round_trip(dataset, tmp_path):
     assert result.num_grasps == len(grasps) and result.score_source == "force-closure"
     rows = np.load(out)  # what GraspGroup.from_npy does
     assert rows.shape == (len(grasps), 17) and rows.dtype == np.float32
-    np.testing.assert_allclose(rows[:, 0], stored[stored != 0], atol=1e-6)  # 1.1 - mu as stored
-    assert np.all(rows[:, 0] >= -0.1 - 1e-6) and np.all(stored[all_grasps.min_friction > 1.2] == 0)
+    np.testing.assert_allclose(rows[:, 0], stored[stored != -1], atol=1e-6)  # 1.1 - mu as stored
+    assert np.all(rows[:, 0] >= -0.1 - 1e-6)
+    assert np.all(stored[all_grasps.min_friction > 1.2] == -1)  # below every exported grasp
     opening = np.minimum(grasps.widths + 0.01, 0.08)
     np.testing.assert_allclose(rows[:, 1], opening, atol=1e-7)
     np.testing.assert_allclose(rows[:, 2], load_gripper("franka").pad_width)
@@ -423,9 +424,34 @@ def test_graspnet_scores_follow_the_simulation(sim_dataset, tmp_path):
     export_dataset(sim_dataset, static, "graspnet", scores="force-closure")
     with h5py.File(sim_dataset) as f:
         stored = f["scores/force_closure/graspnet_score"][()]
-    np.testing.assert_allclose(np.load(static)[:, 0], stored[stored != 0], atol=1e-6)
+    np.testing.assert_allclose(np.load(static)[:, 0], stored[stored != -1], atol=1e-6)
     with pytest.raises(GrasptuneError, match="no simulation results 'nope'"):
         export_dataset(sim_dataset, tmp_path / "x.npy", "graspnet", sim="nope")
+
+
+def test_an_older_file_s_zero_fill_is_read_as_the_unlabelled_score(dataset, tmp_path):
+    import shutil
+
+    import grasptune
+
+    old = tmp_path / "old.h5"
+    shutil.copy(dataset, old)
+    with h5py.File(old, "r+") as f:  # as files written before the fill was -1
+        score = f["scores/force_closure/graspnet_score"]
+        bad = score[()] == -1
+        assert bad.any()
+        score[bad] = 0.0
+    scores = grasptune.load_dataset(old).scores
+    assert np.all(scores["graspnet_score"][bad] == -1)
+    np.testing.assert_array_equal(
+        scores["graspnet_score"], grasptune.load_dataset(dataset).scores["graspnet_score"]
+    )
+    for name, source in (("old", old), ("new", dataset)):
+        export_dataset(source, tmp_path / f"{name}_acronym.h5", "acronym")
+    key = "grasps/qualities/grasptune/graspnet_score"
+    with h5py.File(tmp_path / "old_acronym.h5") as a, h5py.File(tmp_path / "new_acronym.h5") as b:
+        assert np.all(a[key][()][bad] == -1)
+        np.testing.assert_array_equal(a[key][()], b[key][()])
 
 
 def test_a_failed_write_leaves_nothing(dataset, tmp_path, monkeypatch):

@@ -79,4 +79,7 @@ def test_graspnet_labels_and_score():
     mu = np.array([0.1, 0.2, 0.55, 1.2, 1.5])
     labels = sweep_labels(mu, GRASPNET_FRICTION_SWEEP)
     np.testing.assert_allclose(labels, [0.2, 0.2, 0.6, 1.2, -1])
-    np.testing.assert_allclose(graspnet_score(labels), [0.9, 0.9, 0.5, -0.1 + 0.0, 0.0], atol=1e-12)
+    score = graspnet_score(labels)
+    np.testing.assert_allclose(score, [0.9, 0.9, 0.5, -0.1, -1.0], atol=1e-12)
+    # every force-closed grasp ranks above the one that is not, μ = 1.2 included
+    assert np.argsort(-score, kind="stable").tolist() == [0, 1, 2, 3, 4]

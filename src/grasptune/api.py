@@ -139,6 +139,7 @@ def load_dataset(path: str | Path) -> Dataset:
 def _static_scores(path: Path) -> dict[str, np.ndarray]:
     """The arrays under ``/scores/force_closure`` and ``/scores/asymmetry`` (see
     :class:`Dataset`), the asymmetry weight as ``asymmetry_weight``."""
+    from grasptune.geometry.force_closure import graspnet_score
     from grasptune.io.dataset import open_dataset
 
     scores: dict[str, np.ndarray] = {}
@@ -147,6 +148,8 @@ def _static_scores(path: Path) -> dict[str, np.ndarray]:
             for key, item in f[f"scores/{group}"].items():
                 if hasattr(item, "shape"):
                     scores[rename.get(key, key)] = item[()]
+    if "graspnet" in scores:  # files written before the unlabelled score was -1 hold 0 there
+        scores["graspnet_score"] = graspnet_score(scores["graspnet"])
     return scores
 
 

@@ -254,10 +254,8 @@ def _stored_arrays(dataset: Path) -> dict[str, Any]:
         }
         labels = sweep_labels(mu, GRASPNET_FRICTION_SWEEP)
         out["graspnet_force_closed"] = labels > 0
-        if "graspnet_score" in fc:
-            out["graspnet_score"] = fc["graspnet_score"][()]
-        else:  # written by every generate; derived the same way if a file lacks it
-            out["graspnet_score"] = graspnet_score(labels)
+        # derived, not read: files written before the unlabelled score was -1 hold 0 there
+        out["graspnet_score"] = graspnet_score(labels)
     return out
 
 

@@ -63,6 +63,13 @@ def sweep_labels(min_mu: np.ndarray, sweep: np.ndarray) -> np.ndarray:
     return labels
 
 
+#: :func:`graspnet_score` of a grasp that is not force-closed at the sweep's largest μ: below
+#: every labelled grasp's (0.9 at μ = 0.2 down to −0.1 at μ = 1.2).
+UNLABELLED_GRASPNET_SCORE = -1.0
+
+
 def graspnet_score(labels: np.ndarray) -> np.ndarray:
-    """GraspNet's training score 1.1 − μ for labelled grasps, 0 where the label is -1: (N,)."""
-    return np.where(labels > 0, 1.1 - labels, 0.0)
+    """GraspNet's training score 1.1 − μ for labelled grasps, :data:`UNLABELLED_GRASPNET_SCORE`
+    where the label is -1, so that the score orders every force-closed grasp above every other
+    (a fill of 0 would rank them above the grasps labelled μ = 1.2): (N,)."""
+    return np.where(labels > 0, 1.1 - labels, UNLABELLED_GRASPNET_SCORE)
