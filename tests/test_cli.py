@@ -293,5 +293,5 @@ def test_max_friction_option_and_the_reconstruction_sidecar(tmp_path, capsys):
     assert main([*base, "--out", str(tmp_path / "d.h5")]) == 2
     assert "grasp_generation.max_friction" in capsys.readouterr().err
     assert main([*base, "--out", str(tmp_path / "e.h5"), "--max-friction", "3"]) == 2
-    assert "--max-friction must be between" in capsys.readouterr().err
+    assert "--max-friction (max_friction) must be between" in capsys.readouterr().err
     assert not (tmp_path / "d.h5").exists() and not (tmp_path / "e.h5").exists()

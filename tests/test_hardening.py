@@ -587,6 +587,41 @@ def test_a_negative_seed_is_one_line(verb, small, capsys, monkeypatch, tmp_path)
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        ({"num_grasps": 10.5}, r"--num-grasps \(num_grasps\) must be a whole number, got 10\.5"),
+        ({"num_grasps": "abc"}, r"--num-grasps .* must be a whole number, got 'abc'"),
+        ({"num_grasps": True}, r"must be a whole number, got True"),
+        ({"seed": "x"}, r"--seed \(seed\) must be a whole number"),
+        ({"max_friction": "a"}, r"--max-friction \(max_friction\) must be a number"),
+        ({"spacing": 0.1}, r"--spacing \(spacing\) must be between 0\.5 and 20 mm, got 100 mm"),
+        ({"num_rolls": 3}, r"--rolls must be even"),
+        ({"progress": 5}, r"progress must be a function"),
+    ],
+)
+def test_bad_python_arguments_are_one_clear_error(options, match):
+    import grasptune
+
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    with pytest.raises(GrasptuneError, match=match):
+        grasptune.generate_grasps(box, **{"num_grasps": 5, **options})
+
+
+def test_numpy_numbers_are_python_arguments_like_any_other():
+    import grasptune
+
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    plain = grasptune.generate_grasps(box, num_grasps=5, seed=3, num_directions=256, num_rolls=8)
+    numpy = grasptune.generate_grasps(
+        box, num_grasps=np.int64(5), seed=np.int32(3), num_directions=np.int64(256),
+        num_rolls=np.int16(8), max_friction=np.float32(2.0),
+    )  # fmt: skip
+    np.testing.assert_array_equal(plain.grasps.poses, numpy.grasps.poses)
+    with pytest.raises(GrasptuneError, match="load_dataset takes a file path, got None"):
+        grasptune.load_dataset(None)
+
+
 def test_a_binary_gripper_file_is_one_line(small, tmp_path, capsys):
     spec = tmp_path / "hand.yaml"
     spec.write_bytes(bytes(range(128, 256)) * 8)

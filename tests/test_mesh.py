@@ -110,6 +110,9 @@ def test_broken_face_indices_and_oversized_objects(tmp_path):
     box.export(tmp_path / "mm.stl")
     with pytest.raises(GrasptuneError, match="too large for a hand-held object"):
         load_object(tmp_path / "mm.stl", units="m")
+    trimesh.creation.box(extents=(2.0, 2.0, 2.0)).export(tmp_path / "room.stl")  # metres
+    with pytest.raises(GrasptuneError, match=r"3\.46 units across, read as millimetres.*3\.46 mm"):
+        load_object(tmp_path / "room.stl")
 
 
 def test_units_are_judged_on_the_main_body(tmp_path):

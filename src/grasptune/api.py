@@ -17,6 +17,7 @@ Example::
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -64,6 +65,8 @@ def generate_grasps(
     config = GenerateConfig(
         gripper=str(gripper), num_grasps=num_grasps, seed=seed, units=units, **options
     )
+    if progress is not None and not callable(progress):
+        raise GrasptuneError(f"progress must be a function or None, got {progress!r}")
     if isinstance(mesh, str | Path):
         obj = load_object(mesh, units=units)
     else:
@@ -121,6 +124,8 @@ def load_dataset(path: str | Path) -> Dataset:
         verify,
     )
 
+    if not isinstance(path, str | os.PathLike):
+        raise GrasptuneError(f"load_dataset takes a file path, got {path!r}")
     path = Path(path)
     verify(path)
     grasps, regions = read_grasps(path)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import numbers
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -72,16 +73,16 @@ class GenerateConfig:
             raise GrasptuneError(
                 f"unknown method '{self.method}'; use one of: {', '.join(METHODS)}"
             )
-        _within("--num-grasps", self.num_grasps, 1, 1_000_000)
-        _within("--region-points", self.region_points, 1, 10_000)
-        _within("--seed", self.seed, 0, 2**63 - 1)
-        _within("--spacing", self.spacing * 1000, 0.5, 20.0, "mm")
-        _within("--dedup-distance", self.dedup_distance * 1000, 0.01, 50.0, "mm")
-        _within("--dedup-angle", self.dedup_angle_deg, 0.01, 90.0, "degrees")
-        _within("--directions", self.num_directions, 1, 65_536)
-        _within("--rolls", self.num_rolls, 2, 1024)
-        _within("--max-friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
-        _within("--normal-radius", self.normal_radius * 1000, 0.0, 10.0, "mm")
+        _within("num_grasps", self.num_grasps, 1, 1_000_000, integer=True)
+        _within("region_points", self.region_points, 1, 10_000, integer=True)
+        _within("seed", self.seed, 0, 2**63 - 1, integer=True)
+        _within("spacing", self.spacing, 0.5, 20.0, "mm")
+        _within("dedup_distance", self.dedup_distance, 0.01, 50.0, "mm")
+        _within("dedup_angle_deg", self.dedup_angle_deg, 0.01, 90.0, "degrees")
+        _within("num_directions", self.num_directions, 1, 65_536, integer=True)
+        _within("num_rolls", self.num_rolls, 2, 1024, integer=True)
+        _within("max_friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
+        _within("normal_radius", self.normal_radius, 0.0, 10.0, "mm")
         if self.units not in MESH_UNITS:
             raise GrasptuneError(
                 f"unknown --units '{self.units}'; use one of: {', '.join(MESH_UNITS)}"
@@ -92,7 +93,7 @@ class GenerateConfig:
                 + ", ".join(CONTACT_MODELS)
             )
         if self.mass is not None:
-            _within("--mass", self.mass, 1e-4, 1000.0, "kg")
+            _within("mass", self.mass, 1e-4, 1000.0, "kg")
         if self.num_rolls % 2:
             raise GrasptuneError(
                 f"--rolls must be even (so the set holds each grasp's 180° flip), got "
@@ -105,16 +106,35 @@ class GenerateConfig:
             )
 
 
-def _within(option: str, value: float, low: float, high: float, unit: str = "") -> None:
-    """Refuse a value outside [low, high] (or not a number) with the option's name."""
-    if not (isinstance(value, (int, float)) and np.isfinite(value) and low <= value <= high):
+#: Command-line options of the :class:`GenerateConfig` fields whose names differ.
+_OPTION_OF = {
+    "num_directions": "--directions",
+    "num_rolls": "--rolls",
+    "dedup_angle_deg": "--dedup-angle",
+}
+
+
+def _within(
+    field: str, value, low: float, high: float, unit: str = "", *, integer: bool = False
+) -> None:
+    """Refuse a value of ``field`` that is not a number (a whole one with ``integer``), or that
+    lies outside [low, high], naming the field and its command-line option. Lengths in ``mm``
+    are given in metres and compared, and shown, in millimetres (as the options take them)."""
+    option = _OPTION_OF.get(field, "--" + field.replace("_", "-"))
+    name = f"{option} ({field})"
+    kind = numbers.Integral if integer else numbers.Real
+    if isinstance(value, bool) or not isinstance(value, kind):
+        what = "a whole number" if integer else "a number"
+        raise GrasptuneError(f"{name} must be {what}, got {value!r}")
+    shown = float(value) * 1000 if unit == "mm" else value
+    if not (np.isfinite(float(shown)) and low <= shown <= high):
         unit = f" {unit}" if unit else ""
 
         def show(number: float) -> str:
-            return f"{int(number):,}" if float(number).is_integer() else f"{number:g}"
+            return f"{int(number):,}" if float(number).is_integer() else f"{float(number):g}"
 
         raise GrasptuneError(
-            f"{option} must be between {show(low)} and {show(high)}{unit}, got {show(value)}{unit}"
+            f"{name} must be between {show(low)} and {show(high)}{unit}, got {show(shown)}{unit}"
         )
 
 

@@ -229,6 +229,13 @@ def object_from_mesh(
             f"hand-held object (at most {MAX_DIAGONAL:g} m); if it is in millimetres, read it "
             "with --units mm (units='mm' in Python), or scale the file to metres"
         )
+    if diagonal * scale < MIN_DIAGONAL and units == "auto" and scale != 1.0:
+        raise GrasptuneError(
+            f"{path} is {diagonal:.2f} units across, read as millimetres (a mesh over "
+            f"{MILLIMETRE_DIAGONAL_THRESHOLD:g} units across is taken to be in millimetres), "
+            f"which makes it only {diagonal * scale * 1000:.2f} mm across; if it is in metres "
+            f"it is too large for a hand-held object (at most {MAX_DIAGONAL:g} m)"
+        )
     if diagonal * scale < MIN_DIAGONAL:
         raise GrasptuneError(
             f"{path} is only {diagonal * scale * 1000:.2f} mm across; if it is in other units "
