@@ -232,6 +232,10 @@ def test_a_schema_1_dataset_is_still_read_simulated_and_exported(tmp_path, capsy
     assert (
         run_cli(["export", old, "--format", "acronym", "--out", tmp_path / "x.h5"], capsys)[0] == 0
     )
+    with h5py.File(old, "r+") as f:  # a file without the volume the info table shows
+        del f["object"].attrs["volume"]
+    code, out, _ = run_cli(["info", old], capsys)
+    assert code == 0 and "volume not recorded" in out
 
 
 def test_info_rejects_non_datasets(tmp_path, capsys):

@@ -205,7 +205,9 @@ def info(
     details = data["object_details"]
     console.print(f"[bold]{data['object']}[/bold]  ({details['source']})")
     extents = " x ".join(f"{e * 1000:.1f}" for e in details["extents_m"])
-    console.print(f"  extents {extents} mm, volume {details['volume_m3'] * 1e6:.1f} cm3")
+    volume = details["volume_m3"]
+    volume = "not recorded" if volume is None else f"{volume * 1e6:.1f} cm3"
+    console.print(f"  extents {extents} mm, volume {volume}")
     console.print(f"  gripper {data['gripper']}, method {data['method']}, seed {data['seed']}")
     console.print(f"  {data['num_grasps']} grasps, {data['region_points']} points per region")
     quant = data["min_friction_quantiles"]

@@ -21,7 +21,9 @@ class Grasps:
 
     Attributes:
         poses: (N, 4, 4) pose of each grasp frame in the object frame, metres.
-        widths: (N,) distance between the two contacts along the closing axis, metres.
+        widths: (N,) where the fingers stop, metres: the extent along the closing axis of the
+            surface between the pads (pad contacts; with centre-line contacts the distance
+            between the two).
         contacts: (N, 2, 3) contact points (finger on −y, finger on +y), metres, object frame.
         normals: (N, 2, 3) outward unit surface normals at the contacts.
         min_friction: (N,) smallest Coulomb μ at which the grasp is force-closed.

@@ -15,7 +15,7 @@ Per format:
   the grasp is force-closed); grasps force-closed at none of the sweep are left out of a
   force-closure export, as graspnetAPI's ``loadGrasp`` leaves them out (a score for them would
   rank them among GraspNet's). Width = the hand's opening
-  (:func:`~grasptune.export.formats.graspnet_opening`: the contact distance plus 10 mm);
+  (:func:`~grasptune.export.formats.graspnet_opening`: the stored width plus 10 mm);
   height = the pad width; depth from :func:`~grasptune.export.formats.graspnet_depth`; object
   id = ``object_id``.
 * **ACRONYM** ``grasps/qualities/flex/object_in_gripper``: whether the simulated trial held (the

@@ -47,7 +47,7 @@ POINTNETGPD_ARRAYS = {
     "grasps": "(M, 12) float64 PointNetGPD grasp rows (dex-net configuration, level, refine)",
     "points": "(M, P, 3) float32 closing-region points, PointNetGPD's local frame, metres",
     "counts": "(M,) int points each region held before resampling to P",
-    "widths": "(M,) float64 contact distance, metres",
+    "widths": "(M,) float64 width where the pads stop, metres",
     "min_friction": "(M,) float64 smallest mu at which each grasp is force-closed",
     "index": "(M,) int64 row of each grasp in the source dataset",
 }

@@ -1,9 +1,10 @@
 """Pure array conversions between grasptune's grasps and three published grasp formats.
 
 grasptune's grasp (``DESIGN.md``): a pose ``T`` (4 × 4) of the grasp frame in the object frame,
-origin ``p`` at the centre of the closing region (midway between the pads, where the two contacts
-are), columns of the rotation **x** = approach, **y** = closing axis, **z** = x × y, plus the
-opening width ``w`` (distance between the contacts, metres). Every function here takes and returns
+origin ``p`` at the centre of the closing region (on the closing line, midway between its two
+surface hits; the pads' contacts lie on the pad faces, up to L/2 off that line), columns of the
+rotation **x** = approach, **y** = closing axis, **z** = x × y, plus the width ``w`` where the
+pads stop (metres). Every function here takes and returns
 whole arrays (a single grasp is N = 1), float64 unless a format fixes another dtype; lengths in
 metres, angles in radians. Files are written and read in :mod:`grasptune.export.files`.
 
@@ -36,7 +37,7 @@ centre, L/2 behind its tips. The conversion keeps what the score was computed fo
 jaw line (``translation + depth · approach``) is grasptune's origin, so for grasps made with
 ``--contacts centre-line`` GraspNet's own force-closure evaluation closes on grasptune's
 contacts (pad contacts lie anywhere on the pad face, up to L/2 off that line). Its width is the
-hand's opening, the contact distance plus :data:`GRASPNET_WIDTH_CLEARANCE`. ``depth`` is a free
+hand's opening, the stored width plus :data:`GRASPNET_WIDTH_CLEARANCE`. ``depth`` is a free
 choice; :func:`graspnet_depth` picks the one that puts GraspNet's palm plate
 (``translation − depth_base · approach``) on grasptune's palm face. The rows are in the
 object's (mesh) frame; a scene's camera frame is ``GraspGroup.transform``'s business.
@@ -93,10 +94,11 @@ GRASPNET_ARRAY_LEN = 17
 GRASPNET_DEPTH_BASE = 0.02
 #: The height graspnetAPI writes in every row (``GRASP_HEIGHT`` in ``graspnet.py``), metres.
 GRASPNET_HEIGHT = 0.02
-#: Added to the contact distance for GraspNet's width, metres: GraspNet's width is the hand's
-#: opening (its maintainers' reading), and its evaluator's finger boxes start at ±width/2, so an
-#: opening equal to the contact distance puts the object's surface in the fingers (5 mm clear
-#: on each side; capped at the gripper's maximum opening).
+#: Added to the stored width (where the pads stop) for GraspNet's width, metres: GraspNet's
+#: width is the hand's opening (its maintainers' reading), and its evaluator's finger boxes
+#: start at ±width/2, so an opening equal to that width puts the object's surface in the
+#: fingers (5 mm clear on each side; capped at the gripper's maximum opening). The height
+#: column is the gripper's pad width, not graspnetAPI's constant :data:`GRASPNET_HEIGHT`.
 GRASPNET_WIDTH_CLEARANCE = 0.01
 #: Columns of a PointNetGPD grasp row: dex-net configuration (10) + friction level + Canny.
 POINTNETGPD_ROW_LEN = 12
@@ -191,7 +193,7 @@ def to_graspnet(
     Args:
         poses: (N, 4, 4) grasp poses, metres, object frame (origin at the pad centre).
         widths: (N,) GraspNet's width, the hand's opening, metres (:func:`graspnet_opening`
-            of the contact distance).
+            of the stored width).
         scores: (N,) quality, any scale; GraspNet's score column.
         depth: scalar or (N,) metres: how far ahead of the translation GraspNet's jaw line and
             fingertips are (:func:`graspnet_depth`).

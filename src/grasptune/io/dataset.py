@@ -419,7 +419,7 @@ def summary(path: str | Path) -> dict[str, Any]:
                 "sha256": str(obj["sha256"]),
                 "unit_scale": float(obj["unit_scale"]),
                 "watertight": bool(obj["watertight"]),
-                "volume_m3": float(obj["volume"]),
+                "volume_m3": float(obj["volume"]) if "volume" in obj else None,
                 "extents_m": np.ptp(f["object/mesh/vertices"][()], axis=0).round(6).tolist(),
                 "notes": json.loads(obj["notes"]),
             },
