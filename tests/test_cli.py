@@ -299,3 +299,23 @@ def test_max_friction_option_and_the_reconstruction_sidecar(tmp_path, capsys):
     assert main([*base, "--out", str(tmp_path / "e.h5"), "--max-friction", "3"]) == 2
     assert "--max-friction (max_friction) must be between" in capsys.readouterr().err
     assert not (tmp_path / "d.h5").exists() and not (tmp_path / "e.h5").exists()
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["generate", "x.obj", "--out", "x.h5", "--num-grasps", "abc"], ("'--num-grasps'",)),
+        (["generate", "x.obj", "--bogus"], ("No such option: --bogus",)),
+        (["generate"], ("Missing argument",)),
+        (["nosuch"], ("No such command 'nosuch'", "grasptune --help")),
+        (["export", "x.h5", "--out", "y.h5", "--base-offset", "abc"], ("'--base-offset'",)),
+    ],
+)
+def test_command_line_mistakes_are_one_error_line(args, words, capsys):
+    code, out, err = run_cli(args, capsys)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("grasptune: error: ")
+    assert all(word in lines[0] for word in words)
+    if args[0] != "nosuch":
+        assert f"(see grasptune {args[0]} --help)" in lines[0]

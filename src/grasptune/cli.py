@@ -367,20 +367,30 @@ def _import_held(args: list[str]) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (used by tests as ``main([...])``).
 
-    Typer handles usage errors itself (usage text, status 2); package errors are printed here.
+    Every error is one ``grasptune: error:`` line: the package's (status 2) and the command
+    line's own (an unknown option, a value that is not a number: Typer's usage errors, status 2,
+    with the command whose ``--help`` lists the options).
     """
     try:
         _import_held(sys.argv[1:] if argv is None else argv)
-        app(args=argv, prog_name="grasptune")
+        status = app(args=argv, prog_name="grasptune", standalone_mode=False)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except GrasptuneError as exc:
         print(f"grasptune: error: {exc}", file=sys.stderr)
         return 2
+    except typer.TyperException as exc:  # usage errors of the command line
+        context = getattr(exc, "ctx", None)
+        command = context.command_path if context is not None else "grasptune"
+        print(f"grasptune: error: {exc.format_message()} (see {command} --help)", file=sys.stderr)
+        return exc.exit_code
+    except typer.Abort:
+        print("grasptune: interrupted", file=sys.stderr)
+        return 130
     except KeyboardInterrupt:  # before a command's own handling began (start-up, parsing)
         print("grasptune: interrupted", file=sys.stderr)
         return 130
-    return 0
+    return status if isinstance(status, int) else 0
 
 
 def entry_point() -> None:
