@@ -552,6 +552,9 @@ def test_cli_bad_input(run, dataset, tmp_path):
         "--base-offset applies to --format acronym": (
             dataset, "-f", "graspnet", "-o", npy, "--base-offset", 100
         ),
+        "--object-id applies to --format graspnet": (
+            dataset, "-f", "acronym", "-o", h5, "--object-id", 3
+        ),
     }  # fmt: skip
     before = sorted(p.name for p in work.iterdir())
     for message, args in cases.items():

@@ -39,9 +39,12 @@ def register(app: typer.Typer) -> None:
         sim: Annotated[
             str | None, typer.Option(help="Simulation result to use (default: the newest).")
         ] = None,
-        object_id: Annotated[int, typer.Option(help="GraspNet object id column.")] = (
-            defaults.GRASPNET_OBJECT_ID
-        ),
+        object_id: Annotated[
+            int | None,
+            typer.Option(
+                help=f"GraspNet: the object id column (default {defaults.GRASPNET_OBJECT_ID})."
+            ),
+        ] = None,
         base_offset: Annotated[
             float | None,
             typer.Option(

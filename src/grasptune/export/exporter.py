@@ -79,7 +79,7 @@ def export_dataset(
     *,
     scores: str = defaults.EXPORT_SCORES,
     sim: str | None = None,
-    object_id: int = defaults.GRASPNET_OBJECT_ID,
+    object_id: int | None = None,
     base_offset: float | None = None,
     overwrite: bool = False,
 ) -> ExportResult:
@@ -107,7 +107,7 @@ def _export(
     *,
     scores: str,
     sim: str | None,
-    object_id: int,
+    object_id: int | None,
     base_offset: float | None,
     overwrite: bool,
 ) -> ExportResult:
@@ -119,7 +119,7 @@ def _export(
         fmt: ``graspnet``, ``acronym`` or ``pointnetgpd``.
         scores: ``auto``, ``force-closure`` or ``sim`` (module docstring).
         sim: name of the simulation result to use (default: the newest).
-        object_id: GraspNet's object id column.
+        object_id: GraspNet only: its object id column (None: ``defaults.GRASPNET_OBJECT_ID``, 0).
         base_offset: ACRONYM only: hand base → grasp origin, metres (default from the gripper,
             :func:`~grasptune.export.formats.hand_base_offset`).
         overwrite: replace an existing ``out``.
@@ -178,7 +178,7 @@ def _export(
             score,
             depth=depth,
             height=gripper.pad_width,
-            object_id=object_id,
+            object_id=defaults.GRASPNET_OBJECT_ID if object_id is None else object_id,
         )
         files.write_graspnet(out, rows)
         count = len(rows)
@@ -218,8 +218,11 @@ def _check_options(fmt, scores, sim, object_id, base_offset, out: Path) -> None:
             f"--format {fmt} writes a {suffix} file; give --out a name ending in {suffix} "
             f"(got {out.name})"
         )
-    if isinstance(object_id, bool) or not 0 <= int(object_id) < MAX_OBJECT_ID:
-        raise GrasptuneError(f"--object-id must be in [0, {MAX_OBJECT_ID}), got {object_id}")
+    if object_id is not None:
+        if fmt != "graspnet":
+            raise GrasptuneError("--object-id applies to --format graspnet only")
+        if isinstance(object_id, bool) or not 0 <= int(object_id) < MAX_OBJECT_ID:
+            raise GrasptuneError(f"--object-id must be in [0, {MAX_OBJECT_ID}), got {object_id}")
     if base_offset is not None:
         if fmt != "acronym":
             raise GrasptuneError("--base-offset applies to --format acronym only")
