@@ -153,7 +153,6 @@ def api_defaults() -> dict[str, dict[str, tuple[object, float | None]]]:
         "report": {"max_grasps": (param(write_report, "max_grasps"), None)},
         "export": {
             "scores": (param(export_dataset, "scores"), None),
-            "object_id": (param(export_dataset, "object_id"), None),
         },
         "capture-plan": {
             "views": (param(plan_views, "num_views"), None),
@@ -224,6 +223,7 @@ def test_defaults_stated_in_help_texts():
         ("evaluate", "density"): DEFAULT_DENSITY,
         ("train", "scene_candidates"): SCENE_CANDIDATES,
         ("finetune", "scene_candidates"): SCENE_CANDIDATES,
+        ("export", "object_id"): defaults.GRASPNET_OBJECT_ID,
     }
     for (verb, name), api in stated.items():
         text = cli_options(verb)[name].help
