@@ -250,3 +250,67 @@ def test_the_cli_passes_spacing_and_units_to_every_object(objects_dir, tmp_path,
     assert code == 1
     assert "mm across" in capsys.readouterr().out
     assert main(["batch", str(objects_dir), "--out", str(out), "--units", "cm"]) == 2
+
+
+def test_a_yaml_gripper_travels_by_content_and_an_edit_runs_again(objects_dir, tmp_path):
+    import h5py
+    import yaml
+
+    from grasptune.gripper import load_gripper
+
+    spec = load_gripper("franka").to_dict()
+    hand = tmp_path / "hands" / "narrow.yaml"
+    hand.parent.mkdir()
+    hand.write_text(yaml.safe_dump({**spec, "name": "narrow", "max_opening": 0.07}))
+    out = tmp_path / "out"
+    objects = batch_objects([objects_dir / "box.obj"], {})
+    config = small_config(
+        generate=GenerateConfig(gripper=str(hand), num_grasps=30, num_directions=256, num_rolls=8)
+    )
+    assert run_batch(objects, out, config).ran == ["box"]
+    with h5py.File(out / "box.h5") as f:  # the driver's paths, not the worker's copies
+        assert f["object"].attrs["source"] == str((objects_dir / "box.obj").resolve())
+        assert json.loads(f["gripper"].attrs["config"])["source"] == str(hand)
+        assert json.loads(f["gripper"].attrs["spec"])["max_opening"] == 0.07
+    assert run_batch(objects, out, config).skipped == ["box"]
+    hand.write_text(yaml.safe_dump({**spec, "name": "narrow", "max_opening": 0.06}))
+    assert run_batch(objects, out, config).ran == ["box"]
+    with h5py.File(out / "box.h5") as f:
+        assert json.loads(f["gripper"].attrs["spec"])["max_opening"] == 0.06
+
+
+def test_a_done_object_that_now_fails_leaves_no_old_dataset(objects_dir, tmp_path):
+    out = tmp_path / "out"
+    objects = batch_objects([objects_dir / "box.obj"], {})
+    config = small_config(simulate=None)
+    run_batch(objects, out, config)
+    assert (out / "box.h5").is_file()
+    (objects_dir / "box.obj").write_text("")  # the input is broken now
+    again = run_batch(objects, out, config)
+    assert again.failed == ["box"] and not (out / "box.h5").exists()
+    assert "removed box.h5 of an earlier run" in again.entries["box"]["error"]
+
+
+def test_settings_that_cannot_work_are_refused_before_the_folder(objects_dir, tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["batch", str(objects_dir), "--out", str(out), "--no-simulate"]
+    assert main([*args, "--gripper", "nope"]) == 2
+    assert "unknown gripper 'nope'" in capsys.readouterr().err
+    assert main([*args, "--method", "antipodal", "--baseline"]) == 2
+    assert "--method antipodal already makes them" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_killed_task_s_temporary_folder_is_removed_by_the_next(objects_dir, tmp_path):
+    import subprocess
+    import tempfile
+
+    from grasptune.batch.task import TEMP_PREFIX
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()  # its pid is free now
+    orphan = Path(tempfile.gettempdir()) / f"{TEMP_PREFIX}{dead.pid}-test"
+    orphan.mkdir()
+    (orphan / "x.h5").write_bytes(b"partial")
+    run_batch(batch_objects([objects_dir / "box.obj"], {}), tmp_path / "out", small_config())
+    assert not orphan.exists()

@@ -135,6 +135,8 @@ def test_a_batch_of_a_urdf_ships_its_mesh_and_keeps_its_mass(tmp_path):
     result = run_batch(batch_objects([folder]), tmp_path / "out", config)
     assert result.ran == ["blob"] and not result.failed, result.entries
     assert grasptune.load_dataset(tmp_path / "out" / "blob.h5").mass == pytest.approx(0.3)
+    entry = result.entries["blob"]
+    assert entry["mass"] == pytest.approx(0.3) and entry["given_mass"] is None  # the URDF's
     # Editing the mesh the URDF names makes the object run again.
     trimesh.creation.box((40.0, 60.0, 80.0)).export(folder / "body.obj")
     assert run_batch(batch_objects([folder]), tmp_path / "out", config).ran == ["blob"]

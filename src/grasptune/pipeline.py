@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import numbers
 import time
 from collections.abc import Callable, Iterator
@@ -225,12 +226,16 @@ def generate(
     config: GenerateConfig,
     progress: Callable[[int, int], None] | None = None,
     overwrite: bool = False,
+    *,
+    recorded_as: tuple[str, str] | None = None,
 ) -> GenerateResult:
     """Generate grasps for one object and write them as a new dataset file.
 
     An existing ``out`` is replaced only with ``overwrite`` (it may hold later stages' results).
     ``out`` is locked while it is made (:func:`grasptune.locking.exclusive`): a second writer
-    of the same path fails at once.
+    of the same path fails at once. ``recorded_as``: the (object file, gripper) the dataset
+    names as its sources instead of ``object_path`` and ``config.gripper`` (a batch worker reads
+    temporary copies of the driver's files).
     """
     from grasptune.locking import exclusive
 
@@ -238,7 +243,7 @@ def generate(
     out = check_output_path(out, overwrite)
     with exclusive(out, "grasptune generate"):
         check_output_path(out, overwrite)  # again under the lock: a writer may have just finished
-        return _generate(object_path, out, config, progress, start)
+        return _generate(object_path, out, config, progress, start, recorded_as)
 
 
 def _generate(
@@ -247,6 +252,7 @@ def _generate(
     config: GenerateConfig,
     progress: Callable[[int, int], None] | None,
     start: float,
+    recorded_as: tuple[str, str] | None = None,
 ) -> GenerateResult:
     """:func:`generate`'s work, with ``out`` checked and locked."""
     from grasptune.io.dataset import write_generation
@@ -266,6 +272,9 @@ def _generate(
             f"{object_path} is a reconstruction in metres; it cannot be read with --units mm"
         )
     made = sample_grasps(obj, config, progress, observed=observed, timer=timer, start=start)
+    if recorded_as is not None:
+        obj = dataclasses.replace(obj, source=recorded_as[0])
+        made.record.config["gripper"] = recorded_as[1]
     with timer("write"):
         try:
             mass = config.mass if config.mass is not None else obj.mass  # a URDF's mass

@@ -52,12 +52,33 @@ class BatchConfig:
     ray: str | None = None
     workers: int = defaults.SIM_WORKERS
 
+    def __post_init__(self) -> None:
+        if self.baseline and self.generate.method == "antipodal":
+            raise GrasptuneError(
+                "--baseline adds the antipodal sampler's datasets, and --method antipodal "
+                "already makes them: drop one"
+            )
+
+    def gripper_file(self) -> tuple[str, bytes] | None:
+        """The YAML gripper spec's file name and bytes, or None for a built-in gripper."""
+        path = Path(self.generate.gripper)
+        if path.suffix not in (".yaml", ".yml") and not path.exists():
+            return None
+        try:
+            return path.name, path.read_bytes()
+        except OSError as exc:
+            reason = exc.strerror or exc
+            raise GrasptuneError(f"cannot read gripper spec {path}: {reason}") from None
+
     def key(self) -> str:
-        """Hash of every setting that decides the datasets (not where or how they run)."""
+        """Hash of every setting that decides the datasets (not where or how they run): a YAML
+        gripper spec by its content, so that an edited spec is run again."""
         from grasptune.io.hashing import code_version
 
+        spec = self.gripper_file()
         settings = {
             "generate": {k: v for k, v in asdict(self.generate).items() if k != "mass"},
+            "gripper_spec": None if spec is None else _sha256(spec[1]),
             "simulate": None
             if self.simulate is None
             else {k: v for k, v in asdict(self.simulate).items() if k not in ("workers", "ray")},
@@ -115,7 +136,7 @@ def _write_json(path: Path, data: dict) -> None:
 def _is_done(entry: dict | None, obj: BatchObject, mesh_sha: str, key: str, out: Path) -> bool:
     if not entry or entry.get("status") != "done":
         return False
-    if entry.get("mesh_sha256") != mesh_sha or entry.get("mass") != obj.mass:
+    if entry.get("mesh_sha256") != mesh_sha or entry.get("given_mass") != obj.mass:
         return False
     if entry.get("config_key") != key:
         return False
@@ -155,6 +176,7 @@ def _run_batch(
 ) -> BatchResult:
     """:func:`run_batch`'s work, with the folder locked."""
     from grasptune.distributed import check_ray
+    from grasptune.gripper import load_gripper
     from grasptune.io.hashing import code_version
     from grasptune.io.paths import folder_writable
 
@@ -162,12 +184,14 @@ def _run_batch(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise GrasptuneError(f"--out must be a folder, and {out} is a file")
+    load_gripper(config.generate.gripper)  # a typo is one error, not a failure per object
+    check_ray(config.ray, "batch --ray")
     out.mkdir(parents=True, exist_ok=True)
     if not folder_writable(out):
         raise GrasptuneError(f"cannot write to the batch folder {out}: permission denied")
-    check_ray(config.ray, "batch --ray")
     manifest = read_manifest(out)
     key = config.key()
+    gripper_file = config.gripper_file()
     version = code_version()
     jobs: list[ObjectJob] = []
     skipped: list[str] = []
@@ -192,8 +216,9 @@ def _run_batch(
                 _local_simulate(config),
                 config.baseline,
                 version,
-                str(obj.path),
+                str(obj.path.resolve()),
                 beside,
+                gripper_file,
             )
         )
     sources = {o.name: o for o in objects}
@@ -207,7 +232,10 @@ def _run_batch(
 
     def finish(result: ObjectResult) -> None:
         nonlocal done
+        previous = manifest["objects"].get(result.name) or {}
         entry = _store(out, result, sources[result.name], meshes[result.name], key)
+        if entry["status"] == "failed":
+            entry["error"] += _remove_stale(out, previous)
         manifest["objects"][result.name] = entry
         manifest["config_key"] = key
         _write_json(out / MANIFEST, manifest)
@@ -256,13 +284,29 @@ def _local_simulate(config: BatchConfig) -> SimulateConfig | None:
     return replace(config.simulate, workers=1 if config.ray else config.workers, ray=None)
 
 
+def _remove_stale(out: Path, previous: dict) -> str:
+    """Remove the datasets an earlier run of a now failed object wrote (they belong to another
+    input or other settings, and a folder's ``*.h5`` should hold only current objects); returns
+    what to add to the failure's message."""
+    removed = []
+    for name in previous.get("files") or {}:
+        path = out / name
+        if path.is_file():
+            path.unlink()
+            removed.append(name)
+    return f" (removed {', '.join(removed)} of an earlier run)" if removed else ""
+
+
 def _store(out: Path, result: ObjectResult, obj: BatchObject, mesh_sha: str, key: str) -> dict:
-    """Write a result's files (atomically) and return its manifest entry."""
+    """Write a result's files (atomically) and return its manifest entry: ``given_mass`` is
+    the batch's (``--masses``), ``mass`` the one the datasets record (the batch's, else the
+    object file's, e.g. a URDF's; None: the default density)."""
     from grasptune.io.dataset import atomic_path
 
     entry: dict[str, Any] = {
         "source": str(obj.path),
         "mesh_sha256": mesh_sha,
+        "given_mass": obj.mass,
         "mass": obj.mass,
         "config_key": key,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -282,6 +326,7 @@ def _store(out: Path, result: ObjectResult, obj: BatchObject, mesh_sha: str, key
     )
     return {
         **entry,
+        "mass": result.mass,
         "status": "done",
         "files": files,
         "grasps": result.grasps,

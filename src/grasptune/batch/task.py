@@ -33,9 +33,13 @@ class ObjectJob:
         simulate: the simulation settings, or None not to simulate.
         baseline: also generate with the antipodal baseline (not simulated).
         code_version: the driver's :func:`grasptune.io.hashing.code_version`.
-        source: the mesh file's path on the driver (how errors name it).
+        source: the mesh file's absolute path on the driver (how errors and the datasets
+            name it).
         beside: files the object file refers to (a URDF's mesh), by path relative to it, and
             their bytes.
+        gripper_file: a YAML gripper spec's file name and bytes (``generate.gripper`` is then
+            its path on the driver), so that no worker node needs the file; None for a built-in
+            gripper.
     """
 
     name: str
@@ -48,6 +52,7 @@ class ObjectJob:
     code_version: str
     source: str = ""
     beside: dict[str, bytes] = field(default_factory=dict)
+    gripper_file: tuple[str, bytes] | None = None
 
 
 @dataclass(frozen=True)
@@ -63,6 +68,8 @@ class ObjectResult:
         simulated: grasps simulated.
         seconds: time per step (generate, simulate, baseline, total).
         notes: the mesh loader's notes.
+        mass: the mass the datasets record, kg (the batch's, else the object file's, e.g. a
+            URDF's); None: none, so simulated at the default density.
     """
 
     name: str
@@ -73,6 +80,12 @@ class ObjectResult:
     simulated: int = 0
     seconds: dict[str, float] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    mass: float | None = None
+
+
+#: Prefix of a task's temporary folder; the process id follows it, so that the folders of
+#: workers that were killed can be told from those of live ones (:func:`_remove_orphans`).
+TEMP_PREFIX = "grasptune-batch-"
 
 
 def run_object(job: ObjectJob) -> ObjectResult:
@@ -110,21 +123,50 @@ def _named(message: str, job: ObjectJob) -> str:
     return re.sub(pattern, job.source or f"{job.name}{job.suffix}", message)
 
 
+def _remove_orphans() -> None:
+    """Remove the temporary folders that tasks of processes no longer running left behind (a
+    worker killed mid-task cannot remove its own)."""
+    import os
+    import shutil
+
+    for folder in Path(tempfile.gettempdir()).glob(f"{TEMP_PREFIX}*-*"):
+        pid = folder.name[len(TEMP_PREFIX) :].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except OSError:
+            pass  # alive, another user's process
+
+
 def _run(job: ObjectJob, started: float) -> ObjectResult:
+    import os
+
+    from grasptune.io.dataset import object_mass
     from grasptune.pipeline import generate
     from grasptune.sim.runner import simulate
 
     seconds: dict[str, float] = {}
-    with tempfile.TemporaryDirectory(prefix="grasptune-batch-") as tmp:
+    _remove_orphans()
+    with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
         folder = Path(tmp)
         mesh = folder / f"{job.name}{job.suffix}"
         mesh.write_bytes(job.mesh)
         for relative, data in job.beside.items():
             (folder / relative).parent.mkdir(parents=True, exist_ok=True)
             (folder / relative).write_bytes(data)
+        settings = replace(job.generate, mass=job.mass)
+        if job.gripper_file is not None:  # the driver's spec, whatever this node holds
+            spec = folder / "gripper" / job.gripper_file[0]
+            spec.parent.mkdir()
+            spec.write_bytes(job.gripper_file[1])
+            settings = replace(settings, gripper=str(spec))
+        recorded = (job.source or str(mesh), job.generate.gripper)
         dataset = folder / f"{job.name}.h5"
         tick = time.perf_counter()
-        made = generate(mesh, dataset, replace(job.generate, mass=job.mass))
+        made = generate(mesh, dataset, settings, recorded_as=recorded)
         seconds["generate"] = time.perf_counter() - tick
         held, simulated = None, 0
         if job.simulate is not None:
@@ -134,10 +176,11 @@ def _run(job: ObjectJob, started: float) -> ObjectResult:
             seconds["simulate"] = time.perf_counter() - tick
             held, simulated = int(result.outcomes.held.sum()), len(result.outcomes)
         files = {dataset.name: dataset.read_bytes()}
+        mass = object_mass(dataset)
         if job.baseline:
             tick = time.perf_counter()
             baseline = folder / f"{job.name}_antipodal.h5"
-            generate(mesh, baseline, replace(job.generate, mass=job.mass, method="antipodal"))
+            generate(mesh, baseline, replace(settings, method="antipodal"), recorded_as=recorded)
             seconds["baseline"] = time.perf_counter() - tick
             files[baseline.name] = baseline.read_bytes()
     seconds["total"] = time.perf_counter() - started
@@ -149,4 +192,5 @@ def _run(job: ObjectJob, started: float) -> ObjectResult:
         simulated=simulated,
         seconds=seconds,
         notes=tuple(made.notes),
+        mass=mass,
     )
