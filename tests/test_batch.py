@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from grasptune.batch.objects import batch_objects, expand_sources, read_masses
+from grasptune.batch.objects import batch_objects, expand_sources, read_masses, unmatched_masses
 from grasptune.batch.runner import MANIFEST, SUMMARY, BatchConfig, run_batch
 from grasptune.cli import main
 from grasptune.errors import GrasptuneError
@@ -80,6 +80,22 @@ def test_masses_come_from_a_csv(objects_dir, tmp_path):
     csv.write_text("box,-1\n")
     with pytest.raises(GrasptuneError, match="must be in"):
         read_masses(csv)
+    # a first row with a bad mass is an error, not a header (the box would run at 500 kg/m^3)
+    csv.write_text("box,abc\ncan,0.2\n")
+    with pytest.raises(GrasptuneError, match="line 1: the mass 'abc' is not a number"):
+        read_masses(csv)
+    csv.write_text("object,weight (kg)\nbox,0.25\nbx,0.2\n")
+    found = batch_objects([objects_dir], read_masses(csv))
+    assert unmatched_masses(found, read_masses(csv)) == ["bx"]  # the CLI's note
+
+
+def test_the_cli_names_masses_of_no_object(objects_dir, tmp_path, capsys):
+    csv = tmp_path / "masses.csv"
+    csv.write_text("name,mass_kg\nbox,0.25\nbx,0.2\n")
+    args = ["batch", str(objects_dir / "box.obj"), "--out", str(tmp_path / "out"),
+            "--masses", str(csv), "--no-simulate", "--num-grasps", "20"]  # fmt: skip
+    assert main(args) == 0
+    assert "names objects not in the batch: bx" in capsys.readouterr().err
 
 
 def test_a_batch_writes_each_object_once_and_resumes(objects_dir, tmp_path):

@@ -59,14 +59,15 @@ def test_centred_grasp_on_light_box_holds(franka):
 
 
 def test_heavy_box_slips_at_25n_and_holds_with_a_higher_cap(franka):
-    # mu = 0.5, 25 N per finger: friction can carry 2 * 0.5 * 25 = 25 N; 4 kg weigh 39 N.
-    heavy = box_scene(franka, (0.05, 0.05, 0.05), 4.0, friction=0.5)
+    # mu = 0.5, 25 N per finger: friction can carry 2 * 0.5 * 25 = 25 N; 3 kg weigh 29 N
+    # (24,000 kg/m^3: a tungsten box).
+    heavy = box_scene(franka, (0.05, 0.05, 0.05), 3.0, friction=0.5)
     pose, travel = [side_grasp([0, 0, 0])], [symmetric_travel(heavy, 0.05)]
     out = run(heavy, pose, travel)
     assert not out.held[0]
     assert name(out) == "dropped"
     # 150 N per finger carries 150 N, over twice the weight under the lift's acceleration.
-    strong = box_scene(franka, (0.05, 0.05, 0.05), 4.0, friction=0.5, force_limit=150.0)
+    strong = box_scene(franka, (0.05, 0.05, 0.05), 3.0, friction=0.5, force_limit=150.0)
     out = run(strong, pose, travel)
     assert out.held[0], name(out)
 
@@ -198,10 +199,30 @@ def test_mass_from_density_or_mass(franka):
         object_inertia(box, mass=-1)
     with pytest.raises(GrasptuneError):
         object_inertia(box, mass=1, density=2)
+    # a mass in grams (68 "kg" for a 1-litre box) or far too light for its volume is refused
+    with pytest.raises(GrasptuneError, match="68,000 kg/m\\^3, denser than any metal"):
+        object_inertia(box, mass=68.0)
+    with pytest.raises(GrasptuneError, match="lighter than air"):
+        object_inertia(box, mass=0.0005)
+    # under 5 g the trials are numerical artefacts (constants.MIN_SIMULATED_MASS)
+    small = trimesh.creation.box((0.02, 0.02, 0.02))
+    with pytest.raises(GrasptuneError, match=r"weighs 4 g, less than the 5 g.*--mass 0\.005"):
+        object_inertia(small, density=500)
+    assert object_inertia(small, mass=0.005).mass == 0.005
+
+
+def test_generate_refuses_a_mass_its_mesh_cannot_have(tmp_path, capsys):
+    from grasptune.cli import main
+
+    mesh = tmp_path / "box.obj"
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(mesh)
+    code = main(["generate", str(mesh), "--out", str(tmp_path / "b.h5"), "--mass", "37"])
+    assert code == 2 and "denser than any metal" in capsys.readouterr().err
+    assert not (tmp_path / "b.h5").exists()
 
 
 def test_rescored_quality_is_zero_for_failures_and_within_unit_range(franka):
-    scene = box_scene(franka, (0.05, 0.05, 0.05), 4.0, friction=0.5)
+    scene = box_scene(franka, (0.05, 0.05, 0.05), 3.0, friction=0.5)
     out = run(scene, [side_grasp([0, 0, 0])], [symmetric_travel(scene, 0.05)])
     assert rescore(np.array([0.2]), np.array([1.0]), out, 0.08)[0] == 0.0
     light = box_scene(franka, (0.05, 0.05, 0.05), 0.2)

@@ -24,6 +24,18 @@ PAD_CONTACT_DEPTH = 0.0005
 #: Contact models of ``generate`` (``--contacts``).
 CONTACT_MODELS = ("pads", "centre-line")
 
+#: An object's mass, kg: the range a dataset stores (``--mass``).
+MASS_RANGE = (1e-4, 100.0)
+
+#: The lightest object the trial's physics resolves, kg: a 5 cm box held 45 % of 300 grasps
+#: at 5-50 g, 40 % at 2 g, 26 % at 1 g and 6 % at 0.1 g (the rest unstable or never
+#: stalling); a 2 cm cube 86-88 % at 5-20 g, 78 % at 2 g (``/work/exp/light/sweep.py``).
+MIN_SIMULATED_MASS = 0.005
+
+#: Densities a mass may imply, kg/m^3 (``--density`` too): lighter than air, or denser than
+#: any metal (osmium: 22,600), is a mass in other units or a mesh of another size.
+DENSITY_RANGE = (1.0, 25_000.0)
+
 #: Units a mesh file can be read in (``--units``): detected by size, metres, millimetres.
 MESH_UNITS = ("auto", "m", "mm")
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from grasptune import defaults
-from grasptune.constants import CONTACT_MODELS, MAX_LABELLED_FRICTION, MESH_UNITS
+from grasptune.constants import CONTACT_MODELS, MASS_RANGE, MAX_LABELLED_FRICTION, MESH_UNITS
 from grasptune.errors import GrasptuneError
 from grasptune.io.paths import check_output_path, folder_writable  # noqa: F401 (re-exported)
 
@@ -94,7 +94,7 @@ class GenerateConfig:
                 + ", ".join(CONTACT_MODELS)
             )
         if self.mass is not None:
-            _within("mass", self.mass, 1e-4, 1000.0, "kg")
+            _within("mass", self.mass, *MASS_RANGE, "kg")
         if self.num_rolls % 2:
             raise GrasptuneError(
                 f"--rolls must be even (so the set holds each grasp's 180° flip), got "
@@ -271,13 +271,18 @@ def _generate(
         raise GrasptuneError(
             f"{object_path} is a reconstruction in metres; it cannot be read with --units mm"
         )
+    mass = config.mass if config.mass is not None else obj.mass  # a URDF's mass
+    if mass is not None:
+        from grasptune.sim.scene import check_mass
+
+        volume = float(abs(obj.mesh.volume)) if obj.watertight else None
+        check_mass(mass, volume)  # before the work, not at simulate
     made = sample_grasps(obj, config, progress, observed=observed, timer=timer, start=start)
     if recorded_as is not None:
         obj = dataclasses.replace(obj, source=recorded_as[0])
         made.record.config["gripper"] = recorded_as[1]
     with timer("write"):
         try:
-            mass = config.mass if config.mass is not None else obj.mass  # a URDF's mass
             write_generation(
                 out, obj, made.gripper, made.grasps, made.regions, made.record, mass=mass
             )

@@ -59,7 +59,7 @@ def register(app: typer.Typer) -> None:
         """Generate (and simulate) datasets for many objects; resumable, one task per object."""
         import sys
 
-        from grasptune.batch.objects import batch_objects, read_masses
+        from grasptune.batch.objects import batch_objects, read_masses, unmatched_masses
         from grasptune.batch.runner import BatchConfig, run_batch
         from grasptune.console import exit_on_interrupt, progress_bar, stderr_console
         from grasptune.kernels import sleep_between_kernels
@@ -67,7 +67,8 @@ def register(app: typer.Typer) -> None:
         from grasptune.sim.runner import SimulateConfig
 
         sleep_between_kernels()  # before a local Ray starts its workers: they inherit it
-        found = batch_objects(objects, read_masses(masses) if masses else None)
+        given = read_masses(masses) if masses else {}
+        found = batch_objects(objects, given)
         config = BatchConfig(
             generate=GenerateConfig(
                 gripper=gripper,
@@ -83,6 +84,12 @@ def register(app: typer.Typer) -> None:
             workers=workers,
         )
         console = stderr_console()
+        unknown = unmatched_masses(found, given)
+        if unknown:
+            shown = ", ".join(unknown[:5]) + (
+                f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
+            )
+            console.print(f"note: {masses} names objects not in the batch: {shown}")
         with progress_bar(console) as bar:
             task = bar.add_task("objects", total=len(found))
 

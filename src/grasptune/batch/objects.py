@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import csv
 import glob
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from grasptune.constants import MASS_RANGE
 from grasptune.errors import GrasptuneError
 from grasptune.io.mesh import SUPPORTED_SUFFIXES
 
@@ -117,8 +119,13 @@ def _listed(path: Path) -> list[Path]:
     return files
 
 
+#: The second column's title in a masses CSV's header row (``name,mass_kg``).
+HEADER_WORDS = re.compile(r"mass|kg|weight", re.IGNORECASE)
+
+
 def read_masses(path: str | Path) -> dict[str, float]:
-    """``name → mass`` (kg) from a CSV of ``name,mass_kg`` rows (a header row is skipped).
+    """``name → mass`` (kg) from a CSV of ``name,mass_kg`` rows (a first row whose second
+    field names the column, such as ``mass_kg``, is a header and skipped).
 
     Raises:
         GrasptuneError: on an unreadable file, a row without two fields, a mass that is not a
@@ -139,17 +146,27 @@ def read_masses(path: str | Path) -> dict[str, float]:
         try:
             mass = float(cells[1])
         except ValueError:
-            if number == 1:
-                continue  # a header
+            if number == 1 and HEADER_WORDS.search(cells[1]):
+                continue  # a header: name,mass_kg
             raise GrasptuneError(
                 f"{path}, line {number}: the mass {cells[1]!r} is not a number"
             ) from None
-        if not (0.0 < mass < 1000.0):
-            raise GrasptuneError(f"{path}, line {number}: the mass must be in (0, 1000) kg")
+        low, high = MASS_RANGE
+        if not (low <= mass <= high):
+            raise GrasptuneError(
+                f"{path}, line {number}: the mass must be in [{low:g}, {high:g}] kg, got {mass:g}"
+            )
         if cells[0] in masses:
             raise GrasptuneError(f"{path}, line {number}: {cells[0]} is given twice")
         masses[cells[0]] = mass
     return masses
+
+
+def unmatched_masses(objects: list[BatchObject], masses: dict[str, float]) -> list[str]:
+    """The names of ``masses`` that no object of the batch has (a typo leaves that object at
+    the default density)."""
+    names = {o.name for o in objects}
+    return sorted(name for name in masses if name not in names)
 
 
 def batch_objects(

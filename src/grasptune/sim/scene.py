@@ -22,11 +22,13 @@ conaffinity 2) and not with each other.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 
+from grasptune.constants import DENSITY_RANGE, MASS_RANGE, MIN_SIMULATED_MASS
 from grasptune.errors import GrasptuneError
 from grasptune.gripper import GripperSpec
 from grasptune.sim.decompose import ConvexParts
@@ -87,15 +89,24 @@ def object_inertia(
     if mass is not None and density is not None:
         raise GrasptuneError("give the object's mass or its density, not both")
     if mass is not None:
-        if not (np.isfinite(mass) and 0 < mass <= 100):
-            raise GrasptuneError(f"object mass must be in (0, 100] kg, not {mass}")
+        check_mass(mass, volume)
         density = mass / volume
     elif density is not None:
-        if not (np.isfinite(density) and 1 <= density <= 25_000):
-            raise GrasptuneError(f"object density must be in [1, 25000] kg/m^3, not {density}")
+        low, high = DENSITY_RANGE
+        if not (np.isfinite(density) and low <= density <= high):
+            raise GrasptuneError(
+                f"object density must be in [{low:g}, {high:g}] kg/m^3, not {density}"
+            )
         mass = density * volume
     else:
         raise GrasptuneError("object_inertia needs a mass or a density")
+    if mass < MIN_SIMULATED_MASS:
+        raise GrasptuneError(
+            f"the object weighs {mass * 1000:.2g} g, less than the {MIN_SIMULATED_MASS * 1000:g} g "
+            "the trial's physics resolves (lighter objects' trials turn unstable or never "
+            f"stall); give --mass {MIN_SIMULATED_MASS:g} to simulate it as a "
+            f"{MIN_SIMULATED_MASS * 1000:g} g object"
+        )
     work = mesh.copy()
     if work.volume < 0:
         work.invert()
@@ -104,6 +115,26 @@ def object_inertia(
     inertia = np.asarray(work.moment_inertia, dtype=float) * density
     com = np.asarray(work.center_mass, dtype=float)
     return ObjectInertia(float(mass), com, inertia, float(density))
+
+
+def check_mass(mass: float, volume: float | None = None) -> None:
+    """Refuse a mass (kg) outside :data:`~grasptune.constants.MASS_RANGE`, or one that over the
+    object's ``volume`` (m^3) implies a density outside
+    :data:`~grasptune.constants.DENSITY_RANGE` (a mass in grams, a mesh of another size)."""
+    low, high = MASS_RANGE
+    if not (isinstance(mass, numbers.Real) and np.isfinite(mass) and low <= mass <= high):
+        raise GrasptuneError(f"object mass must be in [{low:g}, {high:g}] kg, not {mass}")
+    if volume is None or not volume > 0:
+        return
+    density = mass / volume
+    least, most = DENSITY_RANGE
+    if not least <= density <= most:
+        what = "denser than any metal" if density > most else "lighter than air"
+        raise GrasptuneError(
+            f"a mass of {mass:g} kg over the object's {volume * 1e6:.3g} cm^3 is a density of "
+            f"{density:,.0f} kg/m^3, {what}: is the mass in kilograms (grams / 1000) and the "
+            "mesh of the object's size?"
+        )
 
 
 @dataclass(frozen=True)
