@@ -712,3 +712,12 @@ def test_an_export_to_a_file_being_written_stops(small, tmp_path, capsys, held):
     )
     assert_refused(code, err, "being written by", str(holder.pid))
     assert not out.exists()
+
+
+def test_overwrite_never_replaces_a_pipe_or_a_device(small, tmp_path, capsys):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for out in (fifo, Path(os.devnull)):
+        code, _, err = run_cli(["generate", small["mesh"], "--out", out, "--overwrite"], capsys)
+        assert_refused(code, err, "not a regular file")
+    assert fifo.is_fifo() and Path(os.devnull).is_char_device()

@@ -13,6 +13,11 @@ def check_output_path(out: str | Path, overwrite: bool) -> Path:
     out = Path(out)
     if out.is_dir():
         raise GrasptuneError(f"output path {out} is a directory; give a file name such as mug.h5")
+    if out.exists() and not out.is_file():
+        raise GrasptuneError(
+            f"output path {out} is not a regular file (a device, a pipe or a socket); give a "
+            "file name"
+        )
     if out.exists() and not overwrite:
         raise GrasptuneError(f"{out} exists; pass --overwrite to replace it")
     # The folder is created only when the dataset is written; here the nearest existing
