@@ -100,8 +100,11 @@ def test_write_then_read_returns_the_same_arrays(box_file, tmp_path, rng):
     from grasptune.types import Grasps
 
     n = 17
+    from scipy.spatial.transform import Rotation
+
     poses = np.tile(np.eye(4), (n, 1, 1))
-    poses[:, :3] = rng.normal(size=(n, 3, 4))
+    poses[:, :3, :3] = Rotation.random(n, random_state=1).as_matrix()  # rigid, as the readers ask
+    poses[:, :3, 3] = rng.normal(size=(n, 3))
     grasps = Grasps(
         poses=poses,
         widths=rng.random(n),

@@ -325,6 +325,7 @@ def test_non_finite_arrays_are_refused_even_without_checksums(work, tmp_path, ca
     before = dataset.read_bytes()
     out = tmp_path / "m.pt"
     for args in (
+        ["info", dataset],
         ["simulate", dataset, "--limit", 2],
         ["train", dataset, "--out", out, "--scene-views", 0, "--epochs", 1],
         ["export", dataset, "--format", "acronym", "--out", tmp_path / "a.h5"],
@@ -333,6 +334,17 @@ def test_non_finite_arrays_are_refused_even_without_checksums(work, tmp_path, ca
         assert_refused(code, err, "grasps/poses", "NaN")
     assert dataset.read_bytes() == before and not out.exists()
     assert not (tmp_path / "a.h5").exists()
+
+
+def test_left_handed_pose_frames_are_refused_by_every_reader(work, capsys):
+    dataset = work["dataset"]
+    with h5py.File(dataset, "a") as f:  # the closing axis negated: a mirrored frame
+        poses = f["grasps/poses"][()]
+        poses[:, :3, 1] *= -1
+        f["grasps/poses"][...] = poses
+    for args in (["info", dataset], ["simulate", dataset, "--limit", 2]):
+        code, _, err = run_cli(args, capsys)
+        assert_refused(code, err, "not rigid right-handed frames")
 
 
 # --- 4. one writer per output ------------------------------------------------------------------

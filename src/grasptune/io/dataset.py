@@ -342,8 +342,26 @@ def _finite(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
             )
 
 
+#: Largest deviation of a stored pose's rotation from a proper rotation (|RᵀR − I|, and det +1).
+POSE_TOLERANCE = 1e-6
+
+
+def _rigid(path: str | Path, poses: np.ndarray) -> None:
+    """Refuse poses whose rotation is not a proper (right-handed, orthonormal) rotation."""
+    rotations = poses[:, :3, :3]
+    error = np.abs(np.swapaxes(rotations, 1, 2) @ rotations - np.eye(3)).max(axis=(1, 2))
+    bad = np.flatnonzero((error > POSE_TOLERANCE) | (np.linalg.det(rotations) < 0))
+    bad = np.union1d(bad, np.flatnonzero(np.abs(poses[:, 3] - [0, 0, 0, 1]).max(axis=1) > 0))
+    if len(bad):
+        raise GrasptuneError(
+            f"{path} is damaged: {len(bad)} grasp pose(s) are not rigid right-handed frames "
+            f"(the first: grasp {bad[0]}); generate it again"
+        )
+
+
 def read_grasps(path: str | Path) -> tuple[Grasps, ClosingRegions]:
-    """The grasps and closing regions of a dataset (every array checked to be finite)."""
+    """The grasps and closing regions of a dataset (every array checked to be finite, every
+    pose a rigid right-handed frame)."""
     members = {
         "poses": "grasps/poses",
         "widths": "grasps/widths",
@@ -359,6 +377,8 @@ def read_grasps(path: str | Path) -> tuple[Grasps, ClosingRegions]:
     with open_dataset(path) as f:
         arrays = {key: f[member][()] for key, member in members.items()}
     _finite(path, {members[key]: value for key, value in arrays.items()})
+    if arrays["poses"].ndim == 3 and arrays["poses"].shape[1:] == (4, 4):
+        _rigid(path, arrays["poses"])
     grasps = Grasps(**{k: arrays[k] for k in ("poses", "widths", "contacts", "normals")},
                     min_friction=arrays["min_friction"], visit=arrays["visit"])  # fmt: skip
     regions = ClosingRegions(
@@ -398,8 +418,11 @@ def read_gripper(path: str | Path) -> GripperSpec:
 
 def summary(path: str | Path) -> dict[str, Any]:
     """A JSON-ready summary of a dataset (what ``grasptune info --json`` prints), after
-    :func:`verify` read every array (a damaged file is an error, not a summary)."""
+    :func:`verify` read every array and the readers checked them (a damaged file is an error,
+    not a summary)."""
     verify(path)
+    read_grasps(path)
+    read_mesh(path)
     with open_dataset(path) as f:
         g = f["grasps"]
         mu = f["scores/force_closure/min_friction"][()]
@@ -501,6 +524,8 @@ def read_scores(path: str | Path) -> dict[str, np.ndarray]:
             "grasps/poses": scores["poses"],
         },
     )
+    if scores["poses"].ndim == 3 and scores["poses"].shape[1:] == (4, 4):
+        _rigid(path, scores["poses"])
     return scores
 
 
