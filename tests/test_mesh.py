@@ -36,6 +36,18 @@ def test_components_keep_main_body_and_say_so(tmp_path):
     obj = load_object(box_with_stray(tmp_path / "two.ply", (0.05, 0.05, 0.05), 0.002, 0.2))
     assert len(obj.mesh.faces) == 12
     assert any("main body" in note for note in obj.notes)
+    # a part that overlaps the main body is dropped the same way
+    obj = load_object(box_with_stray(tmp_path / "knob.ply", (0.05, 0.05, 0.05), 0.02, 0.03))
+    assert len(obj.mesh.faces) == 12 and any("main body" in note for note in obj.notes)
+
+
+def test_several_objects_in_one_file_are_refused(tmp_path):
+    can = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=32)
+    other = can.copy()
+    other.apply_translation((0.1, 0, 0))
+    trimesh.util.concatenate([can, other]).export(tmp_path / "two_cans.obj")
+    with pytest.raises(GrasptuneError, match=r"2 separate bodies: 50% of its surface"):
+        load_object(tmp_path / "two_cans.obj")
 
 
 def test_inward_normals_are_turned_outward(tmp_path):

@@ -89,6 +89,23 @@ def _read(path: Path) -> trimesh.Trimesh:
     return loaded
 
 
+#: A file whose surface lies more than this share in bodies apart from its largest one (their
+#: bounding boxes do not meet it) holds several objects and is refused; stray specks of a scan
+#: (the shared YCB scans: under 0.01 %) and parts that overlap the main body are dropped.
+SEPARATE_BODIES_SHARE = 0.05
+
+
+def _apart_share(mesh, labels: np.ndarray, main: int, areas: np.ndarray) -> float:
+    """Share of the surface area in components whose bounding box misses the main body's."""
+    corners = mesh.vertices[mesh.faces]  # (F, 3, 3)
+    lo = np.full((len(areas), 3), np.inf)
+    hi = np.full((len(areas), 3), -np.inf)
+    np.minimum.at(lo, labels, corners.min(axis=1))
+    np.maximum.at(hi, labels, corners.max(axis=1))
+    meets = np.all((lo <= hi[main]) & (hi >= lo[main]), axis=1)
+    return float(areas[~meets].sum() / areas.sum())
+
+
 def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
     """Read, check and repair an object mesh file (:func:`object_from_mesh`).
 
@@ -206,6 +223,12 @@ def object_from_mesh(
         main = int(np.argmax(areas))
         dropped = len(areas) - 1
         share = 100.0 * (1.0 - areas[main] / areas.sum())
+        apart = _apart_share(mesh, labels, main, areas)
+        if apart > SEPARATE_BODIES_SHARE:
+            raise GrasptuneError(
+                f"{path} holds {dropped + 1} separate bodies: {100 * apart:.0f}% of its surface "
+                "lies in bodies apart from the largest one; give one object per file"
+            )
         mesh = mesh.submesh([np.flatnonzero(labels == main)], append=True, repair=False)
         notes.append(
             f"kept the main body: dropped {dropped} other component(s) holding {share:.2f}% "
