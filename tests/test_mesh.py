@@ -41,6 +41,15 @@ def test_components_keep_main_body_and_say_so(tmp_path):
     assert len(obj.mesh.faces) == 12 and any("main body" in note for note in obj.notes)
 
 
+def test_a_mesh_in_centimetres_is_read_with_units_cm(tmp_path):
+    trimesh.creation.box(extents=(5.0, 6.0, 8.0)).export(tmp_path / "cm.stl")
+    guessed = load_object(tmp_path / "cm.stl")  # 11 units across: taken for millimetres
+    assert guessed.unit_scale == 0.001 and any("--units cm" in n for n in guessed.notes)
+    obj = load_object(tmp_path / "cm.stl", units="cm")
+    assert obj.unit_scale == 0.01 and not obj.notes
+    np.testing.assert_allclose(sorted(obj.extents), [0.05, 0.06, 0.08])
+
+
 def test_several_objects_in_one_file_are_refused(tmp_path):
     can = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=32)
     other = can.copy()

@@ -47,7 +47,9 @@ def generate(
     region_points: Annotated[int, typer.Option(help="Points per closing region.")] = (
         defaults.REGION_POINTS
     ),
-    units: Annotated[str, typer.Option(help="Mesh units: auto, m or mm.")] = defaults.MESH_UNITS,
+    units: Annotated[str, typer.Option(help="Mesh units: auto, m, cm or mm.")] = (
+        defaults.MESH_UNITS
+    ),
     directions: Annotated[int, typer.Option(help="Approach directions (orientation).")] = (
         defaults.NUM_DIRECTIONS
     ),

@@ -36,8 +36,12 @@ MIN_SIMULATED_MASS = 0.005
 #: any metal (osmium: 22,600), is a mass in other units or a mesh of another size.
 DENSITY_RANGE = (1.0, 25_000.0)
 
-#: Units a mesh file can be read in (``--units``): detected by size, metres, millimetres.
-MESH_UNITS = ("auto", "m", "mm")
+#: Units a mesh file can be read in (``--units``): detected by size (metres or millimetres),
+#: metres, centimetres, millimetres.
+MESH_UNITS = ("auto", "m", "cm", "mm")
+
+#: Metres per unit of each of :data:`MESH_UNITS` but ``auto``.
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
 #: PointNetGPD's friction sweep (dex-net ``generate-dataset-canny.py``): a grasp's label is the
 #: smallest of these at which it is force-closed; not force-closed at 2.0 means discarded.

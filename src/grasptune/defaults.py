@@ -34,7 +34,8 @@ of any surface passing through it."""
 REGION_POINTS = 750
 """Points per closing region in the dataset (PointNetGPD's main model uses 750)."""
 MESH_UNITS = "auto"
-"""Units of an input mesh for ``generate`` and ``render-capture`` (``--units``): auto, m or mm."""
+"""Units of an input mesh for ``generate`` and ``render-capture`` (``--units``): auto, m, cm or
+mm."""
 NUM_DIRECTIONS = 4096
 """Approach directions of the orientation method (``--directions``)."""
 NUM_ROLLS = 64

@@ -269,7 +269,8 @@ def _generate(
                   "contacts were not checked against what the cameras saw",)  # fmt: skip
     if observed is not None and obj.unit_scale != 1.0:
         raise GrasptuneError(
-            f"{object_path} is a reconstruction in metres; it cannot be read with --units mm"
+            f"{object_path} is a reconstruction in metres; it cannot be read in other units "
+            f"(--units {config.units})"
         )
     mass = config.mass if config.mass is not None else obj.mass  # a URDF's mass
     if mass is not None:

@@ -47,7 +47,7 @@ def register(app: typer.Typer) -> None:
             defaults.SPACING * 1000.0
         ),
         units: Annotated[
-            str, typer.Option(help="Mesh units of every object: auto, m or mm.")
+            str, typer.Option(help="Mesh units of every object: auto, m, cm or mm.")
         ] = defaults.MESH_UNITS,
         simulate: Annotated[
             bool, typer.Option(help="Rescore every grasp in MuJoCo (--no-simulate: skip).")

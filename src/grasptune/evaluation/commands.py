@@ -79,7 +79,7 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         units: Annotated[
-            str, typer.Option(help="Units of the mesh files: auto, m or mm (as generate).")
+            str, typer.Option(help="Units of the mesh files: auto, m, cm or mm (as generate).")
         ] = defaults.MESH_UNITS,
         out: Annotated[Path | None, typer.Option(help="Also write the JSON table here.")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,

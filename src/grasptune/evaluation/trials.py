@@ -125,8 +125,8 @@ def load_evaluation_object(path: str | Path, units: str = "auto"):
     if path.suffix.lower() in (".h5", ".hdf5"):
         from grasptune.io.dataset import read_mesh
 
-        if units == "mm":
-            raise GrasptuneError(f"{path} is a grasptune dataset, in metres; drop --units mm")
+        if units not in ("auto", "m"):
+            raise GrasptuneError(f"{path} is a grasptune dataset, in metres; drop --units {units}")
         return read_mesh(path)
     from grasptune.io.mesh import load_object
 

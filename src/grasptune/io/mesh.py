@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from grasptune.constants import MESH_UNITS, MILLIMETRE_DIAGONAL_THRESHOLD
+from grasptune.constants import MESH_UNITS, MILLIMETRE_DIAGONAL_THRESHOLD, UNIT_SCALES
 from grasptune.errors import GrasptuneError
 
 if TYPE_CHECKING:
@@ -236,15 +236,15 @@ def object_from_mesh(
         )
 
     diagonal = float(np.linalg.norm(mesh.extents))
-    scale = 1.0
-    if units == "mm" or (units == "auto" and diagonal > MILLIMETRE_DIAGONAL_THRESHOLD):
+    scale = UNIT_SCALES.get(units, 1.0)
+    if units == "auto" and diagonal > MILLIMETRE_DIAGONAL_THRESHOLD:
         scale = 0.001
-        if units == "auto":
-            notes.append(
-                f"the mesh is {diagonal:.1f} units across, too large for metres: read it as "
-                "millimetres and scaled by 0.001 (--units m, or units='m' in Python, "
-                "refuses this)"
-            )
+        notes.append(
+            f"the mesh is {diagonal:.1f} units across, too large for metres: read it as "
+            f"millimetres, {diagonal:.0f} mm across, and scaled by 0.001 (if it is in "
+            "centimetres, give --units cm; --units m refuses it; units= in Python)"
+        )
+    if scale != 1.0:
         mesh.apply_scale(scale)
     if diagonal * scale > MAX_DIAGONAL:
         raise GrasptuneError(

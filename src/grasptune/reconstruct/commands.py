@@ -105,7 +105,7 @@ def register(app: typer.Typer) -> None:
             defaults.NOISE_SCALE
         ),
         seed: Annotated[int, typer.Option(help="Random seed of the sensor noise.")] = defaults.SEED,
-        units: Annotated[str, typer.Option(help="Mesh units: auto, m or mm.")] = (
+        units: Annotated[str, typer.Option(help="Mesh units: auto, m, cm or mm.")] = (
             defaults.MESH_UNITS
         ),
     ) -> None:

@@ -149,7 +149,7 @@ def register(app: typer.Typer) -> None:
             defaults.SPACING * 1000.0
         ),
         units: Annotated[
-            str, typer.Option(help="Units of the mesh files (object, eval object): auto, m, mm.")
+            str, typer.Option(help="Units of the mesh files (object, eval object): auto, m, cm, mm")
         ] = defaults.MESH_UNITS,
         baseline: Annotated[
             bool, typer.Option(help="Also time the antipodal baseline (a few seconds).")
