@@ -153,6 +153,8 @@ def test_training_lowers_the_loss_and_separates_a_toy_set(tmp_path):
     assert after["accuracy"] > 0.9
     assert history[-1]["train_loss"] < history[0]["train_loss"]
     assert partial_path(tmp_path / "toy.pt").exists()  # the per-epoch checkpoint
+    # each epoch records the rate it trained at (halved every decay_every epochs, 3 by default)
+    assert [h["learning_rate"] for h in history] == [3e-3, 3e-3, 3e-3]
 
 
 def test_interrupted_training_resumes_to_the_same_weights(tmp_path):

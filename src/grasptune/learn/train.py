@@ -301,12 +301,13 @@ def fit(
         ranking = None
         if config.rank_weight > 0 and views is not None and len(views):
             ranking = _ranking_pass(model, views, config.rank_weight, optimiser, rng)
+        rate = optimiser.param_groups[0]["lr"]  # the epoch's, before the scheduler's step
         scheduler.step()
         recalibrate_batch_norm(model, points, centroids, config.batch_size, rng)
         record: dict[str, Any] = {
             "epoch": epoch + 1,
             "train_loss": total / num_batches,
-            "learning_rate": optimiser.param_groups[0]["lr"],
+            "learning_rate": rate,
             "examples": len(labels),
         }
         if ranking is not None:
