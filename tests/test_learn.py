@@ -325,7 +325,8 @@ def test_wilson_interval_known_values():
     assert lo == 0.0 and hi == pytest.approx(0.1135, abs=1e-3)
     lo, hi = wilson_interval(15, 30)
     assert lo == pytest.approx(0.3315, abs=1e-3) and hi == pytest.approx(0.6685, abs=1e-3)
-    assert wilson_interval(30, 30)[1] == pytest.approx(1.0)
+    assert wilson_interval(30, 30)[1] == 1.0  # exactly, as scipy's binomtest gives
+    assert wilson_interval(0, 3)[0] == 0.0
 
 
 @pytest.mark.slow
