@@ -391,6 +391,41 @@ def test_cli_errors_are_clear(box_and_can_datasets, tmp_path, capsys):
     assert "--scorer must be one of" in capsys.readouterr().err
     assert main(["evaluate", str(mesh), "--units", "mm", "--trials", "1"]) == 2  # 0.09 mm
     assert "mm across" in capsys.readouterr().err
+    # one object given twice (by path, or a copy) would leak its held-out grasps into training
+    copy = tmp_path / "copy.h5"
+    copy.write_bytes(box.read_bytes())
+    for args in (["train", str(box), str(box)], ["finetune", str(box), str(copy)]):
+        assert main([*args, "--out", str(tmp_path / "m.pt"), "--scene-views", "0"]) == 2
+        assert "are the same dataset; give each object once" in capsys.readouterr().err
+    # replaying another gripper's datasets
+    rq = tmp_path / "rq.h5"
+    assert main(["generate", str(mesh), "--out", str(rq), "--num-grasps", "30",
+                 "--gripper", "robotiq_2f85"]) == 0  # fmt: skip
+    capsys.readouterr()
+    args = ["finetune", str(box), "--out", str(tmp_path / "m.pt"), "--replay", str(rq)]
+    assert main([*args, "--scene-views", "0"]) == 2
+    assert "--replay datasets were made for gripper 'robotiq_2f85'" in capsys.readouterr().err
+    assert not (tmp_path / "m.pt").exists()
+
+
+def test_a_replay_set_holds_an_object_once_after_fine_tuning_on_it_again():
+    from grasptune.learn.stages import _merge_replay
+
+    def replay(names, sources):
+        n = len(sources)
+        return {
+            "points_u8": np.full((n, 4, 3), len(names), np.uint8),
+            "centroids": np.zeros((n, 6), np.float32),
+            "box": np.zeros((2, 3)),
+            "labels": np.arange(n),
+            "source": np.array(sources),
+            "names": names,
+        }
+
+    merged = _merge_replay(replay(["a", "b", "c"], [0, 1, 1, 2]), replay(["b"], [0, 0, 0]))
+    assert merged["names"] == ["a", "c", "b"]
+    assert merged["source"].tolist() == [0, 1, 2, 2, 2]  # a, c, then the new b's three
+    assert merged["labels"].tolist() == [0, 3, 0, 1, 2]
 
 
 def test_network_scorer_equals_the_network_on_the_full_750_points():

@@ -220,12 +220,26 @@ def _check_out(out: Path, overwrite: bool) -> None:
     check_output_path(out, overwrite)
 
 
+def _distinct(paths: Sequence[str | Path]) -> None:
+    """Refuse one dataset given twice (by path or by content): each file is one object, and
+    the validation split is per file, so a copy's held-out grasps would be trained on."""
+    seen: dict[str, Path] = {}
+    for path in map(Path, paths):
+        digest = file_sha256(path) if path.is_file() else str(path.resolve())
+        if digest in seen:
+            raise GrasptuneError(
+                f"{path} and {seen[digest]} are the same dataset; give each object once"
+            )
+        seen[digest] = path
+
+
 def _gripper_of(paths: Sequence[str | Path]):
     """The one :class:`~grasptune.gripper.GripperSpec` all datasets were made for, after every
     dataset was read whole (:func:`~grasptune.io.dataset.verify`): a damaged file fails here,
     before any work."""
     from grasptune.io.dataset import read_gripper, verify
 
+    _distinct(paths)
     for path in paths:
         verify(path)
 
@@ -385,8 +399,13 @@ def finetune_model(
         started = time.perf_counter()
         parent = load_default_or(base)
         gripper = _gripper_of(paths)
-        if replay_paths:
-            _gripper_of(replay_paths)  # the replay datasets too are read whole before any work
+        if replay_paths:  # the replay datasets too are read whole before any work
+            replayed = _gripper_of(replay_paths)
+            if replayed.name != gripper.name:
+                raise GrasptuneError(
+                    f"the --replay datasets were made for gripper '{replayed.name}', the "
+                    f"datasets to fine-tune on for '{gripper.name}'; replay one gripper's data"
+                )
         if parent.meta.get("gripper") not in (None, gripper.name):
             raise GrasptuneError(
                 f"{parent.path} was trained for gripper '{parent.meta['gripper']}', the "
@@ -475,6 +494,11 @@ def finetune_model(
             "kind": "finetuned",
             "parent": {"path": str(parent.path), "sha256": parent_sha},
             "parent_objects": parent.meta.get("objects", []),
+            "replay": (
+                [{"path": str(p), "sha256": file_sha256(p)} for p in replay_paths]
+                if replay_paths
+                else "the parent's replay set"
+            ),
         }
         if rounds > 1:
             lineage["rounds"] = described
@@ -639,17 +663,23 @@ def _write_stage(
 
 
 def _merge_replay(old: dict | None, new: dict | None) -> dict | None:
-    """The replay set ``old`` followed by ``new`` (either may be None)."""
+    """The replay set ``old`` followed by ``new`` (either may be None); an object of ``new``
+    that ``old`` holds too is kept once, with ``new``'s examples (a fine-tuned model fine-tuned
+    again on its object)."""
     if old is None or new is None:
         return new if old is None else old
-    shift = len(old["names"])
+    names = list(old["names"])
+    again = np.array([name in set(new["names"]) for name in names], dtype=bool)
+    keep = ~again[old["source"]] if len(names) else np.zeros(len(old["labels"]), bool)
+    kept_names = [name for name, drop in zip(names, again) if not drop]
+    renumber = np.cumsum(~again) - 1  # old object index -> index among the kept ones
     return {
-        "points_u8": np.concatenate([old["points_u8"], new["points_u8"]]),
-        "centroids": np.concatenate([replay_centroids(old), new["centroids"]]),
+        "points_u8": np.concatenate([old["points_u8"][keep], new["points_u8"]]),
+        "centroids": np.concatenate([replay_centroids(old)[keep], new["centroids"]]),
         "box": old["box"],
-        "labels": np.concatenate([old["labels"], new["labels"]]),
-        "source": np.concatenate([old["source"], new["source"] + shift]),
-        "names": list(old["names"]) + list(new["names"]),
+        "labels": np.concatenate([old["labels"][keep], new["labels"]]),
+        "source": np.concatenate([renumber[old["source"][keep]], new["source"] + len(kept_names)]),
+        "names": kept_names + list(new["names"]),
     }
 
 
