@@ -87,9 +87,9 @@ def test_rounds_are_chained_finetunes_whose_views_the_previous_round_chooses(
     assert [r["seed"] for r in described] == [3, 3 + ROUND_SEED_STEP]
     assert [h["round"] for h in result.history] == [1, 2]
     assert result.meta["data"]["scene_views"] == 2
-    # the object is kept once in the replay set (the hand-made chain keeps it twice)
+    # the object is kept once in the replay set, by the rounds and by the hand-made chain
     assert tuned.extra["replay"]["names"] == ["can", "box"]
-    assert load_model(chained.out).extra["replay"]["names"] == ["can", "box", "box"]
+    assert load_model(chained.out).extra["replay"]["names"] == ["can", "box"]
     assert not round_path(out, 0).exists() and not partial_path(out).exists()
 
 
