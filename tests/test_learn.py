@@ -389,6 +389,8 @@ def test_cli_errors_are_clear(box_and_can_datasets, tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["evaluate", str(mesh), "--scorer", "magic"]) == 2
     assert "--scorer must be one of" in capsys.readouterr().err
+    assert main(["evaluate", str(mesh), "--scorer", "force-closure", "--model", "m.pt"]) == 2
+    assert "--model applies to --scorer model" in capsys.readouterr().err
     assert main(["evaluate", str(mesh), "--units", "mm", "--trials", "1"]) == 2  # 0.09 mm
     assert "mm across" in capsys.readouterr().err
     # one object given twice (by path, or a copy) would leak its held-out grasps into training
@@ -720,3 +722,14 @@ def test_remake_replay_keeps_the_weights_and_draws_views_and_grasps(box_and_can_
     assert result.meta["replay"]["per_object"] == 60
     with pytest.raises(GrasptuneError, match="not trained on box"):
         remake_replay(base, [box], tmp_path / "other.pt", data)
+
+
+def test_auto_labels_say_which_datasets_are_labelled_by_force_closure(box_and_can_datasets, capsys):
+    from grasptune.learn.commands import _note_label_sources
+
+    box, can = box_and_can_datasets
+    _note_label_sources([box, can], "auto")
+    err = capsys.readouterr().err
+    assert "hold no simulation results: labelled by force closure" in err and "box.h5" in err
+    _note_label_sources([box], "friction")
+    assert capsys.readouterr().err == ""

@@ -516,3 +516,14 @@ def test_plan_on_a_capture_frame_uses_its_pose_and_table(tmp_path, capsys):
     np.testing.assert_allclose(document["table"]["normal"], base_to_camera[:3, 2], atol=1e-9)
     refused(*run(["plan", "--capture", tmp_path / "cap", "--frame", "7", "--out", out,
                   "--overwrite"], capsys)[::2], "3")  # fmt: skip
+
+
+def test_a_model_of_another_gripper_is_refused(tmp_path):
+    from grasptune.learn.model import ModelConfig, build_model, save_model
+    from grasptune.plan.planner import GraspPlanner
+
+    path = tmp_path / "robotiq.pt"
+    save_model(path, build_model(ModelConfig()), {"gripper": "robotiq_2f85"})
+    with pytest.raises(GrasptuneError, match="trained for gripper 'robotiq_2f85', not 'franka'"):
+        GraspPlanner(path, "franka")
+    assert GraspPlanner(path, "robotiq_2f85").gripper.name == "robotiq_2f85"

@@ -94,6 +94,8 @@ def register(app: typer.Typer) -> None:
 
         if scorer not in SCORERS:
             raise GrasptuneError(f"--scorer must be one of {', '.join(SCORERS)}, got {scorer!r}")
+        if model is not None and scorer != "model":
+            raise GrasptuneError(f"--model applies to --scorer model, not to --scorer {scorer}")
         if trials > MAX_TRIALS:
             raise GrasptuneError(f"--trials must be at most {MAX_TRIALS:,}, got {trials:,}")
         if out is not None:

@@ -72,6 +72,20 @@ def _epoch_line(record: dict) -> str:
     return " · ".join(parts)
 
 
+def _note_label_sources(datasets, labels: str) -> None:
+    """Say which datasets ``--labels auto`` labels by force closure (they hold no simulation)."""
+    if labels != "auto":
+        return
+    from grasptune.io.dataset import sim_groups
+
+    unsimulated = [str(p) for p in datasets if Path(p).is_file() and not sim_groups(p)]
+    if unsimulated:
+        stderr_console().print(
+            f"note: {', '.join(unsimulated)} hold no simulation results: labelled by force "
+            "closure (run grasptune simulate first for simulated labels)"
+        )
+
+
 def _run_training(run, description: str):
     """Run a training stage with a progress bar and one summary line per epoch."""
     from grasptune.learn.stages import Callbacks
@@ -161,6 +175,7 @@ def register(app: typer.Typer) -> None:
             scene_candidates=scene_candidates,
             seed=seed,
         )
+        _note_label_sources(datasets, labels)
         _run_training(
             lambda cb: train_model(
                 datasets,
@@ -210,6 +225,7 @@ def register(app: typer.Typer) -> None:
             scene_candidates=scene_candidates,
             seed=seed,
         )
+        _note_label_sources(datasets, labels)
         _run_training(
             lambda cb: finetune_model(
                 datasets,

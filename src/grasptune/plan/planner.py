@@ -214,7 +214,9 @@ class GraspPlanner:
         self.gripper = gripper if isinstance(gripper, GripperSpec) else load_gripper(gripper)
         self.sensor = get_sensor(sensor) if isinstance(sensor, str) else sensor
         self.num_samples = int(num_samples)
-        self.scorer = scorer if scorer is not None else network_scorer(model)
+        if scorer is None:
+            scorer = network_scorer(model, self.gripper.name)
+        self.scorer = scorer
 
     def plan(
         self,
@@ -385,16 +387,22 @@ class GraspPlanner:
         )
 
 
-def network_scorer(model: Any = None):
+def network_scorer(model: Any = None, gripper: str | None = None):
     """The :class:`~grasptune.plan.scoring.NetworkScorer` of a model path, a loaded model
-    (:class:`grasptune.learn.model.LoadedModel` or the network itself), or the base model."""
+    (:class:`grasptune.learn.model.LoadedModel` or the network itself), or the base model;
+    a model file trained for another gripper than ``gripper`` (a name) is refused."""
     from grasptune.learn.model import LoadedModel, load_default_or
     from grasptune.plan.scoring import NetworkScorer
 
     if model is None or isinstance(model, str | Path):
-        loaded = load_default_or(model)
-        return NetworkScorer(loaded.model, name=str(loaded.path))
+        model = load_default_or(model)
     if isinstance(model, LoadedModel):
+        trained_for = model.meta.get("gripper")
+        if gripper is not None and trained_for not in (None, gripper):
+            raise GrasptuneError(
+                f"{model.path} was trained for gripper '{trained_for}', not '{gripper}'; give "
+                f"a model of that gripper or --gripper {trained_for}"
+            )
         return NetworkScorer(model.model, name=str(model.path))
     if not hasattr(model, "config"):
         raise GrasptuneError(
