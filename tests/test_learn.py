@@ -729,7 +729,7 @@ def test_auto_labels_say_which_datasets_are_labelled_by_force_closure(box_and_ca
 
     box, can = box_and_can_datasets
     _note_label_sources([box, can], "auto")
-    err = capsys.readouterr().err
+    err = " ".join(capsys.readouterr().err.split())  # the console wraps long lines
     assert "hold no simulation results: labelled by force closure" in err and "box.h5" in err
     _note_label_sources([box], "friction")
     assert capsys.readouterr().err == ""
