@@ -276,6 +276,32 @@ def test_interrupt_during_the_write_leaves_no_file(box_file, tmp_path, capsys, m
     assert list(tmp_path.iterdir()) == [box_file]  # neither the dataset nor a temporary file
 
 
+def test_an_interrupt_before_the_command_s_own_handling_is_one_line(box_file, tmp_path, capsys,
+                                                                    monkeypatch):  # fmt: skip
+    import grasptune.kernels as kernels
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    # the command's first call, before its progress bar: Typer's own exit 130, silent
+    monkeypatch.setattr(kernels, "sleep_between_kernels", interrupted)
+    code, _, err = run_cli(["generate", box_file, "--out", tmp_path / "i.h5"], capsys)
+    assert code == 130 and err.strip().splitlines() == ["grasptune: interrupted"]
+
+
+def test_an_error_an_interrupt_caused_is_reported_as_the_interrupt(box_file, capsys, monkeypatch):
+    import grasptune.kernels as kernels
+    import grasptune.launch as launch
+
+    def broken_import(*args, **kwargs):  # Ctrl-C inside a C extension's initialisation
+        raise ImportError("initialization failed")
+
+    monkeypatch.setattr(kernels, "sleep_between_kernels", broken_import)
+    monkeypatch.setattr(launch, "_received", [2])  # what launch's SIGINT handler records
+    code, _, err = run_cli(["generate", box_file, "--out", "x.h5"], capsys)
+    assert code == 130 and err.strip().splitlines() == ["grasptune: interrupted"]
+
+
 def test_max_friction_option_and_the_reconstruction_sidecar(tmp_path, capsys):
     mesh = tmp_path / "can.obj"
     trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48).export(mesh)

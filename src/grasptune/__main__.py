@@ -1,5 +1,5 @@
 """``python -m grasptune``: the same as the ``grasptune`` command."""
 
-from grasptune.cli import entry_point
+from grasptune.launch import main
 
-entry_point()
+main()

@@ -373,6 +373,10 @@ def main(argv: list[str] | None = None) -> int:
     line's own (an unknown option, a value that is not a number: Typer's usage errors, status 2,
     with the command whose ``--help`` lists the options).
     """
+    from grasptune.console import INTERRUPT_REPORTED
+    from grasptune.launch import interrupted
+
+    INTERRUPT_REPORTED.clear()  # this command's, not an earlier main()'s in the same process
     try:
         _import_held(sys.argv[1:] if argv is None else argv)
         status = app(args=argv, prog_name="grasptune", standalone_mode=False)
@@ -392,7 +396,21 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # before a command's own handling began (start-up, parsing)
         print("grasptune: interrupted", file=sys.stderr)
         return 130
-    return status if isinstance(status, int) else 0
+    except Exception:
+        if not interrupted():
+            raise
+        # Ctrl-C broke an import (a C extension's "initialization failed") or a library
+        # caught it and failed later: the interrupt is what happened.
+        print("grasptune: interrupted", file=sys.stderr)
+        return 130
+    status = status if isinstance(status, int) else 0
+    if status == 130 and not INTERRUPT_REPORTED:  # Typer's silent 130 for an interrupt
+        print("grasptune: interrupted", file=sys.stderr)
+    if status == 0 and interrupted():  # a library swallowed the interrupt; the work is done
+        print("grasptune: interrupted after the command had finished (its output is complete)",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return status
 
 
 def entry_point() -> None:
