@@ -290,14 +290,14 @@ def test_an_interrupt_before_the_command_s_own_handling_is_one_line(box_file, tm
 
 
 def test_an_error_an_interrupt_caused_is_reported_as_the_interrupt(box_file, capsys, monkeypatch):
+    import grasptune.interrupts as interrupts
     import grasptune.kernels as kernels
-    import grasptune.launch as launch
 
     def broken_import(*args, **kwargs):  # Ctrl-C inside a C extension's initialisation
         raise ImportError("initialization failed")
 
     monkeypatch.setattr(kernels, "sleep_between_kernels", broken_import)
-    monkeypatch.setattr(launch, "_received", [2])  # what launch's SIGINT handler records
+    monkeypatch.setattr(interrupts, "_received", [2])  # what the SIGINT handler records
     code, _, err = run_cli(["generate", box_file, "--out", "x.h5"], capsys)
     assert code == 130 and err.strip().splitlines() == ["grasptune: interrupted"]
 

@@ -374,7 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     with the command whose ``--help`` lists the options).
     """
     from grasptune.console import INTERRUPT_REPORTED
-    from grasptune.launch import interrupted
+    from grasptune.interrupts import interrupted
 
     INTERRUPT_REPORTED.clear()  # this command's, not an earlier main()'s in the same process
     try:
