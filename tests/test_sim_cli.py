@@ -103,6 +103,7 @@ def test_second_run_is_refused_without_overwrite(dataset, tmp_path, capsys):
         (["--force-limit", "0"], "force_limit"),
         (["--mass", "-2"], "mass"),
         (["--workers", "0"], "--workers"),
+        (["--max-slip", "-1"], "--max-slip must be a positive number of mm, got -1"),
     ],
 )
 def test_bad_options_give_clear_errors(dataset, tmp_path, capsys, args, message):
@@ -180,9 +181,12 @@ def test_ray_local_cluster_gives_the_same_outcomes(dataset, tmp_path):
 def test_limit_mass_and_friction_runs_are_kept_apart(dataset, tmp_path, capsys):
     path = copy_of(dataset, tmp_path)
     assert main(["simulate", str(path), "--limit", "10"]) == 0
+    assert "(500 kg/m^3, the default density)" in capsys.readouterr().err
     assert main(["simulate", str(path), "--limit", "10", "--mass", "0.05"]) == 0
+    assert "object: 50 g (" in capsys.readouterr().err  # the summary says what was simulated
     assert main(["simulate", str(path), "--limit", "10", "--friction", "0.5"]) == 0
-    capsys.readouterr()
+    assert main(["info", str(path)]) == 0
+    assert " at 50 g: " in capsys.readouterr().out
     assert main(["info", str(path), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert len(info["sims"]) == 3, "different settings must land in different groups"

@@ -209,7 +209,9 @@ def info(
     extents = " x ".join(f"{e * 1000:.1f}" for e in details["extents_m"])
     volume = details["volume_m3"]
     volume = "not recorded" if volume is None else f"{volume * 1e6:.1f} cm3"
-    console.print(f"  extents {extents} mm, volume {volume}")
+    mass = details.get("mass_kg")
+    mass = "not recorded (simulated at a density)" if mass is None else f"{mass * 1000:g} g"
+    console.print(f"  extents {extents} mm, volume {volume}, mass {mass}")
     console.print(f"  gripper {data['gripper']}, method {data['method']}, seed {data['seed']}")
     console.print(f"  {data['num_grasps']} grasps, {data['region_points']} points per region")
     quant = data["min_friction_quantiles"]
@@ -224,8 +226,9 @@ def info(
     for stage, steps in data["timings"].items():
         console.print(f"  {stage}: " + "  ".join(f"{k} {v:.2f}s" for k, v in steps.items()))
     for name, sim in data.get("sims", {}).items():
+        at = "" if sim.get("mass") is None else f" at {sim['mass'] * 1000:.4g} g"
         console.print(
-            f"  simulated ({name}): {sim['held']} of {sim['trials']} held "
+            f"  simulated ({name}){at}: {sim['held']} of {sim['trials']} held "
             f"({sim['held_rate']:.1%}), mean score {sim['score_mean']:.3f}, "
             f"{sim['wall_s']:.1f}s"
         )
@@ -277,6 +280,14 @@ def simulate(
     from grasptune.sim.runner import SimulateConfig
     from grasptune.sim.runner import simulate as run_simulate
 
+    for option, value, unit in (
+        ("--max-close-shift", max_close_shift, "mm"),
+        ("--max-close-rotation", max_close_rotation, "degrees"),
+        ("--max-slip", max_slip, "mm"),
+        ("--max-slip-rotation", max_slip_rotation, "degrees"),
+    ):  # checked here, in the units typed; the protocol checks its own in SI units
+        if not (math.isfinite(value) and value > 0):
+            raise GrasptuneError(f"{option} must be a positive number of {unit}, got {value:g}")
     protocol = SimProtocol(
         force_limit=force_limit,
         friction=friction,
@@ -326,7 +337,10 @@ def _print_simulate_summary(result, console) -> None:
         table.add_row(name.replace("_", " "), f"{count:,}", f"{count / max(n, 1):.1%}")
     console.print(table)
     parts = "from cache" if result.decomposition_cached else f"{result.decomposition_seconds:.1f}s"
-    console.print(f"convex parts: {result.num_parts} ({parts})")
+    console.print(
+        f"object: {result.mass * 1000:.4g} g ({result.density:,.0f} kg/m^3, {result.mass_from}); "
+        f"convex parts: {result.num_parts} ({parts})"
+    )
     if result.resumed:
         console.print(f"resumed: {result.resumed} trials read from the checkpoint")
     console.print(

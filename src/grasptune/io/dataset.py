@@ -443,6 +443,7 @@ def summary(path: str | Path) -> dict[str, Any]:
                 "unit_scale": float(obj["unit_scale"]),
                 "watertight": bool(obj["watertight"]),
                 "volume_m3": float(obj["volume"]) if "volume" in obj else None,
+                "mass_kg": float(obj["mass"]) if "mass" in obj else None,
                 "extents_m": np.ptp(f["object/mesh/vertices"][()], axis=0).round(6).tolist(),
                 "notes": json.loads(obj["notes"]),
             },

@@ -55,6 +55,19 @@ DEFAULT_DENSITY = defaults.DENSITY
 DEFAULT_FRICTION = defaults.FRICTION
 
 
+#: The SI unit of each length, angle and time field, for messages.
+_UNITS = {
+    "timestep": " (seconds)",
+    "settle_time": " (seconds)",
+    "lift_time": " (seconds)",
+    "turn_time": " (seconds)",
+    "max_close_shift": " (metres)",
+    "max_close_rotation": " (radians)",
+    "max_slip": " (metres)",
+    "max_slip_rotation": " (radians)",
+}
+
+
 @dataclass(frozen=True)
 class SimProtocol:
     """Everything that decides a trial's outcome; stored with the results.
@@ -123,7 +136,10 @@ class SimProtocol:
         for field in positive:
             value = getattr(self, field)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise GrasptuneError(f"simulation: {field} must be a positive number, not {value}")
+                raise GrasptuneError(
+                    f"simulation: {field} must be a positive number{_UNITS.get(field, '')}, "
+                    f"not {value}"
+                )
         for field in ("torsional_friction", "noslip_iterations", "lift_height", "hold_time"):
             value = getattr(self, field)
             if not (math.isfinite(value) and value >= 0):

@@ -108,6 +108,12 @@ class SimulateResult:
     """Trials read from a checkpoint instead of being simulated in this run."""
     trials_per_second: float
     steps_per_second: float
+    mass: float = float("nan")
+    """The object's simulated mass, kg."""
+    density: float = float("nan")
+    """kg/m^3."""
+    mass_from: str = ""
+    """Where the mass came from: ``--mass``, the dataset, or the default density."""
 
     @property
     def held_rate(self) -> float:
@@ -276,8 +282,10 @@ def _simulate(
     if config.density is not None and config.mass is not None:
         raise GrasptuneError("give the object's --mass or its --density, not both")
     mass = config.mass
+    mass_from = "--mass" if mass is not None else "--density"
     if mass is None and config.density is None:
         mass = mesh.metadata.get("mass")  # the dataset's, when generate recorded one
+        mass_from = "the dataset's mass" if mass is not None else "the default density"
     density = (
         None
         if mass is not None
@@ -292,7 +300,10 @@ def _simulate(
     if n_all == 0:
         raise GrasptuneError(f"{dataset} holds no grasps to simulate")
     n = min(n_all, config.limit or n_all)
-    inertia = object_inertia(mesh, mass=mass, density=density)
+    try:
+        inertia = object_inertia(mesh, mass=mass, density=density)
+    except GrasptuneError as exc:
+        raise GrasptuneError(f"{exc} (the mass: {mass_from})") from None
     say(f"decomposing {mesh.metadata.get('name', 'object')} into convex parts")
     with timer("decompose"):
         parts = decompose(mesh, config.decomposition)
@@ -397,6 +408,9 @@ def _simulate(
         resumed=resumed,
         trials_per_second=trials_per_second,
         steps_per_second=steps_per_second,
+        mass=inertia.mass,
+        density=inertia.density,
+        mass_from=mass_from,
     )
 
 
