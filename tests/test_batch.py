@@ -56,6 +56,8 @@ def test_sources_expand_folders_globs_and_lists(objects_dir, tmp_path):
     listing.write_text("objects/gone.obj\n")
     with pytest.raises(GrasptuneError, match="line 1"):
         expand_sources([listing])
+    listing.write_text("objects\n")  # a folder, as on the command line
+    assert [p.name for p in expand_sources([listing])] == ["box.obj", "can.stl"]
 
 
 def test_two_files_with_one_name_are_refused(objects_dir, tmp_path):
@@ -265,7 +267,7 @@ def test_the_cli_passes_spacing_and_units_to_every_object(objects_dir, tmp_path,
                  "--num-grasps", "40", "--no-simulate", "--units", "mm"])  # fmt: skip
     assert code == 1
     assert "mm across" in capsys.readouterr().out
-    assert main(["batch", str(objects_dir), "--out", str(out), "--units", "cm"]) == 2
+    assert main(["batch", str(objects_dir), "--out", str(out), "--units", "in"]) == 2
 
 
 def test_a_yaml_gripper_travels_by_content_and_an_edit_runs_again(objects_dir, tmp_path):

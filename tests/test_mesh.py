@@ -91,7 +91,7 @@ def test_missing_material_is_ignored(tmp_path):
 @pytest.mark.parametrize(
     ("content", "message"),
     [
-        ("", "no triangles"),
+        ("", "is empty"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no triangles"),
         ("v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 2 4\nf 2 3 4\n", "NaN"),
         ("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0.1 0.1 0\nf 1 2 3\nf 2 4 3\n", "zero volume"),

@@ -227,7 +227,7 @@ def test_bad_inputs_are_clear_errors(finished_run, box_mesh, tmp_path, capsys):
     assert "input not found" in capsys.readouterr().err
     assert main(["run", str(box_mesh), "--out", str(tmp_path / "r"), "--spacing", "0.1"]) == 2
     assert "--spacing" in capsys.readouterr().err
-    assert main(["run", str(box_mesh), "--out", str(tmp_path / "r"), "--units", "cm"]) == 2
+    assert main(["run", str(box_mesh), "--out", str(tmp_path / "r"), "--units", "in"]) == 2
     assert "--units" in capsys.readouterr().err
     assert not (tmp_path / "r" / "summary.json").exists()
 

@@ -99,7 +99,9 @@ def register(app: typer.Typer) -> None:
                 if entry is not None and entry["status"] == "failed":
                     bar.console.print(f"[red]failed[/red] {name}: {entry['error']}")
 
-            with exit_on_interrupt(bar):
+            with exit_on_interrupt(
+                bar, "interrupted; the objects finished so far are kept and a re-run does the rest"
+            ):
                 result = run_batch(found, out, config, progress)
         _print_table(result)
         if result.failed:

@@ -98,7 +98,8 @@ def expand_sources(sources: list[str | Path]) -> list[Path]:
 
 
 def _listed(path: Path) -> list[Path]:
-    """The mesh files a list file names, relative paths taken from the list's folder."""
+    """The mesh files a list file names (a folder's as on the command line), relative paths
+    taken from the list's folder."""
     try:
         lines = path.read_text().splitlines()
     except (OSError, UnicodeDecodeError) as exc:
@@ -109,6 +110,12 @@ def _listed(path: Path) -> list[Path]:
         if not entry:
             continue
         listed = Path(entry) if Path(entry).is_absolute() else path.parent / entry
+        if listed.is_dir():  # a folder, as on the command line
+            meshes = _meshes_in(listed)
+            if not meshes:
+                raise GrasptuneError(f"{path}, line {number}: the folder {listed} holds no mesh")
+            files += meshes
+            continue
         if not listed.is_file():
             raise GrasptuneError(f"{path}, line {number}: {listed} does not exist")
         if listed.suffix.lower() not in SUPPORTED_SUFFIXES:

@@ -79,7 +79,11 @@ def _read(path: Path) -> trimesh.Trimesh:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise GrasptuneError(f"cannot read {path} as a mesh: {reason}") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise GrasptuneError(f"{path} contains no triangles")
+        if path.stat().st_size == 0:
+            raise GrasptuneError(f"{path} is empty")
+        raise GrasptuneError(
+            f"{path} contains no triangles (is it a {path.suffix.lstrip('.').upper()} mesh file?)"
+        )
     faces = np.asarray(loaded.faces)
     if faces.min() < 0 or faces.max() >= len(loaded.vertices):
         raise GrasptuneError(
