@@ -382,7 +382,7 @@ def test_cli_errors_are_clear(box_and_can_datasets, tmp_path, capsys):
     assert main(["train", str(box), "--out", str(tmp_path / "m.pt"), "--labels", "sim"]) == 2
     assert "no simulation results" in capsys.readouterr().err
     assert main(["finetune", str(box), "--out", str(tmp_path / "m.pt"), "--scene-views", "-1"]) == 2
-    assert "scene_views must be 0 or more" in capsys.readouterr().err
+    assert "--scene-views (scene_views) must be 0 or more" in capsys.readouterr().err
     mesh = tmp_path / "b.obj"
     trimesh.creation.box((0.05, 0.05, 0.05)).export(mesh)
     assert main(["evaluate", str(mesh), "--model", str(tmp_path / "none.pt")]) == 2

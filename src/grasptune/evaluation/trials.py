@@ -39,6 +39,10 @@ NO_CANDIDATE = "no_candidate"
 """Trial outcome when the sampler finds no collision-free hand in the view."""
 
 
+#: Largest evaluation seed, as training's (numpy's legacy seeding takes 32 bits).
+MAX_EVALUATION_SEED = 2**32 - 1
+
+
 @dataclass(frozen=True)
 class EvaluateConfig:
     """Evaluation settings.
@@ -73,13 +77,15 @@ class EvaluateConfig:
 
     def __post_init__(self) -> None:
         if self.trials < 1:
-            raise GrasptuneError(f"trials must be at least 1, got {self.trials}")
+            raise GrasptuneError(f"--trials (trials) must be at least 1, got {self.trials}")
         if self.num_samples < 1:
             raise GrasptuneError(f"num_samples must be at least 1, got {self.num_samples}")
         if self.ceiling < 0:
-            raise GrasptuneError(f"ceiling must be 0 or more, got {self.ceiling}")
-        if self.seed < 0:
-            raise GrasptuneError(f"seed must be 0 or more, got {self.seed}")
+            raise GrasptuneError(f"--ceiling (ceiling) must be 0 or more, got {self.ceiling}")
+        if not 0 <= self.seed <= MAX_EVALUATION_SEED:
+            raise GrasptuneError(
+                f"--seed (seed) must be between 0 and {MAX_EVALUATION_SEED:,}, got {self.seed}"
+            )
         if self.mass is not None and self.density is not None:
             raise GrasptuneError("give the object's mass or its density, not both")
         if self.mass is not None and not (np.isfinite(self.mass) and self.mass > 0):
@@ -89,7 +95,9 @@ class EvaluateConfig:
                 f"physics must be one of {', '.join(PHYSICS_SETTINGS)}, got {self.physics!r}"
             )
         if self.ceiling_draws == 1 or self.ceiling_draws < 0:
-            raise GrasptuneError(f"ceiling draws must be 0 or at least 2, got {self.ceiling_draws}")
+            raise GrasptuneError(
+                f"--ceiling-draws (ceiling_draws) must be 0 or at least 2, got {self.ceiling_draws}"
+            )
         if self.ceiling_draws and self.physics != "perturbed":
             raise GrasptuneError(
                 "ceiling draws come from the perturbed ranges: use perturbed physics"

@@ -73,7 +73,8 @@ def _epoch_line(record: dict) -> str:
 
 
 def _note_label_sources(datasets, labels: str) -> None:
-    """Say which datasets ``--labels auto`` labels by force closure (they hold no simulation)."""
+    """Say which datasets ``--labels auto`` labelled by force closure (they hold no simulation),
+    after the training (a refused input stays one error line)."""
     if labels != "auto":
         return
     from grasptune.io.dataset import sim_groups
@@ -175,7 +176,6 @@ def register(app: typer.Typer) -> None:
             scene_candidates=scene_candidates,
             seed=seed,
         )
-        _note_label_sources(datasets, labels)
         _run_training(
             lambda cb: train_model(
                 datasets,
@@ -188,6 +188,7 @@ def register(app: typer.Typer) -> None:
             ),
             "training",
         )
+        _note_label_sources(datasets, labels)
 
     @app.command()
     def finetune(
@@ -225,7 +226,6 @@ def register(app: typer.Typer) -> None:
             scene_candidates=scene_candidates,
             seed=seed,
         )
-        _note_label_sources(datasets, labels)
         _run_training(
             lambda cb: finetune_model(
                 datasets,
@@ -240,3 +240,4 @@ def register(app: typer.Typer) -> None:
             ),
             "fine-tuning",
         )
+        _note_label_sources(datasets, labels)

@@ -33,6 +33,7 @@ measured on this project's 2-core CPU:
 from __future__ import annotations
 
 import io
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from importlib import resources
@@ -300,6 +301,11 @@ def load_model(path: str | Path) -> LoadedModel:
     path = Path(path)
     if not path.is_file():
         raise GrasptuneError(f"model file {path} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save's format, which every model file has
+        raise GrasptuneError(
+            f"{path} is not a grasptune model file (not a PyTorch file: give a .pt written by "
+            "grasptune train or finetune)"
+        )
     try:
         payload = safe_load(path)
     except pickle.UnpicklingError as error:

@@ -139,9 +139,13 @@ class DataOptions:
                 f"{self.scene_physics!r}"
             )
         if self.max_grasps is not None and self.max_grasps < 1:
-            raise GrasptuneError(f"max_grasps must be at least 1, got {self.max_grasps}")
+            raise GrasptuneError(
+                f"--max-grasps (max_grasps) must be at least 1, got {self.max_grasps}"
+            )
         if self.scene_views < 0:
-            raise GrasptuneError(f"scene_views must be 0 or more, got {self.scene_views}")
+            raise GrasptuneError(
+                f"--scene-views (scene_views) must be 0 or more, got {self.scene_views}"
+            )
         if self.scene_draws < 1:
             raise GrasptuneError(f"scene_draws must be at least 1, got {self.scene_draws}")
         if not 0 <= self.scene_slip_mid < 0.1:
