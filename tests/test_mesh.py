@@ -36,9 +36,12 @@ def test_components_keep_main_body_and_say_so(tmp_path):
     obj = load_object(box_with_stray(tmp_path / "two.ply", (0.05, 0.05, 0.05), 0.002, 0.2))
     assert len(obj.mesh.faces) == 12
     assert any("main body" in note for note in obj.notes)
-    # a part that overlaps the main body is dropped the same way
+    # a part that overlaps the main body, or touches it, is dropped the same way
     obj = load_object(box_with_stray(tmp_path / "knob.ply", (0.05, 0.05, 0.05), 0.02, 0.03))
     assert len(obj.mesh.faces) == 12 and any("main body" in note for note in obj.notes)
+    obj = load_object(box_with_stray(tmp_path / "two.ply", (0.05, 0.05, 0.05), 0.03, 0.04))
+    assert len(obj.mesh.faces) == 12
+    assert any("parts touching it" in note for note in obj.notes)  # 26 % of the area
 
 
 def test_a_mesh_in_centimetres_is_read_with_units_cm(tmp_path):

@@ -93,21 +93,36 @@ def _read(path: Path) -> trimesh.Trimesh:
     return loaded
 
 
-#: A file whose surface lies more than this share in bodies apart from its largest one (their
-#: bounding boxes do not meet it) holds several objects and is refused; stray specks of a scan
-#: (the shared YCB scans: under 0.01 %) and parts that overlap the main body are dropped.
+#: A file whose surface lies more than this share in bodies apart from its largest one
+#: (:func:`_apart_share`) holds several objects and is refused; stray specks of a scan (the
+#: shared YCB scans: under 0.01 %) are dropped with a note.
 SEPARATE_BODIES_SHARE = 0.05
+
+#: Bodies whose bounds come within this share of the mesh's diagonal of each other may touch
+#: (a model assembled of parts, as pybullet's ``random_urdfs``: their parts lie within 0.11 %
+#: of each other); bodies farther from the main one, directly and through others, lie apart
+#: (objects side by side in one file).
+TOUCHING_GAP = 0.005
 
 
 def _apart_share(mesh, labels: np.ndarray, main: int, areas: np.ndarray) -> float:
-    """Share of the surface area in components whose bounding box misses the main body's."""
+    """Share of the surface area in bodies whose bounding boxes, widened by
+    :data:`TOUCHING_GAP`, do not chain to the main body's."""
     corners = mesh.vertices[mesh.faces]  # (F, 3, 3)
     lo = np.full((len(areas), 3), np.inf)
     hi = np.full((len(areas), 3), -np.inf)
     np.minimum.at(lo, labels, corners.min(axis=1))
     np.maximum.at(hi, labels, corners.max(axis=1))
-    meets = np.all((lo <= hi[main]) & (hi >= lo[main]), axis=1)
-    return float(areas[~meets].sum() / areas.sum())
+    gap = TOUCHING_GAP * float(np.linalg.norm(mesh.extents))
+    near = np.all((lo[:, None] <= hi[None] + gap) & (lo[None] <= hi[:, None] + gap), axis=2)
+    attached = np.zeros(len(areas), dtype=bool)
+    attached[main] = True
+    while True:  # grow the main body's cluster through bounds that meet
+        grown = near[attached].any(axis=0) | attached
+        if (grown == attached).all():
+            break
+        attached = grown
+    return float(areas[~attached].sum() / areas.sum())
 
 
 def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
@@ -234,9 +249,10 @@ def object_from_mesh(
                 "lies in bodies apart from the largest one; give one object per file"
             )
         mesh = mesh.submesh([np.flatnonzero(labels == main)], append=True, repair=False)
+        touching = " (parts touching it: the parts of a model are not joined)" if share > 1 else ""
         notes.append(
             f"kept the main body: dropped {dropped} other component(s) holding {share:.2f}% "
-            "of the surface area"
+            f"of the surface area{touching}"
         )
 
     diagonal = float(np.linalg.norm(mesh.extents))
