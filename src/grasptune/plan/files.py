@@ -325,32 +325,31 @@ def _check_full_image(data: dict, width: int, height: int, path: Path) -> None:
         )
 
 
+def _image_size(data: dict, path: Path, beside: str) -> list[int]:
+    """[width, height] of a CameraInfo-like mapping (``width`` or ``image_width``, ...),
+    checked to be the full image's (no region of interest); ``beside``: the matrix's key."""
+    size = []
+    for name in ("width", "height"):
+        size_key = next((k for k in (name, f"image_{name}") if k in data), None)
+        if size_key is None:
+            raise GrasptuneError(
+                f"{path}: missing the image {name} ('{name}' or 'image_{name}') beside '{beside}'"
+            )
+        size.append(_pixels(data[size_key], size_key, path))
+    _check_full_image(data, *size, path)
+    return size
+
+
 def _intrinsics_from(data: dict, path: Path, rectified: bool = False) -> Intrinsics:
     """The camera of an intrinsics mapping: plain fx, fy, cx, cy, a camera matrix, or with
     ``rectified`` a CameraInfo's projection matrix."""
     if rectified:
         values = tuple(_projection_camera(data, path))
-        size = []
-        for name in ("width", "height"):
-            size_key = next((k for k in (name, f"image_{name}") if k in data), None)
-            if size_key is None:
-                raise GrasptuneError(
-                    f"{path}: missing the image {name} ('{name}' or 'image_{name}')"
-                )
-            size.append(_pixels(data[size_key], size_key, path))
-        _check_full_image(data, *size, path)
+        size = _image_size(data, path, "P")
     elif any(k in data for k in MATRIX_KEYS):
         matrix, key = _camera_matrix(data, path)
         _check_no_distortion(data, path)
-        size = []
-        for name in ("width", "height"):
-            size_key = next((k for k in (name, f"image_{name}") if k in data), None)
-            if size_key is None:
-                raise GrasptuneError(
-                    f"{path}: missing the image {name} ('{name}' or 'image_{name}') beside '{key}'"
-                )
-            size.append(_pixels(data[size_key], size_key, path))
-        _check_full_image(data, *size, path)
+        size = _image_size(data, path, key)
         values = (matrix[0, 0], matrix[1, 1], matrix[0, 2], matrix[1, 2])
     else:
         for key in ("fx", "fy", "cx", "cy", "width", "height"):
