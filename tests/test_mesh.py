@@ -36,12 +36,28 @@ def test_components_keep_main_body_and_say_so(tmp_path):
     obj = load_object(box_with_stray(tmp_path / "two.ply", (0.05, 0.05, 0.05), 0.002, 0.2))
     assert len(obj.mesh.faces) == 12
     assert any("main body" in note for note in obj.notes)
-    # a part that overlaps the main body, or touches it, is dropped the same way
+    # a part that overlaps the main body, or touches it, is joined to it
     obj = load_object(box_with_stray(tmp_path / "knob.ply", (0.05, 0.05, 0.05), 0.02, 0.03))
-    assert len(obj.mesh.faces) == 12 and any("main body" in note for note in obj.notes)
-    obj = load_object(box_with_stray(tmp_path / "two.ply", (0.05, 0.05, 0.05), 0.03, 0.04))
-    assert len(obj.mesh.faces) == 12
-    assert any("parts touching it" in note for note in obj.notes)  # 26 % of the area
+    assert obj.watertight and any("joined 2 touching parts" in n for n in obj.notes)
+    assert obj.mesh.volume == pytest.approx(0.05**3 + 0.02**2 * 0.015, rel=0.01)
+    assert obj.extents[0] == pytest.approx(0.065, rel=0.01)
+
+
+def test_an_assembly_of_parts_a_hair_apart_is_one_body(tmp_path):
+    """As pybullet's random_urdfs: primitives whose faces meet with a seam of 0.01 % of the
+    object's size between them."""
+    base = trimesh.creation.box((0.06, 0.04, 0.02))
+    post = trimesh.creation.cylinder(radius=0.01, height=0.05, sections=32)
+    post.apply_translation((0.0, 0.0, 0.01 + 0.025 + 1e-5))
+    cap = trimesh.creation.box((0.03, 0.03, 0.01))
+    cap.apply_translation((0.0, 0.0, 0.01 + 0.05 + 0.005 + 2e-5))
+    trimesh.util.concatenate([base, post, cap]).export(tmp_path / "assembly.obj")
+    obj = load_object(tmp_path / "assembly.obj")
+    assert obj.watertight and len(obj.mesh.split(only_watertight=False)) == 1
+    assert any("joined 3 touching parts into one body" in n for n in obj.notes)
+    parts = base.volume + post.volume + cap.volume
+    assert parts < obj.mesh.volume < 1.01 * parts  # grown by 0.06 % of the diagonal
+    np.testing.assert_allclose(obj.extents, [0.06, 0.04, 0.08], rtol=0.01)
 
 
 def test_a_mesh_in_centimetres_is_read_with_units_cm(tmp_path):

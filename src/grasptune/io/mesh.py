@@ -94,7 +94,7 @@ def _read(path: Path) -> trimesh.Trimesh:
 
 
 #: A file whose surface lies more than this share in bodies apart from its largest one
-#: (:func:`_apart_share`) holds several objects and is refused; stray specks of a scan (the
+#: (:func:`_attached`) holds several objects and is refused; stray specks of a scan (the
 #: shared YCB scans: under 0.01 %) are dropped with a note.
 SEPARATE_BODIES_SHARE = 0.05
 
@@ -105,9 +105,9 @@ SEPARATE_BODIES_SHARE = 0.05
 TOUCHING_GAP = 0.005
 
 
-def _apart_share(mesh, labels: np.ndarray, main: int, areas: np.ndarray) -> float:
-    """Share of the surface area in bodies whose bounding boxes, widened by
-    :data:`TOUCHING_GAP`, do not chain to the main body's."""
+def _attached(mesh, labels: np.ndarray, main: int, areas: np.ndarray) -> np.ndarray:
+    """(C,) bool, the bodies whose bounding boxes, widened by :data:`TOUCHING_GAP`, chain to
+    the main body's."""
     corners = mesh.vertices[mesh.faces]  # (F, 3, 3)
     lo = np.full((len(areas), 3), np.inf)
     hi = np.full((len(areas), 3), -np.inf)
@@ -122,7 +122,78 @@ def _apart_share(mesh, labels: np.ndarray, main: int, areas: np.ndarray) -> floa
         if (grown == attached).all():
             break
         attached = grown
-    return float(areas[~attached].sum() / areas.sum())
+    return attached
+
+
+#: Each part of an assembly grows by this share of the mesh's diagonal along its vertex
+#: normals before the parts are joined, so that seams up to twice as wide close (the
+#: ``random_urdfs`` parts lie within 0.11 %: 286 of 290 assemblies become one body, their
+#: volume 1.2 % larger, median).
+JOIN_OFFSET = 0.0006
+
+#: Parts holding less than this share of the surface are specks, not parts of an assembly.
+PART_SHARE = 0.01
+
+
+def _join_parts(mesh, labels: np.ndarray, parts: np.ndarray):
+    """The union of the closed bodies ``parts`` (indices into ``labels``) of ``mesh``, each
+    grown by :data:`JOIN_OFFSET` first (manifold3d through trimesh), or None when a part is
+    not closed or the union fails."""
+    import trimesh
+
+    offset = JOIN_OFFSET * float(np.linalg.norm(mesh.extents))
+    grown = []
+    for part in parts:
+        body = mesh.submesh([np.flatnonzero(labels == part)], append=True, repair=False)
+        if not body.is_watertight:
+            return None
+        if body.volume < 0:
+            body.invert()
+        body.vertices = body.vertices + body.vertex_normals * offset
+        grown.append(body)
+    try:
+        joined = trimesh.boolean.union(grown, engine="manifold")
+    except Exception:  # manifold3d missing or refusing the input: keep the main body
+        return None
+    return joined if len(joined.faces) and joined.is_watertight else None
+
+
+def _one_body(mesh, labels: np.ndarray, path) -> tuple:
+    """The object of a mesh of several bodies, and a note on what was done: the parts of an
+    assembly (bodies touching the largest, directly or through others, each over
+    :data:`PART_SHARE` of the surface) joined into one body, specks dropped; refused when much
+    of the surface lies in bodies apart (:data:`SEPARATE_BODIES_SHARE`)."""
+    areas = np.bincount(labels, weights=mesh.area_faces)
+    main = int(np.argmax(areas))
+    attached = _attached(mesh, labels, main, areas)
+    apart = float(areas[~attached].sum() / areas.sum())
+    if apart > SEPARATE_BODIES_SHARE:
+        raise GrasptuneError(
+            f"{path} holds {len(areas)} separate bodies: {100 * apart:.0f}% of its surface lies "
+            "in bodies apart from the largest one; give one object per file"
+        )
+    parts = np.flatnonzero(attached & (areas >= PART_SHARE * areas.sum()))
+    if len(parts) > 1:
+        joined = _join_parts(mesh, labels, parts)
+        if joined is not None:
+            bodies = joined.split(only_watertight=False)
+            body = max(bodies, key=lambda b: b.area)
+            offset = JOIN_OFFSET * float(np.linalg.norm(mesh.extents))
+            rest = 100.0 * (1.0 - body.area / sum(b.area for b in bodies))
+            left = f"; {len(bodies) - 1} body(ies) holding {rest:.2f}% stayed apart" if rest else ""
+            specks = len(areas) - len(parts)
+            dropped = f"; dropped {specks} speck(s)" if specks else ""
+            return body, (
+                f"joined {len(parts)} touching parts into one body (each grown by {offset:.3g} "
+                f"units to close the seams){left}{dropped}"
+            )
+    share = 100.0 * (1.0 - areas[main] / areas.sum())
+    body = mesh.submesh([np.flatnonzero(labels == main)], append=True, repair=False)
+    touching = " (parts touching it could not be joined)" if len(parts) > 1 else ""
+    return body, (
+        f"kept the main body: dropped {len(areas) - 1} other component(s) holding {share:.2f}% "
+        f"of the surface area{touching}"
+    )
 
 
 def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
@@ -238,22 +309,8 @@ def object_from_mesh(
 
     labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, len(mesh.faces))
     if labels.max() > 0:
-        areas = np.bincount(labels, weights=mesh.area_faces)
-        main = int(np.argmax(areas))
-        dropped = len(areas) - 1
-        share = 100.0 * (1.0 - areas[main] / areas.sum())
-        apart = _apart_share(mesh, labels, main, areas)
-        if apart > SEPARATE_BODIES_SHARE:
-            raise GrasptuneError(
-                f"{path} holds {dropped + 1} separate bodies: {100 * apart:.0f}% of its surface "
-                "lies in bodies apart from the largest one; give one object per file"
-            )
-        mesh = mesh.submesh([np.flatnonzero(labels == main)], append=True, repair=False)
-        touching = " (parts touching it: the parts of a model are not joined)" if share > 1 else ""
-        notes.append(
-            f"kept the main body: dropped {dropped} other component(s) holding {share:.2f}% "
-            f"of the surface area{touching}"
-        )
+        mesh, note = _one_body(mesh, labels, path)
+        notes.append(note)
 
     diagonal = float(np.linalg.norm(mesh.extents))
     scale = UNIT_SCALES.get(units, 1.0)
