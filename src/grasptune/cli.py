@@ -387,10 +387,9 @@ def main(argv: list[str] | None = None) -> int:
     line's own (an unknown option, a value that is not a number: Typer's usage errors, status 2,
     with the command whose ``--help`` lists the options).
     """
-    from grasptune.console import INTERRUPT_REPORTED
-    from grasptune.interrupts import interrupted
+    from grasptune.interrupts import forget_reports, interrupted, reported
 
-    INTERRUPT_REPORTED.clear()  # this command's, not an earlier main()'s in the same process
+    forget_reports()  # this command's, not an earlier main()'s in the same process
     try:
         _import_held(sys.argv[1:] if argv is None else argv)
         status = app(args=argv, prog_name="grasptune", standalone_mode=False)
@@ -404,27 +403,26 @@ def main(argv: list[str] | None = None) -> int:
         command = context.command_path if context is not None else "grasptune"
         print(f"grasptune: error: {exc.format_message()} (see {command} --help)", file=sys.stderr)
         return exc.exit_code
-    except typer.Abort:
-        print("grasptune: interrupted", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:  # before a command's own handling began (start-up, parsing)
-        print("grasptune: interrupted", file=sys.stderr)
-        return 130
+    except (typer.Abort, KeyboardInterrupt):  # before a command's own handling (start-up)
+        return _interrupted()
     except Exception:
         if not interrupted():
             raise
         # Ctrl-C broke an import (a C extension's "initialization failed") or a library
         # caught it and failed later: the interrupt is what happened.
-        print("grasptune: interrupted", file=sys.stderr)
-        return 130
+        return _interrupted()
     status = status if isinstance(status, int) else 0
-    if status == 130 and not INTERRUPT_REPORTED:  # Typer's silent 130 for an interrupt
-        print("grasptune: interrupted", file=sys.stderr)
+    if status == 130 and not reported():  # Typer's silent 130 for an interrupt
+        return _interrupted()
     if status == 0 and interrupted():  # a library swallowed the interrupt; the work is done
-        print("grasptune: interrupted after the command had finished (its output is complete)",
-              file=sys.stderr)  # fmt: skip
-        return 130
+        return _interrupted("after the command had finished (its output is complete)")
     return status
+
+
+def _interrupted(when: str = "") -> int:
+    """Say that Ctrl-C ended the command (``when``: more of it) and give its exit status."""
+    print(f"grasptune: interrupted {when}".rstrip(), file=sys.stderr)
+    return 130
 
 
 def entry_point() -> None:

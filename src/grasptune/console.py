@@ -50,12 +50,6 @@ def interrupts_held():
         raise KeyboardInterrupt
 
 
-#: The interrupt messages :func:`exit_on_interrupt` printed in this process: Typer turns an
-#: interrupt outside such a block into exit status 130 silently, and ``grasptune.cli.main``
-#: says it then.
-INTERRUPT_REPORTED: list[str] = []
-
-
 @contextmanager
 def exit_on_interrupt(bar, message: str = "interrupted"):
     """Turn Ctrl-C inside the block into one stderr line and exit status 130.
@@ -66,12 +60,14 @@ def exit_on_interrupt(bar, message: str = "interrupted"):
     """
     import typer
 
+    from grasptune.interrupts import report
+
     try:
         yield
     except KeyboardInterrupt:
         bar.stop()
         print(f"grasptune: {message}", file=sys.stderr)
-        INTERRUPT_REPORTED.append(message)
+        report(message)
         raise typer.Exit(130) from None
 
 

@@ -13,6 +13,7 @@ an interrupt caused, and an interrupt a library swallowed, from any other outcom
 from __future__ import annotations
 
 _received: list[int] = []
+_reported: list[str] = []
 
 
 def interrupted() -> bool:
@@ -24,3 +25,20 @@ def on_interrupt(number, frame) -> None:
     """SIGINT handler: record the interrupt, then raise it as Python's own handler does."""
     _received.append(number)
     raise KeyboardInterrupt
+
+
+def report(message: str) -> None:
+    """Record that a command printed its own interrupt ``message`` (Typer turns an interrupt
+    outside such a command's handling into exit status 130 silently, and
+    :func:`grasptune.cli.main` says it then)."""
+    _reported.append(message)
+
+
+def reported() -> bool:
+    """Whether a command printed its interrupt message since :func:`forget_reports`."""
+    return bool(_reported)
+
+
+def forget_reports() -> None:
+    """Start a new command: no interrupt message printed yet."""
+    _reported.clear()

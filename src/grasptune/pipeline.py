@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from grasptune import defaults
-from grasptune.constants import CONTACT_MODELS, MASS_RANGE, MAX_LABELLED_FRICTION, MESH_UNITS
+from grasptune.constants import CONTACT_MODELS, MASS_RANGE, MAX_LABELLED_FRICTION
 from grasptune.errors import GrasptuneError
+from grasptune.io.mesh import check_units
 from grasptune.io.paths import check_output_path, folder_writable  # noqa: F401 (re-exported)
 
 METHODS = ("orientation", "antipodal")
@@ -84,10 +85,7 @@ class GenerateConfig:
         _within("num_rolls", self.num_rolls, 2, 1024, integer=True)
         _within("max_friction", self.max_friction, 0.05, MAX_LABELLED_FRICTION)
         _within("normal_radius", self.normal_radius, 0.0, 10.0, "mm")
-        if self.units not in MESH_UNITS:
-            raise GrasptuneError(
-                f"unknown --units '{self.units}'; use one of: {', '.join(MESH_UNITS)}"
-            )
+        check_units(self.units)
         if self.contact_model not in CONTACT_MODELS:
             raise GrasptuneError(
                 f"unknown --contacts '{self.contact_model}'; use one of: "

@@ -93,6 +93,12 @@ def _read(path: Path) -> trimesh.Trimesh:
     return loaded
 
 
+def check_units(units: str) -> None:
+    """Refuse units a mesh file cannot be read in (:data:`~grasptune.constants.MESH_UNITS`)."""
+    if units not in MESH_UNITS:
+        raise GrasptuneError(f"unknown --units '{units}'; use one of: {', '.join(MESH_UNITS)}")
+
+
 #: A file whose surface lies more than this share in bodies apart from its largest one
 #: (:func:`_attached`) holds several objects and is refused; stray specks of a scan (the
 #: shared YCB scans: under 0.01 %) are dropped with a note.
@@ -135,13 +141,12 @@ JOIN_OFFSET = 0.0006
 PART_SHARE = 0.01
 
 
-def _join_parts(mesh, labels: np.ndarray, parts: np.ndarray):
+def _join_parts(mesh, labels: np.ndarray, parts: np.ndarray, offset: float):
     """The union of the closed bodies ``parts`` (indices into ``labels``) of ``mesh``, each
-    grown by :data:`JOIN_OFFSET` first (manifold3d through trimesh), or None when a part is
+    grown by ``offset`` (mesh units) first (manifold3d through trimesh), or None when a part is
     not closed or the union fails."""
     import trimesh
 
-    offset = JOIN_OFFSET * float(np.linalg.norm(mesh.extents))
     grown = []
     for part in parts:
         body = mesh.submesh([np.flatnonzero(labels == part)], append=True, repair=False)
@@ -173,12 +178,12 @@ def _one_body(mesh, labels: np.ndarray, path) -> tuple:
             "in bodies apart from the largest one; give one object per file"
         )
     parts = np.flatnonzero(attached & (areas >= PART_SHARE * areas.sum()))
+    offset = JOIN_OFFSET * float(np.linalg.norm(mesh.extents))
     if len(parts) > 1:
-        joined = _join_parts(mesh, labels, parts)
+        joined = _join_parts(mesh, labels, parts, offset)
         if joined is not None:
             bodies = joined.split(only_watertight=False)
             body = max(bodies, key=lambda b: b.area)
-            offset = JOIN_OFFSET * float(np.linalg.norm(mesh.extents))
             rest = 100.0 * (1.0 - body.area / sum(b.area for b in bodies))
             left = f"; {len(bodies) - 1} body(ies) holding {rest:.2f}% stayed apart" if rest else ""
             specks = len(areas) - len(parts)
@@ -204,8 +209,7 @@ def load_object(path: str | Path, units: str = "auto") -> ObjectModel:
         units: ``"m"``, ``"mm"`` or ``"auto"`` (millimetres detected by size, then rescaled).
     """
     path = Path(path)
-    if units not in MESH_UNITS:
-        raise GrasptuneError(f"unknown units '{units}'; use one of: {', '.join(MESH_UNITS)}")
+    check_units(units)
     if not path.exists():
         raise GrasptuneError(f"object file not found: {path}")
     if not path.is_file():
@@ -272,8 +276,7 @@ def object_from_mesh(
     """
     import trimesh
 
-    if units not in MESH_UNITS:
-        raise GrasptuneError(f"unknown units '{units}'; use one of: {', '.join(MESH_UNITS)}")
+    check_units(units)
     if not isinstance(mesh, trimesh.Trimesh):
         raise GrasptuneError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
     path = label or name
