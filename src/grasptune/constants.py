@@ -27,9 +27,10 @@ CONTACT_MODELS = ("pads", "centre-line")
 #: An object's mass, kg: the range a dataset stores (``--mass``).
 MASS_RANGE = (1e-4, 100.0)
 
-#: The lightest object the trial's physics resolves, kg: a 5 cm box held 45 % of 300 grasps
-#: at 5-50 g, 40 % at 2 g, 26 % at 1 g and 6 % at 0.1 g (the rest unstable or never
-#: stalling); a 2 cm cube 86-88 % at 5-20 g, 78 % at 2 g (``/work/exp/light/sweep.py``).
+#: The lightest object the trial's physics resolves, kg: below a few grams, against fingers of
+#: 30 g and a 0.7 kg hand, a box's held share falls with its mass and its trials turn unstable
+#: or never stall, though a lighter box is no harder to hold (a scratch sweep of 0.1-50 g; the
+#: refusal is tested in ``tests/test_sim.py``).
 MIN_SIMULATED_MASS = 0.005
 
 #: Densities a mass may imply, kg/m^3 (``--density`` too): lighter than air, or denser than

@@ -132,9 +132,9 @@ def _attached(mesh, labels: np.ndarray, main: int, areas: np.ndarray) -> np.ndar
 
 
 #: Each part of an assembly grows by this share of the mesh's diagonal along its vertex
-#: normals before the parts are joined, so that seams up to twice as wide close (the
-#: ``random_urdfs`` parts lie within 0.11 %: 286 of 290 assemblies become one body, their
-#: volume 1.2 % larger, median).
+#: normals before the parts are joined, so that seams up to twice as wide close (the parts of
+#: pybullet's ``random_urdfs`` lie closer than that); the body comes out about a percent
+#: larger in volume.
 JOIN_OFFSET = 0.0006
 
 #: Parts holding less than this share of the surface are specks, not parts of an assembly.
