@@ -94,6 +94,12 @@ def test_perturbed_physics_is_seeded_and_paired(brick_trials):
     fc, worst = with_k["fc"]["records"], with_k["worst"]["records"]
     for a, b in zip(fc, worst):
         assert a["physics"] == b["physics"]  # both models meet the same physics per trial
+    for a, b in zip(fc, worst):
+        assert a["camera"] == b["camera"]  # and the same camera
+        # the camera drawn from the perturbed ranges, as the record says it
+        assert PERTURBED.distance[0] - 1e-9 <= a["camera"]["distance"] <= PERTURBED.distance[1]
+        lo, hi = PERTURBED.elevation_deg
+        assert lo - 1e-6 <= a["camera"]["elevation_deg"] <= hi + 1e-6
     frictions = [r["physics"]["friction"] for r in fc]
     assert len(set(frictions)) == len(frictions)
     assert evaluation_draw("perturbed", 5, 1) == evaluation_draw("perturbed", 5, 1)

@@ -157,6 +157,7 @@ class TrialView:
         scene: the posed object on the table.
         camera: (4, 4) camera-to-world pose, OpenCV frame.
         sensor: the depth-noise model with the trial's noise scale.
+        target: (3,) the point the camera looks at, metres, world frame.
     """
 
     rng: np.random.Generator
@@ -165,6 +166,16 @@ class TrialView:
     scene: Any
     camera: np.ndarray
     sensor: Any
+    target: np.ndarray
+
+    def camera_record(self) -> dict:
+        """The camera as a trial record gives it: ``distance`` to the point it looks at
+        (metres) and ``elevation_deg``, the optical axis's angle below the horizontal."""
+        axis = self.camera[:3, 2]
+        return {
+            "distance": float(np.linalg.norm(self.camera[:3, 3] - self.target)),
+            "elevation_deg": float(np.degrees(np.arcsin(np.clip(-axis[2], -1.0, 1.0)))),
+        }
 
 
 def trial_view(sim, mesh, config: EvaluateConfig, trial: int, sensor) -> TrialView:
@@ -188,7 +199,7 @@ def trial_view(sim, mesh, config: EvaluateConfig, trial: int, sensor) -> TrialVi
     target = scene.vertices.mean(axis=0) + np.asarray(draw.aim_offset)
     camera = view_camera(target, rng, draw.distance, draw.elevation_deg)
     scaled = replace(sensor, noise_scale=sensor.noise_scale * draw.noise_scale)
-    return TrialView(rng, draw, pose, scene, camera, scaled)
+    return TrialView(rng, draw, pose, scene, camera, scaled, target)
 
 
 TrialFn = Callable[[str, int, dict], None]
@@ -283,6 +294,7 @@ def evaluate_object(
                 "trial": trial,
                 "candidates": 0,
                 "physics": draw.to_dict(),
+                "camera": view.camera_record(),
                 "span_at_centre": span,
                 "wider_than_opening": bool(span > gripper.max_opening),
             }
