@@ -60,12 +60,33 @@ def test_sources_expand_folders_globs_and_lists(objects_dir, tmp_path):
     assert [p.name for p in expand_sources([listing])] == ["box.obj", "can.stl"]
 
 
-def test_two_files_with_one_name_are_refused(objects_dir, tmp_path):
+def test_files_sharing_a_stem_are_named_by_the_folders_that_differ(objects_dir, tmp_path):
     other = tmp_path / "other"
     other.mkdir()
     trimesh.creation.box((0.04, 0.04, 0.04)).export(other / "box.ply")
+    names = [o.name for o in batch_objects([objects_dir, other])]
+    assert names == ["objects-box", "can", "other-box"]
+    # YCB's layout: one textured.obj per object, two folders deep
+    for name in ("002_master_chef_can", "003_cracker_box"):
+        folder = tmp_path / "ycb" / name / "google_16k"
+        folder.mkdir(parents=True)
+        trimesh.creation.box((0.05, 0.05, 0.05)).export(folder / "textured.obj")
+    ycb = batch_objects([str(tmp_path / "ycb" / "*" / "google_16k" / "textured.obj")])
+    assert [o.name for o in ycb] == ["002_master_chef_can-textured", "003_cracker_box-textured"]
+    # one nested below the other: the outer keeps its stem
+    nested = tmp_path / "other" / "deeper"
+    nested.mkdir()
+    trimesh.creation.box((0.04, 0.04, 0.04)).export(nested / "box.ply")
+    names = [o.name for o in batch_objects([other / "box.ply", nested / "box.ply"])]
+    assert names == ["box", "deeper-box"]
+    # the same file twice is one object
+    assert len(batch_objects([other / "box.ply", other / "box.ply"])) == 1
+
+
+def test_two_files_in_one_folder_with_one_stem_are_refused(objects_dir):
+    trimesh.creation.box((0.04, 0.04, 0.04)).export(objects_dir / "box.ply")
     with pytest.raises(GrasptuneError, match="same name 'box'"):
-        batch_objects([objects_dir, other])
+        batch_objects([objects_dir / "box.obj", objects_dir / "box.ply"])
 
 
 def test_masses_come_from_a_csv(objects_dir, tmp_path):

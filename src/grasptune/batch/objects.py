@@ -1,13 +1,17 @@
 """Which objects a batch holds: mesh files from folders, globs and list files, with masses.
 
-Every object has a unique name (its file stem; two files with one stem are refused, since their
-datasets would share a name) and an optional mass (kg) from a CSV of ``name,mass_kg`` rows.
+Every object has a unique name, the stem of its dataset: its file stem, or, where several files
+share a stem (YCB's ``<object>/google_16k/textured.obj``, ShapeNet's ``.../models/
+model_normalized.obj``), the folders that tell them apart before it
+(``002_master_chef_can-textured``). It has an optional mass (kg) from a CSV of
+``name,mass_kg`` rows.
 """
 
 from __future__ import annotations
 
 import csv
 import glob
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +29,7 @@ class BatchObject:
     """One object of a batch.
 
     Attributes:
-        name: unique name (file stem), the dataset's stem.
+        name: unique name (:func:`object_names`), the dataset's stem.
         path: the mesh file.
         mass: its mass, kg, or None (the simulation's default density).
     """
@@ -176,27 +180,65 @@ def unmatched_masses(objects: list[BatchObject], masses: dict[str, float]) -> li
     return sorted(name for name in masses if name not in names)
 
 
-def batch_objects(
-    sources: list[str | Path], masses: dict[str, float] | None = None
-) -> list[BatchObject]:
-    """The batch's objects: :func:`expand_sources`, named by stem, with their masses.
+def object_names(files: list[Path]) -> list[str]:
+    """A unique name for each of ``files`` (distinct files): its stem, or, for files sharing a
+    stem, the folders of its path that the others of that stem do not share (those at the start
+    and at the end of the paths that all of them share left out), then the stem, joined by
+    ``-``: ``ycb/002_master_chef_can/google_16k/textured.obj`` and
+    ``ycb/003_cracker_box/google_16k/textured.obj`` are ``002_master_chef_can-textured`` and
+    ``003_cracker_box-textured``.
 
     Raises:
-        GrasptuneError: when two files share a stem.
+        GrasptuneError: when two files still get one name.
     """
-    files = expand_sources(sources)
-    masses = masses or {}
+    by_stem: dict[str, list[int]] = {}
+    for i, path in enumerate(files):
+        by_stem.setdefault(path.stem, []).append(i)
+    names = [path.stem for path in files]
+    for stem, group in by_stem.items():
+        if len(group) < 2:
+            continue
+        folders = [Path(os.path.abspath(files[i])).parent.parts for i in group]
+        start = _shared_length(folders)
+        end = _shared_length([f[start:][::-1] for f in folders])
+        for i, parts in zip(group, folders):
+            names[i] = "-".join([*parts[start : len(parts) - end], stem])
     seen: dict[str, Path] = {}
-    objects = []
-    for path in files:
-        name = path.stem
+    for name, path in zip(names, files):
         if name in seen:
-            if seen[name].resolve() == path.resolve():
-                continue  # the same file named twice
             raise GrasptuneError(
                 f"{seen[name]} and {path} have the same name {name!r}; their datasets would "
                 "collide: rename one"
             )
         seen[name] = path
-        objects.append(BatchObject(name, path, masses.get(name)))
-    return objects
+    return names
+
+
+def _shared_length(sequences: list[tuple[str, ...]]) -> int:
+    """How many leading items all of ``sequences`` share."""
+    shortest = min(len(s) for s in sequences)
+    for k in range(shortest):
+        if len({s[k] for s in sequences}) > 1:
+            return k
+    return shortest
+
+
+def batch_objects(
+    sources: list[str | Path], masses: dict[str, float] | None = None
+) -> list[BatchObject]:
+    """The batch's objects: :func:`expand_sources`, each file once, named by
+    :func:`object_names`, with their masses.
+
+    Raises:
+        GrasptuneError: when two files get one name.
+    """
+    files: list[Path] = []
+    seen: set[Path] = set()
+    for path in expand_sources(sources):
+        if path.resolve() not in seen:  # the same file named twice counts once
+            seen.add(path.resolve())
+            files.append(path)
+    masses = masses or {}
+    return [
+        BatchObject(name, path, masses.get(name)) for name, path in zip(object_names(files), files)
+    ]
