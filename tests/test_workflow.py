@@ -116,6 +116,25 @@ def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run
         "report": "ran",
     }
     assert summary["evaluation"]["before"]["trials"] == 3
+    # only the third trial ran: the first two are the finished evaluation's (trial t is seeded
+    # by (seed, t) alone)
+    assert "evaluate: 2 trials read from the last evaluation" in hooks.notes
+    first = json.loads((run_dir / "evaluation.json").read_text())["results"]
+    more = json.loads((copy / "evaluation.json").read_text())["results"]
+    for model in ("before", "after"):
+        assert more[model]["records"][:2] == first[model]["records"]
+    # fewer trials: the first of them, none run again
+    hooks = Recorder()
+    fewer = run_object(box_mesh, copy, replace(SMALL, trials=1), hooks)
+    assert "evaluate: 1 trials read from the last evaluation" in hooks.notes
+    assert fewer["evaluation"]["before"]["trials"] == 1
+    # records edited by hand are not trusted: every trial runs again
+    edited = json.loads((copy / "evaluation.json").read_text())
+    edited["results"]["before"]["records"][0]["success"] ^= True
+    (copy / "evaluation.json").write_text(json.dumps(edited))
+    hooks = Recorder()
+    run_object(box_mesh, copy, replace(SMALL, trials=2), hooks)
+    assert not any("read from" in note for note in hooks.notes)
 
 
 def test_an_interrupted_evaluation_continues_from_its_checkpoint(

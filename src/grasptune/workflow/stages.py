@@ -7,6 +7,7 @@ through :class:`RunHooks` and never print.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Callable
@@ -253,8 +254,6 @@ class Stage:
 
 def _capture_sha(source: Path) -> str:
     """Hash of every file of a capture folder (names and bytes, in sorted order)."""
-    import hashlib
-
     folder = source if source.is_dir() else source.parent
     digest = hashlib.sha256()
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
@@ -557,25 +556,50 @@ def _evaluation_units(ctx: RunContext) -> str:
 
 
 def _evaluate_key(ctx: RunContext) -> str:
+    return stage_key({**_trial_settings(ctx), "trials": ctx.config.trials})
+
+
+def _trial_settings(ctx: RunContext) -> dict:
+    """What the evaluation's trials depend on: everything but their number (trial t is seeded by
+    ``(seed, t)`` alone, so the first trials of a run with more or fewer are the same)."""
     obj, _ = evaluation_object(ctx)
-    return stage_key(
-        {
-            "stage": "evaluate",
-            "object": file_sha256(obj),
-            "base": file_sha256(base_model_path(ctx)),
-            "model": ctx.state.output_sha("finetune", ctx.rel(ctx.layout.model)),
-            "trials": ctx.config.trials,
-            "seed": ctx.config.seed,
-            "gripper": ctx.config.gripper,
-            "mass": ctx.config.mass,
-            "density": ctx.config.density,
-            "ceiling": ctx.config.ceiling,
-            "physics": ctx.config.physics,
-            # only when given, so that the runs made before the option keep their evaluation
-            **({"units": ctx.config.units} if ctx.config.units != defaults.MESH_UNITS else {}),
-            "v": code_version(),
-        }
-    )
+    return {
+        "stage": "evaluate",
+        "object": file_sha256(obj),
+        "base": file_sha256(base_model_path(ctx)),
+        "model": ctx.state.output_sha("finetune", ctx.rel(ctx.layout.model)),
+        "seed": ctx.config.seed,
+        "gripper": ctx.config.gripper,
+        "mass": ctx.config.mass,
+        "density": ctx.config.density,
+        "ceiling": ctx.config.ceiling,
+        "physics": ctx.config.physics,
+        # only when given, so that the runs made before the option keep their evaluation
+        **({"units": ctx.config.units} if ctx.config.units != defaults.MESH_UNITS else {}),
+        "v": code_version(),
+    }
+
+
+def _finished_evaluation(ctx: RunContext, key: str) -> dict[str, list[dict]]:
+    """The first ``trials`` trials of the run's finished evaluation (``evaluation.json``) if its
+    trials were run with the settings ``key`` (:func:`_trial_settings`) and are as the run wrote
+    them (:func:`_records_digest`), so that a run asked for more trials runs only the new ones
+    (empty if none, other settings or records changed since)."""
+    try:
+        finished = json.loads(ctx.layout.evaluation.read_text())
+        if finished.get("trial_settings") != key:
+            return {}
+        records = {name: finished["results"][name]["records"] for name in EVALUATED}
+        if finished.get("records_sha256") != _records_digest(records):
+            return {}
+    except (OSError, json.JSONDecodeError, AttributeError, KeyError, TypeError):
+        return {}
+    return {name: trials[: ctx.config.trials] for name, trials in records.items()}
+
+
+def _records_digest(records: dict[str, list[dict]]) -> str:
+    """sha256 of an evaluation's records (model name → trial records), as JSON."""
+    return hashlib.sha256(json.dumps(records, sort_keys=True).encode()).hexdigest()
 
 
 def _partial_evaluation(path: Path, key: str) -> dict[str, list[dict]]:
@@ -610,11 +634,18 @@ def _evaluate(ctx: RunContext) -> StageOutput:
     from grasptune.plan.scoring import NetworkScorer
 
     obj, why = evaluation_object(ctx)
-    key = _evaluate_key(ctx)
+    key = stage_key(_trial_settings(ctx))
     partial = ctx.layout.root / ".evaluation.partial.jsonl"
     completed = _partial_evaluation(partial, key)
     if completed:
+        completed = {name: records[: ctx.config.trials] for name, records in completed.items()}
         ctx.hooks.note(f"evaluate: {len(completed['before'])} trials read from the checkpoint")
+    else:
+        completed = _finished_evaluation(ctx, key)
+        if completed:
+            ctx.hooks.note(
+                f"evaluate: {len(completed['before'])} trials read from the last evaluation"
+            )
     rows = [dict(zip(EVALUATED, pair)) for pair in zip(*(completed.get(n, []) for n in EVALUATED))]
     from grasptune.io.dataset import atomic_path
 
@@ -659,6 +690,10 @@ def _evaluate(ctx: RunContext) -> StageOutput:
             "seed": config.seed,
             "ceiling_k": config.ceiling,
             "physics": config.physics,
+            "trial_settings": key,
+            "records_sha256": _records_digest(
+                {name: results[name]["records"] for name in EVALUATED}
+            ),
             "paired": paired_comparison(results["before"]["records"], results["after"]["records"]),
             "models": {"before": str(base_model_path(ctx)), "after": str(ctx.layout.model)},
             "results": results,
