@@ -220,6 +220,30 @@ def test_no_hand_enters_a_standing_box_at_320_x_240(planner):
     assert hand_depth_in(coarse["mesh"], planned.poses_base, planner.gripper) < HAND_TOLERANCE
 
 
+FINGER_BODY = 0.01
+"""Deeper than this into the object, a finger's body is in it (the fingers are 20 mm thick)."""
+
+
+@pytest.mark.parametrize("azimuth_deg", [0.0, 20.0, 80.0, 100.0, 170.0])
+def test_no_finger_ends_just_behind_a_face_the_camera_saw(planner, azimuth_deg):
+    """A hand closing along a seen face's normal, with that face just inside one finger's inner
+    face, has that finger's body in the box's unseen inside. The hidden-finger test samples the
+    fingers' outer faces too, so no planned hand has a finger in the 5 x 7 x 6 cm box; with the
+    inner faces alone, at four of these five views a hand among the best four had a finger
+    21-25 mm inside it."""
+    view = box_view(D435_COLOUR_640, extents=(0.05, 0.07, 0.06), azimuth_deg=azimuth_deg)
+    planned = planner.plan(
+        depth=view["depth"],
+        intrinsics=D435_COLOUR_640,
+        camera_pose=view["camera_to_base"],
+        table=[0.0, 0.0, 1.0, 0.0],
+        top=None,
+        seed=1,
+    )
+    assert len(planned) > 20
+    assert hand_depth_in(view["mesh"], planned.poses_base, planner.gripper) < FINGER_BODY
+
+
 def test_the_isolated_point_radius_stays_5_mm_at_the_simulated_views():
     """The simulated views (640 x 480, 0.4-0.8 m) keep the fixed radius; a bare cloud's is
     measured from its own spacing."""

@@ -107,17 +107,21 @@ OCCLUSION_MARGIN = 0.01
 """Depth behind the measured surface beyond which a point counts as hidden by it, metres (well
 over the sensor's 1–2 mm noise at 0.45–0.7 m, and over the 3 mm voxels)."""
 FINGER_FACE_SAMPLES = (6, 3)
-"""Points over each finger's inner face along x (palm face to tip) and z (across the pad)."""
+"""Points over each face of a finger tested along x (palm face to tip) and z (across the pad)."""
 
 
 def hidden_finger_points(
     cloud: SceneCloud, rotations: np.ndarray, origins: np.ndarray, gripper: GripperSpec
 ) -> np.ndarray:
-    """How many points of the fingers' inner faces lie in space the camera could not see.
+    """How many points of the fingers' inner and outer faces lie in space the camera could not
+    see.
 
     A point is hidden when it projects onto a valid depth pixel and lies more than
     :data:`OCCLUSION_MARGIN` behind the surface measured there: something the camera saw is in
-    front of it, and what is behind that is unknown (most often the rest of the object).
+    front of it, and what is behind that is unknown (most often the rest of the object). The
+    outer faces count because a finger whose inner face lies just behind a seen face (within the
+    margin: a hand closing along that face's normal with the face just inside the finger) has
+    its body in the object's unseen inside.
 
     Args:
         cloud: a cloud made from a depth image (it keeps the image).
@@ -126,7 +130,7 @@ def hidden_finger_points(
         gripper: the hand.
 
     Returns:
-        (M, 2) int, hidden inner-face points of the −y and +y fingers.
+        (M, 2) int, hidden points of the −y and +y fingers (of 2 × 18 each).
     """
     if cloud.depth is None or cloud.intrinsics is None or cloud.camera_to_world is None:
         raise GrasptuneError("this cloud has no depth image (make it with cloud_from_depth)")
@@ -134,7 +138,12 @@ def hidden_finger_points(
     xs = np.linspace(gripper.finger_base_x, gripper.pad_length / 2, nx)
     zs = np.linspace(-gripper.pad_width / 2, gripper.pad_width / 2, nz)
     grid_x, grid_z = (a.ravel() for a in np.meshgrid(xs, zs, indexing="ij"))
-    sides = np.array([-1.0, 1.0])[:, None] * (gripper.max_opening / 2)  # (2, 1): −y, +y finger
+    # Each finger's inner face and outer face: a finger whose inner face lies just behind a
+    # surface the camera saw (within the margin) has its body deep in the unseen side.
+    faces_y = np.array([0.0, gripper.finger_thickness]) + gripper.max_opening / 2
+    grid_x, grid_z = np.tile(grid_x, 2), np.tile(grid_z, 2)
+    grid_y = np.repeat(faces_y, nx * nz)
+    sides = np.array([-1.0, 1.0])[:, None] * grid_y  # (2, K): −y, +y finger
     local = np.stack(np.broadcast_arrays(grid_x, sides, grid_z), axis=-1)  # (2, K, 3) grasp frame
     world = origins[:, None, None] + np.einsum("mij,fkj->mfki", rotations, local)  # (M,2,K,3)
     pose = cloud.camera_to_world
@@ -246,8 +255,9 @@ def sample_candidates(
             the normal, so at the silhouette a hand may come in from the object's far side,
             where its fingers meet faces the camera never saw. The training views obey the same
             limit (:data:`grasptune.constants.MAX_APPROACH_VIEW_ANGLE`).
-        max_hidden_points: most points of a finger's inner face (of 18) that may lie in space
-            the camera could not see (:func:`hidden_finger_points`); None turns the test off,
+        max_hidden_points: most points of a finger's inner and outer faces (of 36) that may
+            lie in space the camera could not see (:func:`hidden_finger_points`); None turns
+            the test off,
             and so does a cloud without a depth image. The cloud test only knows the surfaces
             the camera saw, so a finger may end inside the object's hidden side: measured over
             8 views each of the foam brick, mustard bottle and potted meat can, 32–38 % of
