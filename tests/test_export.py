@@ -352,13 +352,17 @@ def test_acronym_with_simulation(sim_dataset, tmp_path):
     out = tmp_path / "sim.h5"
     result = export_dataset(sim_dataset, out, "acronym")
     assert result.score_source == "sim:default"
-    assert any("not simulated" in note for note in result.notes)
+    # the 10 grasps past simulate --limit have no outcome: left out, not written as failures
+    assert any("10 grasp(s) were not simulated" in note for note in result.notes)
+    assert result.num_grasps == 90
     data = files.read_acronym(out)
     flex = data["qualities"]["flex"]
     assert set(flex) == {"object_in_gripper", *files.ACRONYM_MOTION_KEYS}
     np.testing.assert_array_equal(flex["object_in_gripper"][:60], 1)
     np.testing.assert_array_equal(flex["object_in_gripper"][60:], 0)
-    assert np.isnan(flex["object_motion_during_shaking_linear"][90:]).all()
+    assert len(flex["object_in_gripper"]) == len(data["transforms"]) == 90
+    assert np.isfinite(flex["object_motion_during_shaking_linear"]).all()
+    np.testing.assert_array_equal(data["qualities"]["grasptune"]["index"], np.arange(90))
     assert data["object"]["mass"] == 0.12 and data["object"]["friction"] == 1.0
     assert data["object"]["density"] == 500.0
     assert data["object"]["inertia"].shape == (3, 3)
@@ -394,7 +398,8 @@ def test_pointnetgpd_file_layout_and_round_trip(dataset, sim_dataset, tmp_path):
     arrays = files.read_pointnetgpd(out)
     assert np.all(arrays["grasps"][60:80, 10] == 2.0)
     np.testing.assert_array_equal(arrays["grasps"][:60, 10], rows[:60, 10])
-    np.testing.assert_array_equal(arrays["grasps"][80:, 10], rows[80:, 10])
+    np.testing.assert_array_equal(arrays["grasps"][80:, 10], rows[80:90, 10])
+    np.testing.assert_array_equal(arrays["index"], np.arange(90))  # the unsimulated left out
     np.testing.assert_array_equal(arrays["sim_failure"][60:80], FAILURE_REASONS.index("dropped"))
 
 
@@ -419,7 +424,7 @@ def test_graspnet_scores_follow_the_simulation(sim_dataset, tmp_path):
     sim = read_sim(sim_dataset)
     auto = tmp_path / "auto.npy"
     export_dataset(sim_dataset, auto, "graspnet")
-    np.testing.assert_allclose(np.load(auto)[:, 0], sim["score"], atol=1e-7)
+    np.testing.assert_allclose(np.load(auto)[:, 0], sim["score"][:90], atol=1e-7)
     static = tmp_path / "fc.npy"
     export_dataset(sim_dataset, static, "graspnet", scores="force-closure")
     with h5py.File(sim_dataset) as f:
@@ -517,7 +522,7 @@ def test_cli_options(run, sim_dataset, tmp_path):
     assert "scores from sim:default" in " ".join(err.split())
     data = files.read_acronym(out)
     grasps, _ = read_grasps(sim_dataset)
-    local = to_local(data["transforms"], grasps.contacts)
+    local = to_local(data["transforms"], grasps.contacts[:90])  # the simulated ones
     np.testing.assert_allclose(local[..., 2], 0.120, atol=1e-9)
     out = tmp_path / "g.npy"
     code, _, err = run("export", sim_dataset, "-f", "graspnet", "-o", out, "--object-id", 12,

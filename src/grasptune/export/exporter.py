@@ -7,10 +7,14 @@ Scores (``scores``):
 * ``force-closure``: only the static annotation;
 * ``sim``: the simulation's results (an error when there are none).
 
+With simulation scores, every format holds only the simulated grasps: those past ``simulate
+--limit`` have no outcome and are left out (a note says how many; ``--scores force-closure``
+exports every grasp), so no format mistakes an untested grasp for a failure.
+
 Per format:
 
-* **GraspNet** score column: the simulation's ``score`` (0 for failed and for unsimulated grasps),
-  or GraspNet's force-closure score ``1.1 − μ`` as the dataset stores it
+* **GraspNet** score column: the simulation's ``score`` (0 for failed grasps), or GraspNet's
+  force-closure score ``1.1 − μ`` as the dataset stores it
   (``scores/force_closure/graspnet_score``: μ the smallest of GraspNet's sweep 0.2 … 1.2 at which
   the grasp is force-closed); grasps force-closed at none of the sweep are left out of a
   force-closure export, as graspnetAPI's ``loadGrasp`` leaves them out (a score for them would
@@ -20,7 +24,8 @@ Per format:
   id = ``object_id``.
 * **ACRONYM** ``grasps/qualities/flex/object_in_gripper``: whether the simulated trial held (the
   four ``object_motion_during_*`` arrays are the simulation's close shift and rotation and the
-  slip and its rotation during the move, metres and radians, NaN for unsimulated grasps); without
+  slip and its rotation during the move, metres and radians; ``grasptune/index`` maps each row
+  to its grasp in the dataset); without
   a simulation, 1 where the minimal friction is below 1.2 (PointNetGPD's "bad" threshold, as
   :mod:`grasptune.learn.labels` uses it), and no motion arrays. The group's attributes say
   which: these numbers come from MuJoCo or force closure, not from NVIDIA FleX; the key names
@@ -148,21 +153,19 @@ def _export(
         result = read_sim(dataset, sim)
     label = f"sim:{result['name']}" if result else "force-closure"
     notes: list[str] = []
+    simulated = np.ones(len(grasps), dtype=bool)
     if result is not None:
-        unsimulated = int((result["failure"] < 0).sum())
-        if unsimulated:
-            kept_as = {
-                "graspnet": "score 0",
-                "acronym": "object_in_gripper 0, motion NaN",
-                "pointnetgpd": "their force-closure level kept",
-            }[fmt]
+        simulated = result["failure"] >= 0
+        if not simulated.all():
             notes.append(
-                f"{unsimulated} grasp(s) were not simulated (past simulate --limit): {kept_as}"
+                f"{int((~simulated).sum())} grasp(s) were not simulated (past simulate --limit) "
+                "and are left out; --scores force-closure exports every grasp"
             )
 
     if fmt == "graspnet":
         if result is not None:
-            keep, score = np.arange(len(grasps)), result["score"]
+            keep = np.flatnonzero(simulated)
+            score = result["score"][keep]
         else:
             keep = np.flatnonzero(stored["graspnet_force_closed"])
             score = stored["graspnet_score"][keep]
@@ -190,11 +193,14 @@ def _export(
                 gripper.name, gripper.finger_length, gripper.pad_length, gripper.palm_depth
             )
         )
-        _write_acronym(out, dataset, grasps, gripper, stored, result, offset)
+        index = np.flatnonzero(simulated)
+        _write_acronym(out, dataset, grasps, gripper, stored, result, offset, index)
         notes.append(f"hand base {offset * 1000:.1f} mm behind the grasp point")
-        count = len(grasps)
+        count = len(index)
     else:
-        count, dropped = _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result)
+        count, dropped = _write_pointnetgpd(
+            out, dataset, grasps, regions, gripper, stored, result, simulated
+        )
         if dropped:
             notes.append(
                 f"{dropped} grasp(s) not force-closed at mu = 2.0 left out "
@@ -293,8 +299,11 @@ def _acronym_mesh(obj_attrs: dict) -> tuple[str, float, np.ndarray]:
     return str(urdf.mesh_path), float(unit_scale * scale[0]), mesh_to_object
 
 
-def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> None:
+def _write_acronym(out, dataset, grasps, gripper, stored, result, offset, index) -> None:
+    """Write the grasps at ``index`` (those with an outcome) as an ACRONYM file."""
     from grasptune.sensing.camera import invert_rigid
+
+    grasps = grasps.take(index)
 
     obj_attrs = stored["object"]
     mesh_file, mesh_scale, mesh_to_object = _acronym_mesh(obj_attrs)
@@ -306,22 +315,22 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> Non
     }
     ours: dict[str, np.ndarray] = {
         "min_friction": grasps.min_friction,
-        "graspnet_score": stored["graspnet_score"],
-        "asymmetry_weight": stored["asymmetry_weight"],
+        "graspnet_score": stored["graspnet_score"][index],
+        "asymmetry_weight": stored["asymmetry_weight"][index],
+        "index": index.astype(np.int64),
     }
     if result is not None:
-        held = result["held"].astype(np.int64)
         flex = {
-            "object_in_gripper": held,
-            "object_motion_during_closing_linear": result["close_shift"],
-            "object_motion_during_closing_angular": result["close_rotation"],
-            "object_motion_during_shaking_linear": result["slip"],
-            "object_motion_during_shaking_angular": result["slip_rotation"],
+            "object_in_gripper": result["held"][index].astype(np.int64),
+            "object_motion_during_closing_linear": result["close_shift"][index],
+            "object_motion_during_closing_angular": result["close_rotation"][index],
+            "object_motion_during_shaking_linear": result["slip"][index],
+            "object_motion_during_shaking_angular": result["slip_rotation"][index],
         }
         flex_attrs = {
             "source": f"grasptune simulate, protocol '{result['name']}' (MuJoCo, not NVIDIA "
             "FleX; the key names are ACRONYM's so that its tools read them)",
-            "units": "linear: metres, angular: radians; NaN where a grasp was not simulated",
+            "units": "linear: metres, angular: radians",
             "shaking": "the simulation's move phase (lift and turn): slip and slip rotation "
             "of the object relative to the hand",
         }
@@ -333,8 +342,8 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> Non
             obj["com"] = np.asarray(attrs["com"], dtype=float)
         if attrs.get("inertia") is not None:
             obj["inertia"] = np.asarray(attrs["inertia"], dtype=float)
-        ours["sim_score"] = result["score"]
-        ours["sim_failure"] = result["failure"]
+        ours["sim_score"] = result["score"][index]
+        ours["sim_failure"] = result["failure"][index]
     else:
         mu = grasps.min_friction
         # PointNetGPD's bad class (grasptune's own labels) is the proxy's failure
@@ -373,9 +382,14 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset) -> Non
     )
 
 
-def _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result) -> tuple[int, int]:
+def _write_pointnetgpd(
+    out, dataset, grasps, regions, gripper, stored, result, simulated
+) -> tuple[int, int]:
+    """Write the simulated (``simulated``: (N,) bool) grasps force-closed at μ = 2.0 as a
+    PointNetGPD file; returns (written, left out as not force-closed)."""
     level = np.asarray(stored["pointnetgpd"], dtype=float)
-    keep = level > 0
+    closed = level > 0
+    keep = closed & simulated
     if result is not None:
         level = np.where(lost_object(result["failure"]), MAX_LABELLED_FRICTION, level)
     index = np.flatnonzero(keep)
@@ -410,7 +424,7 @@ def _write_pointnetgpd(out, dataset, grasps, regions, gripper, stored, result) -
     }
     arrays["meta"] = np.array(json.dumps(meta))
     files.write_pointnetgpd(out, arrays)
-    return len(index), int((~keep).sum())
+    return len(index), int((simulated & ~closed).sum())
 
 
 def read_exported_grasps(path: str | Path, fmt: str) -> tuple[np.ndarray, np.ndarray]:
