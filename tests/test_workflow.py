@@ -116,6 +116,7 @@ def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run
         "report": "ran",
     }
     assert summary["evaluation"]["before"]["trials"] == 3
+    assert "evaluate: redone: its settings or inputs changed" in hooks.notes
     # only the third trial ran: the first two are the finished evaluation's (trial t is seeded
     # by (seed, t) alone)
     assert "evaluate: 2 trials read from the last evaluation" in hooks.notes
@@ -195,6 +196,7 @@ def test_a_modified_output_is_redone(finished_run, box_mesh):
     run_object(box_mesh, copy, SMALL, hooks)
     assert dict(hooks.finished)["evaluate"] == "ran"
     assert dict(hooks.finished)["finetune"] == "skipped"
+    assert "evaluate: redone: a file it wrote was changed or removed" in hooks.notes
 
 
 @pytest.mark.slow
@@ -208,6 +210,23 @@ def test_an_edited_mesh_reruns_every_stage(finished_run, tmp_path):
     summary = run_object(edited, copy, SMALL, hooks)
     assert {status for _, status in hooks.finished} == {"ran"}
     assert summary["input"]["sha256"] == file_sha256(edited)
+
+
+def test_run_state_says_why_a_stage_is_redone(tmp_path, monkeypatch):
+    import grasptune.workflow.state as state_module
+
+    state = RunState.load(tmp_path / "run.json")
+    (tmp_path / "a.txt").write_text("a")
+    state.finish("one", "k1", ["a.txt"], 1.5, {})
+    assert state.redo_reason("one", "k1") is None  # up to date
+    assert state.redo_reason("two", "k1") is None  # never ran
+    assert state.redo_reason("one", "k2") == "its settings or inputs changed"
+    monkeypatch.setattr(state_module, "code_version", lambda: "0.1.0+000000000000")
+    assert "grasptune's code changed since it ran" in RunState.load(state.path).redo_reason(
+        "one", "k2"
+    )
+    (tmp_path / "a.txt").write_text("b")
+    assert state.redo_reason("one", "k1") == "a file it wrote was changed or removed"
 
 
 def test_run_state_records_keys_and_hashes(tmp_path):

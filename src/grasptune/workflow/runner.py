@@ -128,6 +128,8 @@ def _run_stages(
             statuses[stage.name] = "skipped"
             hooks.finish(stage.name, "skipped", state.stages[stage.name].wall_s)
             continue
+        if not force and (reason := state.redo_reason(stage.name, key)):
+            hooks.note(f"{stage.name}: redone: {reason}")
         state.forget(stage.name)
         hooks.begin(stage.name, stage.description)
         if stage.name == "report":

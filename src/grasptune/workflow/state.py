@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from grasptune.errors import GrasptuneError
-from grasptune.io.hashing import file_sha256
+from grasptune.io.hashing import code_version, file_sha256
 from grasptune.workflow.layout import STATE_VERSION
 
 
@@ -52,12 +52,15 @@ class StageRecord:
             (what the next stage read, even after a later stage changed the file).
         wall_s: seconds the stage took when it ran.
         result: its part of the summary (JSON-serialisable).
+        code_version: grasptune's :func:`~grasptune.io.hashing.code_version` when it ran
+            ("" in states written before it was recorded).
     """
 
     key: str
     outputs: dict[str, str]
     wall_s: float
     result: dict[str, Any] = field(default_factory=dict)
+    code_version: str = ""
 
 
 @dataclass
@@ -96,6 +99,7 @@ class RunState:
                     "outputs": rec.outputs,
                     "wall_s": rec.wall_s,
                     "result": rec.result,
+                    "code_version": rec.code_version,
                 }
                 for name, rec in self.stages.items()
             },
@@ -115,12 +119,27 @@ class RunState:
                 return False
         return True
 
+    def redo_reason(self, name: str, key: str) -> str | None:
+        """Why stage ``name``, which ran before, is not :meth:`up_to_date` with ``key``: its
+        outputs changed, grasptune's code changed, or its settings or inputs did (None when it
+        never ran or is up to date)."""
+        record = self.stages.get(name)
+        if record is None or self.up_to_date(name, key):
+            return None
+        if record.key == key:
+            return "a file it wrote was changed or removed"
+        if record.code_version and record.code_version != code_version():
+            return (
+                f"grasptune's code changed since it ran ({record.code_version} → {code_version()})"
+            )
+        return "its settings or inputs changed"
+
     def finish(self, name: str, key: str, outputs: list[str], wall_s: float, result: dict) -> None:
         """Record a finished stage and the current hashes of its outputs, and save."""
         root = self.path.parent
         hashes = {rel: file_sha256(root / rel) for rel in outputs}
         self.files.update(hashes)
-        self.stages[name] = StageRecord(key, hashes, float(wall_s), dict(result))
+        self.stages[name] = StageRecord(key, hashes, float(wall_s), dict(result), code_version())
         self.save()
 
     def forget(self, name: str) -> None:
