@@ -378,6 +378,7 @@ def test_page_is_self_contained_and_holds_every_section(report, run_dir):
     assert "[24.6, 57.7] %" in page and "dropped 4, no_candidate 3, blocked 2" in page
     assert "After: blocked 2: table at the pre-grasp 2." in page  # what the open hands hit
     assert "1.2 s" in page  # the paper's reference time
+    assert "this invocation of run up to the report: 5 stage(s) ran" in page
     data = embedded(page, "grasp-data")
     assert len(data["index"]) == 150 and len(data["skeleton"][0]) == 3 * SKELETON_POINTS
     assert "150 of 200 grasps drawn" in page

@@ -256,7 +256,15 @@ def _headline(run: RunData) -> str:
             label += f"; antipodal baseline {1000 * tb / nb:.2f} ms"
         cards.append(_card(f"{1000 * t / count:.2f} ms", label))
     if s.get("wall_s") is not None:
-        cards.append(_card(f"{float(s['wall_s']):.0f} s", "this invocation of run, all stages"))
+        statuses = [info.get("status") for name, info in run.stages.items() if name != "report"]
+        ran, reused = statuses.count("ran"), statuses.count("skipped")
+        cards.append(
+            _card(
+                f"{float(s['wall_s']):.0f} s",
+                f"this invocation of run up to the report: {ran} stage(s) ran"
+                + (f", {reused} up to date" if reused else ""),
+            )
+        )
     return (
         f'<section id="headline"><h2>Summary</h2><div class="cards">{"".join(cards)}</div>'
         "</section>"
