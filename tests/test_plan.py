@@ -465,12 +465,19 @@ def test_the_planner_refuses_inconsistent_input(planner, view):
 
 def test_a_camera_pose_of_the_wrong_way_round_or_frame_is_named(planner, view):
     """The usual mix-ups of a camera pose are named, with the table found or given."""
-    from grasptune.plan.planner import LINK_FROM_OPTICAL
+    from scipy.spatial.transform import Rotation
+
+    from grasptune.plan.planner import GL_FROM_CV, LINK_FROM_OPTICAL
 
     pose = view["camera_to_base"]
+    x, y, z, w = Rotation.from_matrix(pose[:3, :3]).as_quat()
+    scalar_first = pose.copy()  # the quaternion written w, x, y, z and read x, y, z, w
+    scalar_first[:3, :3] = Rotation.from_quat([w, x, y, z]).as_matrix()
     mix_ups = {
         "its inverse": invert_rigid(pose),
         "camera_link": pose @ invert_rigid(LINK_FROM_OPTICAL),
+        "OpenGL": pose @ GL_FROM_CV,
+        r"quaternion read in w, x, y, z order": scalar_first,
     }
     for words, wrong in mix_ups.items():
         with pytest.raises(GrasptuneError, match=f"tilted .* and with .*{words}.* it is level"):
@@ -494,6 +501,49 @@ def test_a_camera_pose_of_the_wrong_way_round_or_frame_is_named(planner, view):
         depth=cropped, intrinsics=D435_COLOUR_640, camera_pose=pose, table=[0, 0, 1, 0], top=2
     )
     assert len(planned) == 2
+
+
+def test_a_table_tilted_in_the_base_frame_gets_a_note(planner, view):
+    """Intrinsics with twice the focal length tilt the table the view finds by about 20° in
+    the base frame: the grasps are planned, with a note that names the likely causes."""
+    from dataclasses import replace
+
+    wrong = replace(D435_COLOUR_640, fx=2 * D435_COLOUR_640.fx, fy=2 * D435_COLOUR_640.fy)
+    planned = planner.plan(
+        depth=view["depth"], intrinsics=wrong, camera_pose=view["camera_to_base"], top=3
+    )
+    assert len(planned.notes) == 1 and "check the intrinsics" in planned.notes[0]
+    tilt = float(planned.notes[0].split("tilted ")[1].split("°")[0])
+    assert 10 <= tilt <= 30
+    right = planner.plan(
+        depth=view["depth"], intrinsics=D435_COLOUR_640, camera_pose=view["camera_to_base"], top=3
+    )
+    assert right.notes == []
+
+
+def test_an_empty_table_is_no_grasp_not_bad_input(planner, view, tmp_path, capsys):
+    """Nothing left on the table is the end of a picking loop: exit 3 and an empty list."""
+    rays = pixel_rays_of_view(view)
+    pose = view["camera_to_base"]
+    world = rays @ pose[:3, :3].T + pose[:3, 3]
+    table_only = np.where(world[..., 2] < 0.004, view["depth"], 0.0)
+    planned = planner.plan(depth=table_only, intrinsics=D435_COLOUR_640, camera_pose=pose)
+    assert len(planned) == 0 and "sees no object point above the table" in planned.notes[0]
+    depth = tmp_path / "depth.npy"
+    np.save(depth, table_only)
+    camera = tmp_path / "camera.json"
+    camera.write_text(json.dumps(D435_COLOUR_640.to_dict()))
+    pose_file = tmp_path / "pose.json"
+    pose_file.write_text(json.dumps(pose.tolist()))
+    out = tmp_path / "grasps.json"
+    args = ["plan", "--depth", str(depth), "--intrinsics", str(camera)]
+    code = main([*args, "--camera-pose", str(pose_file), "--out", str(out)])
+    assert code == 3
+    written = json.loads(out.read_text())
+    assert written["grasps"] == [] and "sees no object point" in written["notes"][0]
+    # without a camera pose, the grasps file describes no base frame
+    code = main([*args, "--out", str(tmp_path / "camera_only.json")])
+    assert "base" not in json.loads((tmp_path / "camera_only.json").read_text())["frames"]
 
 
 def pixel_rays_of_view(view) -> np.ndarray:

@@ -194,7 +194,9 @@ def cloud_from_points(
             if target is not None and crop_half is not None
             else ""
         )
-        raise GrasptuneError(
+        if crop_box is not None:
+            where += " inside the crop box"
+        raise EmptySceneError(
             f"the camera sees no object point{where} above the table "
             f"({len(camera_points)} measured points in all)"
         )
@@ -312,6 +314,10 @@ def capture_cloud(
 TABLE_RANSAC_DISTANCE = 0.005
 TABLE_RANSAC_ITERATIONS = 1000
 TABLE_MAX_TILT = float(np.deg2rad(30.0))
+
+
+class EmptySceneError(GrasptuneError):
+    """No object point is left in a view (an empty table, or a crop that holds nothing)."""
 
 
 class TableTiltError(GrasptuneError):

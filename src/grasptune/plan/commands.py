@@ -254,6 +254,11 @@ def run_plan(
             planner.gripper,
         )
     write_planned_json(planned, out, inputs)
+    if planned.notes:
+        from grasptune.console import stderr_console
+
+        for note in planned.notes:
+            stderr_console().print(f"note: {note}", markup=False, highlight=False)
     if as_json:
         print(json.dumps(json.loads(out.read_text())))
     else:

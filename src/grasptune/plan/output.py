@@ -90,7 +90,9 @@ def planned_to_dict(planned: PlannedGrasps, inputs: dict[str, Any] | None = None
         "version": VERSION,
         "gripper": planned.gripper,
         "units": "metres",
-        "frames": FRAMES,
+        "frames": {
+            name: text for name, text in FRAMES.items() if name != "base" or "base" in frames
+        },
         "camera_to_base": (
             None if planned.camera_to_base is None else planned.camera_to_base.tolist()
         ),
@@ -98,6 +100,7 @@ def planned_to_dict(planned: PlannedGrasps, inputs: dict[str, Any] | None = None
         "num_candidates": int(planned.num_candidates),
         "seconds": {k: round(float(v), 4) for k, v in planned.seconds.items()},
         "inputs": inputs or {},
+        "notes": list(planned.notes),
         "grasps": grasps,
     }
 

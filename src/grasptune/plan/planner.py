@@ -39,6 +39,7 @@ from grasptune.geometry.rotations import pregrasp_pose
 from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.plan.candidates import Candidates, sample_candidates
 from grasptune.plan.cloud import (
+    EmptySceneError,
     SceneCloud,
     TableTiltError,
     cloud_from_points,
@@ -58,6 +59,11 @@ CONTACT_BAND = 0.002
 the region's extreme along the closing axis on that pad's side."""
 
 TABLE_CHOICES = ("auto", "none")
+
+LEVEL_TILT = float(np.deg2rad(5.0))
+"""With a camera pose, a table found tilted more than this from the base's +z gets a note (a
+robot's table is level to a few degrees; more points to wrong intrinsics or a wrong pose), and
+a mix-up of the pose (:func:`_pose_mix_up`) must make it at least this level."""
 
 
 def view_candidates(
@@ -135,6 +141,7 @@ class PlannedGrasps:
         seconds: time per step (cloud, candidates, scoring, total), seconds.
         cloud: the view's object points (table frame), for drawing.
         candidates: every candidate of the view (table frame), or None.
+        notes: what the user should know about the view (a tilted table, an empty scene).
     """
 
     poses: np.ndarray
@@ -151,6 +158,7 @@ class PlannedGrasps:
     seconds: dict[str, float] = field(default_factory=dict)
     cloud: SceneCloud | None = None
     candidates: Candidates | None = None
+    notes: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -282,6 +290,17 @@ class GraspPlanner:
         rng = np.random.default_rng(seed) if rng is None else rng
         # The table is found among all valid pixels: an object mask leaves too little of it.
         plane_input = _table_plane(table, points, camera_pose, seed)  # input frame
+        notes = []
+        if isinstance(table, str) and plane_input is not None and camera_pose is not None:
+            tilt = float(np.arccos(np.clip(plane_input.normal[2], -1.0, 1.0)))
+            if tilt > LEVEL_TILT:
+                mix_up = _pose_mix_up(points, camera_pose, seed)
+                notes.append(
+                    f"the table found is tilted {np.rad2deg(tilt):.0f}° from the base's +z"
+                    + (f"; with {mix_up} it is level" if mix_up else "")
+                    + ": if the robot's table is level, check the intrinsics, the depth scale "
+                    "and the camera pose (or give the table plane, --table)"
+                )
         if masked is not None:
             points = points[masked]
         input_to_camera = np.eye(4) if camera_pose is None else invert_rigid(camera_pose)
@@ -292,22 +311,28 @@ class GraspPlanner:
         table_to_camera = input_to_camera @ table_to_input
         camera_to_table = invert_rigid(table_to_camera)
         crop_to_table = None if crop_box is None else invert_rigid(table_to_input)
-        scene = cloud_from_points(
-            points,
-            camera_to_table,
-            self.sensor,
-            normals=point_normals,
-            table_z=table_z,
-            crop_half=None,
-            crop_box=crop_box,
-            crop_to_world=crop_to_table,
-            depth_image=image,
-            intrinsics=intrinsics if image is not None else None,
-        )
-        seconds = {"cloud": time.perf_counter() - started}
         plane_camera = None
         if plane_input is not None:
             plane_camera = Plane(table_to_camera[:3, 3].copy(), table_to_camera[:3, 2].copy())
+        try:
+            scene = cloud_from_points(
+                points,
+                camera_to_table,
+                self.sensor,
+                normals=point_normals,
+                table_z=table_z,
+                crop_half=None,
+                crop_box=crop_box,
+                crop_to_world=crop_to_table,
+                depth_image=image,
+                intrinsics=intrinsics if image is not None else None,
+            )
+        except EmptySceneError as exc:  # nothing to pick: no grasp, not bad input
+            planned = _no_grasps(self.gripper.name, camera_pose, plane_camera, table_to_camera)
+            planned.notes.extend([*notes, str(exc)])
+            planned.seconds["total"] = time.perf_counter() - started
+            return planned
+        seconds = {"cloud": time.perf_counter() - started}
         planned = self.plan_cloud(
             scene,
             rng,
@@ -317,6 +342,7 @@ class GraspPlanner:
             top=top,
             known=known,
         )
+        planned.notes.extend(notes)
         planned.seconds.update(seconds)
         planned.seconds["total"] = time.perf_counter() - started
         return planned
@@ -385,6 +411,23 @@ class GraspPlanner:
             cloud=cloud,
             candidates=candidates,
         )
+
+
+def _no_grasps(gripper: str, camera_to_base, table, table_to_camera) -> PlannedGrasps:
+    """A view's plan without grasps (no object point in it)."""
+    return PlannedGrasps(
+        poses=np.zeros((0, 4, 4)),
+        pregrasp_poses=np.zeros((0, 4, 4)),
+        widths=np.zeros(0),
+        contacts=np.zeros((0, 2, 3)),
+        scores=np.zeros(0),
+        candidate_index=np.zeros(0, dtype=np.int64),
+        num_candidates=0,
+        gripper=gripper,
+        camera_to_base=None if camera_to_base is None else np.asarray(camera_to_base),
+        table=table,
+        table_to_camera=np.asarray(table_to_camera, dtype=float),
+    )
 
 
 def network_scorer(model: Any = None, gripper: str | None = None):
@@ -595,23 +638,46 @@ def _table_in_base(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> Pl
     return find_table(frame_points, camera_pose[:3, 3], seed=seed, up=np.array([0.0, 0.0, 1.0]))
 
 
+#: (4, 4) an OpenCV camera frame (x right, y down, z forward) from an OpenGL one (x right, y up,
+#: z backward: Blender's, NeRF's, Open3D's viewer's).
+GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def _quaternion_reordered(pose: np.ndarray) -> np.ndarray:
+    """``pose`` with its rotation's quaternion (x, y, z, w) read as (w, x, y, z): the pose a
+    file meant whose quaternion was written scalar first."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(pose[:3, :3]).as_quat()
+    reordered = pose.copy()
+    reordered[:3, :3] = Rotation.from_quat([y, z, w, x]).as_matrix()
+    return reordered
+
+
 def _pose_mix_up(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> str | None:
-    """Which usual mix-up of a camera pose makes the view's largest plane level in the base
-    frame, in words, or None."""
+    """Which usual mix-up of a camera pose makes the view's largest plane level (within
+    :data:`LEVEL_TILT`) in the base frame, the most level one, in words, or None."""
     mix_ups = (
         ("its inverse (it is base-to-camera)", invert_rigid(camera_pose)),
         ("the camera's body frame turned to its optical frame (it is the pose of ROS's "
          "camera_link, x forward)", camera_pose @ LINK_FROM_OPTICAL),
         ("its inverse turned to the optical frame (it is base-to-camera_link)",
          invert_rigid(camera_pose) @ LINK_FROM_OPTICAL),
+        ("the OpenGL camera axes turned to OpenCV's (it is the pose of a camera with y up and "
+         "z backward, as Blender, NeRF and Open3D's viewer write it)", camera_pose @ GL_FROM_CV),
+        ("its quaternion read in w, x, y, z order (pose files give x, y, z, w)",
+         _quaternion_reordered(camera_pose)),
     )  # fmt: skip
+    found: list[tuple[float, str]] = []
     for name, pose in mix_ups:
         try:
-            _table_in_base(points, pose, seed)
+            plane = _table_in_base(points, pose, seed)
         except GrasptuneError:
             continue
-        return name
-    return None
+        tilt = float(np.arccos(np.clip(plane.normal[2], -1.0, 1.0)))
+        if tilt <= LEVEL_TILT:
+            found.append((tilt, name))
+    return min(found)[1] if found else None
 
 
 def _table_frame(plane: Plane) -> np.ndarray:
