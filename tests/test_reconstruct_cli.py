@@ -128,6 +128,10 @@ def depth_scale_too_small(data, folder):
     data["depth_unit"] = 1e-4
 
 
+def depth_scale_ten_times(data, folder):
+    data["depth_unit"] = 0.01
+
+
 def distorted_intrinsics(data, folder):
     data["intrinsics"]["coeffs"] = [0.12, -0.3, 0.0, 0.0, 0.0]
 
@@ -173,6 +177,7 @@ CASES = [
     (millimetre_units, "units 'mm' are not supported"),
     (millimetre_translations, "the translations look like millimetres"),
     (depth_scale_too_small, "with a depth scale of 0.0001 m per count: is the depth scale"),
+    (depth_scale_ten_times, "times as far as the point the camera poses look at"),
     (distorted_intrinsics, "the camera has distortion ('coeffs'"),
     (two_number_target, "'target' must be 3 numbers"),
     (eight_bit_depth, "must be a single-channel 16-bit PNG"),

@@ -477,17 +477,55 @@ MIN_DISTINCT_VIEWS = 3
 MIN_OBSERVED_SHARE = 0.3
 
 
+#: The views' depths may lie at most this factor nearer or farther than the point the cameras
+#: look at (a view's median depth takes in the table around the object: within about ±50 %).
+DEPTH_TO_POSES_RATIO = 3.0
+
+
 def _check_depth_scale(capture: Capture, depths: list[np.ndarray]) -> None:
     """Refuse a depth scale that puts the capture's median depth out of any camera's range
-    (:data:`~grasptune.sensing.camera.MIN_MEDIAN_DEPTH` to ``MAX_METRES``)."""
+    (:data:`~grasptune.sensing.camera.MIN_MEDIAN_DEPTH` to ``MAX_METRES``), or, where the
+    cameras look at one point (their optical axes meet near it, or the capture's target), that
+    puts the views more than :data:`DEPTH_TO_POSES_RATIO` times nearer or farther than that
+    point: a depth unit off by a factor of 10."""
     sample = np.concatenate([d[d > 0][:: max(1, int((d > 0).sum()) // 2000)] for d in depths])
     median = float(np.median(sample))
+    hint = f"with a depth scale of {capture.depth_unit:g} m per count: is the depth scale right?"
     if not MIN_MEDIAN_DEPTH <= median <= MAX_METRES:
         raise GrasptuneError(
-            f"{capture.source}: the median depth is {median:.4g} m with a depth scale of "
-            f"{capture.depth_unit:g} m per count: is the depth scale right? (0.001 for "
+            f"{capture.source}: the median depth is {median:.4g} m {hint} (0.001 for "
             "millimetre depth images)"
         )
+    centre = capture.target if capture.target is not None else _looked_at(capture)
+    if centre is None:
+        return
+    eyes = capture.camera_to_world[:, :3, 3]
+    expected = np.linalg.norm(eyes - centre, axis=1)
+    measured = np.array([np.median(d[d > 0]) if (d > 0).any() else np.nan for d in depths])
+    ratio = float(np.nanmedian(measured / expected))
+    if not 1.0 / DEPTH_TO_POSES_RATIO <= ratio <= DEPTH_TO_POSES_RATIO:
+        raise GrasptuneError(
+            f"{capture.source}: the depth images put the scene {ratio:.2g} times as far as the "
+            f"point the camera poses look at (median depth {np.nanmedian(measured):.3g} m, "
+            f"poses {np.median(expected):.3g} m from it) {hint}"
+        )
+
+
+def _looked_at(capture: Capture) -> np.ndarray | None:
+    """(3,) the point nearest every camera's optical axis (least squares), or None where the
+    axes do not meet in front of the cameras (fewer than two views, parallel axes)."""
+    eyes = capture.camera_to_world[:, :3, 3]
+    axes = capture.camera_to_world[:, :3, 2]
+    if len(eyes) < 2:
+        return None
+    across = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]  # (N, 3, 3) off-axis part
+    matrix, vector = across.sum(axis=0), np.einsum("nij,nj->i", across, eyes)
+    if np.linalg.cond(matrix) > 1e6:
+        return None
+    point = np.linalg.solve(matrix, vector)
+    if np.any(np.einsum("ni,ni->n", point - eyes, axes) <= 0):
+        return None  # behind a camera: the axes do not converge on the scene
+    return point
 
 
 def _towards_cameras(plane: Plane, eyes: np.ndarray) -> Plane:
