@@ -19,7 +19,7 @@ from grasptune.io.mesh import load_object
 from grasptune.reconstruct.capture import load_depth, read_capture, write_transforms_json
 from grasptune.reconstruct.compare import compare_meshes
 from grasptune.reconstruct.contour import marching_tetrahedra
-from grasptune.reconstruct.fusion import FusionConfig, fuse
+from grasptune.reconstruct.fusion import FusionConfig, frame_residuals, fuse
 from grasptune.reconstruct.plan import distance_to_fill, load_plan, plan_views, save_plan
 from grasptune.reconstruct.synthetic import render_capture
 from grasptune.sensing.camera import D435_COLOUR_640, check_rigid, opengl_to_opencv
@@ -188,6 +188,40 @@ def test_box_capture_fuses_into_a_watertight_box(box_capture):
     assert edges.max() <= 0.002 + 1e-9
     # The base is flat on the table plane.
     assert abs(mesh.bounds[0, 2] - box_capture.table.point[2]) < 0.001
+
+
+def test_a_frame_with_a_wrong_pose_is_found_and_left_out(box_capture, tmp_path):
+    """One of 16 frames turned by 5° carves the box (the views it sees through are free): every
+    frame's depth is compared with the fused surface, the one that disagrees is named and the
+    box fused again without it, as close to the truth as from the right poses (fused with it:
+    chamfer 0.94 mm against 0.37, p95 6.3 mm against 0.9)."""
+    from scipy.spatial.transform import Rotation
+
+    truth = truth_in_world(box_mesh(), box_capture)
+    right = fuse(box_capture, FusionConfig(voxel_size=0.002))
+    assert not any("frame(s)" in note for note in right.notes)
+    folder = tmp_path / "capture"
+    shutil.copytree(box_capture.source.parent, folder)
+    data = json.loads((folder / "capture.json").read_text())
+    pose = np.array(data["frames"][5]["camera_to_world"])
+    pose[:3, :3] = Rotation.from_euler("y", 5.0, degrees=True).as_matrix() @ pose[:3, :3]
+    data["frames"][5]["camera_to_world"] = pose.tolist()
+    (folder / "capture.json").write_text(json.dumps(data))
+    wrong = read_capture(folder)
+    with_it = fuse(wrong, FusionConfig(voxel_size=0.002))
+    said = [note for note in with_it.notes if "frame(s)" in note]
+    assert len(said) == 1 and said[0].startswith("frame(s) 5 (") and "without them" in said[0]
+    assert with_it.frames == 15
+    rng = np.random.default_rng(0)
+    chamfer = {
+        "right": compare_meshes(right.mesh(), truth, rng).chamfer,
+        "left out": compare_meshes(with_it.mesh(), truth, rng).chamfer,
+    }
+    assert chamfer["left out"] < 1.2 * chamfer["right"], chamfer
+    # the residuals that found it: the turned frame far from the others
+    residuals = frame_residuals(wrong, [load_depth(wrong, i) for i in range(16)],
+                                right.vertices, right.faces)  # fmt: skip
+    assert residuals[5] > 4 * np.median(residuals)
 
 
 def face_normal_errors(mesh, truth) -> np.ndarray:

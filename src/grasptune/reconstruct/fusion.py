@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -589,19 +589,26 @@ def _coverage_notes(capture: Capture, vertex_observation: np.ndarray) -> list[st
     return notes
 
 
+#: A frame whose depth lies a median of more than this from the fused surface (metres), and
+#: more than :data:`FRAME_OFF_FACTOR` times the frames' median, disagrees with the others: its
+#: pose is wrong (a 3° turn or a 2 cm shift of one of 12 frames at 0.25 m).
+FRAME_OFF_DISTANCE = 0.0015
+FRAME_OFF_FACTOR = 3.0
+#: At most this share of the frames is left out for disagreeing; more is only reported.
+MAX_FRAMES_LEFT_OUT = 1.0 / 3.0
+#: Pixels per frame compared with the fused surface (a regular subsample).
+RESIDUAL_PIXELS = 20_000
+
+
 def fuse(
     capture: Capture,
     config: FusionConfig | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Reconstruction:
-    """Reconstruct the object of a capture (module docstring, steps 1–5)."""
-    import trimesh
-
-    from grasptune.reconstruct.contour import marching_tetrahedra
-
+    """Reconstruct the object of a capture (module docstring, steps 1–6), then compare every
+    frame's depth with the fused surface (:func:`frame_residuals`) and fuse again without the
+    frames that disagree with the others (a wrong pose carves the object), with a note."""
     config = config or FusionConfig()
-    timings: dict[str, float] = {}
-    notes: list[str] = []
     start = time.perf_counter()
     depths = [load_depth(capture, i) for i in range(len(capture))]
     valid = np.array([int((d > 0).sum()) for d in depths])
@@ -609,10 +616,102 @@ def fuse(
         raise GrasptuneError(
             f"{capture.source}: no frame has any valid depth (every depth pixel is 0)"
         )
+    notes: list[str] = []
     if (valid == 0).any():
         notes.append(f"{int((valid == 0).sum())} of {len(depths)} frames have no valid depth")
     _check_depth_scale(capture, depths)
-    timings["load"] = time.perf_counter() - start
+    load_s = time.perf_counter() - start
+    result = _fuse(capture, depths, config, progress, notes)
+    start = time.perf_counter()
+    residuals = frame_residuals(capture, depths, result.vertices, result.faces)
+    off = _disagreeing_frames(residuals)
+    check_s = time.perf_counter() - start
+    if off.any():
+        usual = float(np.nanmedian(residuals[~off]))
+        which = ", ".join(f"{i} ({residuals[i] * 1000:.1f} mm)" for i in np.flatnonzero(off))
+        said = (
+            f"frame(s) {which} lie a median far from the surface the other frames fuse "
+            f"({usual * 1000:.1f} mm): their camera poses look wrong"
+        )
+        keep = np.flatnonzero(~off)
+        if off.sum() <= MAX_FRAMES_LEFT_OUT * len(depths) and len(keep) >= 3:
+            subset = replace(
+                capture,
+                depth_paths=tuple(capture.depth_paths[i] for i in keep),
+                color_paths=tuple(capture.color_paths[i] for i in keep),
+                camera_to_world=capture.camera_to_world[keep],
+            )
+            first = result.timings
+            result = _fuse(subset, [depths[i] for i in keep], config, progress, notes)
+            result = replace(
+                result,
+                notes=(*result.notes, f"{said}; fused again without them"),
+                timings={k: v + first.get(k, 0.0) for k, v in result.timings.items()},
+            )
+        else:
+            result = replace(result, notes=(*result.notes, f"{said}; all frames kept"))
+    result.timings.update(load=load_s, frame_check=check_s)
+    return result
+
+
+def frame_residuals(
+    capture: Capture, depths: list[np.ndarray], vertices: np.ndarray, faces: np.ndarray
+) -> np.ndarray:
+    """(N,) metres: per frame, the median |measured − fused| depth over its pixels that see the
+    fused surface (NaN for a frame none of whose pixels do).
+
+    Args:
+        capture: the capture (intrinsics, poses).
+        depths: its N depth images, metres (0 invalid).
+        vertices: (V, 3) the fused surface, metres, the capture's world frame.
+        faces: (F, 3) int triangles.
+    """
+    import trimesh
+
+    from grasptune.geometry.raycast import RayCaster
+
+    caster = RayCaster(trimesh.Trimesh(vertices, faces, process=False))
+    rays = pixel_rays(capture.intrinsics)  # (H, W, 3), unit z
+    step = max(1, int(np.sqrt(rays.shape[0] * rays.shape[1] / RESIDUAL_PIXELS)))
+    rays = rays[::step, ::step].reshape(-1, 3)
+    lengths = np.linalg.norm(rays, axis=1)
+    residuals = np.full(len(depths), np.nan)
+    for i, (depth, pose) in enumerate(zip(depths, capture.camera_to_world)):
+        measured = depth[::step, ::step].reshape(-1)
+        directions = (rays / lengths[:, None]) @ pose[:3, :3].T
+        distance = caster.first_hit(np.broadcast_to(pose[:3, 3], directions.shape), directions)
+        seen = np.isfinite(distance) & (measured > 0)
+        if seen.any():
+            fused = distance[seen] / lengths[seen]  # depth along the optical axis
+            residuals[i] = float(np.median(np.abs(measured[seen] - fused)))
+    return residuals
+
+
+def _disagreeing_frames(residuals: np.ndarray) -> np.ndarray:
+    """(N,) bool: frames whose residual exceeds :data:`FRAME_OFF_DISTANCE` and
+    :data:`FRAME_OFF_FACTOR` times the frames' median."""
+    finite = np.isfinite(residuals)
+    if finite.sum() < 3:
+        return np.zeros(len(residuals), dtype=bool)
+    usual = float(np.median(residuals[finite]))
+    limit = max(FRAME_OFF_DISTANCE, FRAME_OFF_FACTOR * usual)
+    return finite & (np.nan_to_num(residuals) > limit)
+
+
+def _fuse(
+    capture: Capture,
+    depths: list[np.ndarray],
+    config: FusionConfig,
+    progress: Callable[[int, int], None] | None,
+    notes_before: list[str],
+) -> Reconstruction:
+    """Steps 1–6 of the module docstring on ``depths`` (metres), one per frame of ``capture``."""
+    import trimesh
+
+    from grasptune.reconstruct.contour import marching_tetrahedra
+
+    timings: dict[str, float] = {}
+    notes = list(notes_before)
 
     start = time.perf_counter()
     points, point_depths = _sample_points(capture, depths)
