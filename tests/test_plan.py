@@ -242,6 +242,11 @@ def test_no_finger_ends_just_behind_a_face_the_camera_saw(planner, azimuth_deg):
     )
     assert len(planned) > 20
     assert hand_depth_in(view["mesh"], planned.poses_base, planner.gripper) < FINGER_BODY
+    # Hands across one seen face (width under 4 mm) are marked: their contacts are on that face.
+    one = planned.one_sided
+    assert np.array_equal(one, planned.widths < 0.004)
+    gap = np.abs(planned.contacts[:, 0] - planned.contacts[:, 1]).max(axis=1)
+    assert (gap[one] < 0.005).all()
 
 
 def test_the_isolated_point_radius_stays_5_mm_at_the_simulated_views():

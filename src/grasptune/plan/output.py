@@ -5,15 +5,18 @@ ROS orders them; 4 × 4 poses row-major, grasp-to-frame):
 
 * ``gripper``, ``frames`` (the conventions in words), ``camera_to_base`` (or null), ``table``
   (point and normal in the camera frame, or null), ``num_candidates``, ``seconds``, ``inputs``;
-* ``grasps``: best first, each with ``rank``, ``score``, ``width``, and per frame (``camera``,
+* ``grasps``: best first, each with ``rank``, ``score``, ``width``, ``one_sided`` (both
+  contacts on one seen surface: :attr:`~grasptune.plan.planner.PlannedGrasps.one_sided`), and
+  per frame (``camera``,
   and ``base`` with a camera pose) ``pose``, ``position``, ``quaternion``, ``pregrasp_pose``,
   ``contacts`` (the −y and +y pads').
 
 The ``--npy`` folder holds the same arrays: ``poses_camera.npy`` (K, 4, 4) (a grasp's
 ``position`` is its pose's translation), ``pregrasp_camera.npy``, ``contacts_camera.npy``
-(K, 2, 3), ``quaternions_camera.npy`` (K, 4), ``widths.npy`` (K,), ``scores.npy`` (K,) and,
-with a camera pose, the ``*_base.npy`` ones. Writing them removes the files of these names an
-earlier run left, so that a view without a camera pose leaves no ``*_base.npy`` of another.
+(K, 2, 3), ``quaternions_camera.npy`` (K, 4), ``widths.npy`` (K,), ``one_sided.npy`` (K,),
+``scores.npy`` (K,) and, with a camera pose, the ``*_base.npy`` ones. Writing them removes the
+files of these names an earlier run left, so that a view without a camera pose leaves no
+``*_base.npy`` of another.
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ def planned_to_dict(planned: PlannedGrasps, inputs: dict[str, Any] | None = None
             "rank": k + 1,
             "score": float(planned.scores[k]),
             "width": float(planned.widths[k]),
+            "one_sided": bool(planned.one_sided[k]),
         }
         for name, arrays in frames.items():
             entry[name] = _frame(*arrays, k)
@@ -135,6 +139,7 @@ def read_planned_json(path: str | Path) -> dict[str, np.ndarray]:
     grasps = data["grasps"]
     out = {
         "widths": np.array([g["width"] for g in grasps], dtype=float),
+        "one_sided": np.array([g.get("one_sided", False) for g in grasps], dtype=bool),
         "scores": np.array([g["score"] for g in grasps], dtype=float),
     }
     for frame in ("camera", "base"):
@@ -164,6 +169,7 @@ NPY_STEMS = (
         for kind in ("poses", "pregrasp", "contacts", "quaternions")
     ),
     "widths",
+    "one_sided",
     "scores",
 )
 
@@ -176,6 +182,7 @@ def planned_arrays(planned: PlannedGrasps) -> dict[str, np.ndarray]:
         "contacts_camera": planned.contacts,
         "quaternions_camera": quaternions_xyzw(planned.poses[:, :3, :3]),
         "widths": planned.widths,
+        "one_sided": planned.one_sided,
         "scores": planned.scores,
     }
     if planned.camera_to_base is not None:

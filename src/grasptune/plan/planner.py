@@ -167,6 +167,13 @@ class PlannedGrasps:
         return None if self.camera_to_base is None else self.camera_to_base @ poses
 
     @property
+    def one_sided(self) -> np.ndarray:
+        """(K,) bool: the seen points between the pads lie within two contact bands along the
+        closing axis, so both contacts are on one seen surface (the view saw one side there):
+        the width and contacts say where that surface is, not where the pads stop."""
+        return self.widths < 2 * CONTACT_BAND
+
+    @property
     def poses_base(self) -> np.ndarray | None:
         """(K, 4, 4) grasp-to-base poses, or None without a camera pose."""
         return self._to_base(self.poses)
