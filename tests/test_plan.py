@@ -208,16 +208,21 @@ def test_no_hand_enters_a_standing_box_at_320_x_240(planner):
     radius the best hands had a finger 25 mm inside it)."""
     intrinsics = D435_COLOUR_640.resized(320, 240)
     coarse = box_view(intrinsics, extents=(0.05, 0.06, 0.08), distance=0.7)
-    planned = planner.plan(
-        depth=coarse["depth"],
+    planned = plan_every_grasp(planner, coarse, intrinsics)
+    assert len(planned) > 50
+    assert hand_depth_in(coarse["mesh"], planned.poses_base, planner.gripper) < HAND_TOLERANCE
+
+
+def plan_every_grasp(planner, view, intrinsics):
+    """Every grasp of a :func:`box_view`, on the table z = 0 given, seed 1."""
+    return planner.plan(
+        depth=view["depth"],
         intrinsics=intrinsics,
-        camera_pose=coarse["camera_to_base"],
+        camera_pose=view["camera_to_base"],
         table=[0.0, 0.0, 1.0, 0.0],
         top=None,
         seed=1,
     )
-    assert len(planned) > 50
-    assert hand_depth_in(coarse["mesh"], planned.poses_base, planner.gripper) < HAND_TOLERANCE
 
 
 FINGER_BODY = 0.01
@@ -232,14 +237,7 @@ def test_no_finger_ends_just_behind_a_face_the_camera_saw(planner, azimuth_deg):
     inner faces alone, at four of these five views a hand among the best four had a finger
     21-25 mm inside it."""
     view = box_view(D435_COLOUR_640, extents=(0.05, 0.07, 0.06), azimuth_deg=azimuth_deg)
-    planned = planner.plan(
-        depth=view["depth"],
-        intrinsics=D435_COLOUR_640,
-        camera_pose=view["camera_to_base"],
-        table=[0.0, 0.0, 1.0, 0.0],
-        top=None,
-        seed=1,
-    )
+    planned = plan_every_grasp(planner, view, D435_COLOUR_640)
     assert len(planned) > 20
     assert hand_depth_in(view["mesh"], planned.poses_base, planner.gripper) < FINGER_BODY
     # Hands across one seen face (width under 4 mm) are marked: their contacts are on that face.
