@@ -229,22 +229,58 @@ FINGER_BODY = 0.01
 """Deeper than this into the object, a finger's body is in it (the fingers are 20 mm thick)."""
 
 
-@pytest.mark.parametrize("azimuth_deg", [0.0, 20.0, 80.0, 100.0, 170.0])
-def test_no_finger_ends_just_behind_a_face_the_camera_saw(planner, azimuth_deg):
+AZIMUTHS = (0.0, 20.0, 80.0, 100.0, 170.0)
+
+
+@pytest.fixture(scope="module")
+def box_plans(planner):
+    """Every grasp of a 5 x 7 x 6 cm box seen from each of :data:`AZIMUTHS`: (view, planned)."""
+    plans = {}
+    for azimuth in AZIMUTHS:
+        view = box_view(D435_COLOUR_640, extents=(0.05, 0.07, 0.06), azimuth_deg=azimuth)
+        plans[azimuth] = view, plan_every_grasp(planner, view, D435_COLOUR_640)
+    return plans
+
+
+@pytest.mark.parametrize("azimuth_deg", AZIMUTHS)
+def test_no_finger_ends_just_behind_a_face_the_camera_saw(planner, box_plans, azimuth_deg):
     """A hand closing along a seen face's normal, with that face just inside one finger's inner
     face, has that finger's body in the box's unseen inside. The hidden-finger test samples the
     fingers' outer faces too, so no planned hand has a finger in the 5 x 7 x 6 cm box; with the
     inner faces alone, at four of these five views a hand among the best four had a finger
     21-25 mm inside it."""
-    view = box_view(D435_COLOUR_640, extents=(0.05, 0.07, 0.06), azimuth_deg=azimuth_deg)
-    planned = plan_every_grasp(planner, view, D435_COLOUR_640)
+    view, planned = box_plans[azimuth_deg]
     assert len(planned) > 20
     assert hand_depth_in(view["mesh"], planned.poses_base, planner.gripper) < FINGER_BODY
-    # Hands across one seen face (width under 4 mm) are marked: their contacts are on that face.
-    one = planned.one_sided
-    assert np.array_equal(one, planned.widths < 0.004)
-    gap = np.abs(planned.contacts[:, 0] - planned.contacts[:, 1]).max(axis=1)
-    assert (gap[one] < 0.005).all()
+
+
+def test_a_grasp_across_one_seen_face_is_marked_one_sided(box_plans):
+    """A hand closing across one seen side face (both contacts on it, the closing axis within
+    45° of its normal) is marked one-sided, and one closing between two opposite faces is not
+    (over the five views of the box)."""
+    one_face, opposite, flags = [], [], []
+    for view, planned in box_plans.values():
+        faces, normals = box_faces_of(view["mesh"], planned.contacts_base)
+        closing = planned.poses_base[:, :3, 1]
+        along = np.abs(np.einsum("ki,ki->k", normals[:, 0], closing))
+        side = np.abs(normals[:, 0, 2]) < 0.5
+        one_face.append((faces[:, 0] == faces[:, 1]) & side & (along > np.cos(np.pi / 4)))
+        opposite.append(np.einsum("ki,ki->k", normals[:, 0], normals[:, 1]) < -0.9)
+        flags.append(planned.one_sided)
+    one_face, opposite, flags = (np.concatenate(a) for a in (one_face, opposite, flags))
+    assert one_face.sum() >= 20 and opposite.sum() >= 5
+    assert flags[one_face].mean() > 0.9
+    assert not flags[opposite].any()
+
+
+def box_faces_of(mesh, points: np.ndarray):
+    """The face (one of the box's 6 directions) nearest each of the (K, 2, 3) points, and its
+    outward normal: (K, 2) int and (K, 2, 3)."""
+    _, _, triangle = trimesh.proximity.closest_point(mesh, points.reshape(-1, 3))
+    normals = mesh.face_normals[triangle].reshape(*points.shape)
+    directions = np.round(normals).astype(int)
+    faces = (np.abs(directions) * np.array([1, 2, 3])).sum(axis=-1) * np.sign(directions.sum(-1))
+    return faces, normals
 
 
 def test_the_isolated_point_radius_stays_5_mm_at_the_simulated_views():
@@ -521,7 +557,7 @@ def test_a_table_tilted_in_the_base_frame_gets_a_note(planner, view):
     right = planner.plan(
         depth=view["depth"], intrinsics=D435_COLOUR_640, camera_pose=view["camera_to_base"], top=3
     )
-    assert right.notes == []
+    assert right.notes == ()
 
 
 def test_an_empty_table_is_no_grasp_not_bad_input(planner, view, tmp_path, capsys):
@@ -546,7 +582,16 @@ def test_an_empty_table_is_no_grasp_not_bad_input(planner, view, tmp_path, capsy
     assert written["grasps"] == [] and "sees no object point" in written["notes"][0]
     # without a camera pose, the grasps file describes no base frame
     code = main([*args, "--out", str(tmp_path / "camera_only.json")])
+    assert code == 3
     assert "base" not in json.loads((tmp_path / "camera_only.json").read_text())["frames"]
+    # a crop box that holds no measured point is a mistake (millimetres, another frame)
+    with pytest.raises(GrasptuneError, match="no measured point lies inside the crop box"):
+        planner.plan(
+            depth=view["depth"],
+            intrinsics=D435_COLOUR_640,
+            camera_pose=pose,
+            crop_box=np.array([[5.0, 5.0, 5.0], [6.0, 6.0, 6.0]]),
+        )
 
 
 def pixel_rays_of_view(view) -> np.ndarray:

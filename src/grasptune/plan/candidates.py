@@ -261,7 +261,8 @@ def sample_candidates(
             and so does a cloud without a depth image. The cloud test only knows the surfaces
             the camera saw, so a finger may end inside the object's hidden side: measured over
             8 views each of the foam brick, mustard bottle and potted meat can, 32–38 % of
-            the hands did, and requiring both inner faces in seen space kept 6–9 % of those
+            the hands did, and requiring both fingers' inner and outer faces in seen space
+            (inner faces alone give the same shares to the percent) kept 6–9 % of those
             against 40–74 % of the collision-free, force-closed (μ ≤ 0.5 on the true mesh)
             hands, with such a hand left in every view that had one
             (``benchmarks/learning.py``).

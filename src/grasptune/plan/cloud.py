@@ -182,7 +182,13 @@ def cloud_from_points(
         if crop_to_world is not None:
             frame = np.asarray(crop_to_world, dtype=float)
             local = (world - frame[:3, 3]) @ frame[:3, :3]
-        keep &= np.all((local >= box[0]) & (local <= box[1]), axis=1)
+        in_box = np.all((local >= box[0]) & (local <= box[1]), axis=1)
+        if not in_box.any():
+            raise GrasptuneError(
+                f"no measured point lies inside the crop box ({len(camera_points)} in all): "
+                "is it in the base frame (the camera frame without a camera pose), in metres?"
+            )
+        keep &= in_box
     index = np.flatnonzero(keep)
     if len(index):
         spacing = point_spacing(world[index], camera_points[index, 2], intrinsics)
@@ -369,8 +375,7 @@ def find_table(
     if np.dot(np.asarray(viewpoint, dtype=float) - point, normal) < 0:
         normal = -normal
     if up is not None:
-        up = np.asarray(up, dtype=float) / np.linalg.norm(up)
-        tilt = float(np.arccos(np.clip(np.dot(normal, up), -1.0, 1.0)))
+        tilt = Plane(point, normal).tilt(up)
         if tilt > TABLE_MAX_TILT:
             raise TableTiltError(
                 f"the largest plane in the view is tilted {np.rad2deg(tilt):.0f}° from the "

@@ -5,10 +5,10 @@ ROS orders them; 4 × 4 poses row-major, grasp-to-frame):
 
 * ``gripper``, ``frames`` (the conventions in words), ``camera_to_base`` (or null), ``table``
   (point and normal in the camera frame, or null), ``num_candidates``, ``seconds``, ``inputs``;
-* ``grasps``: best first, each with ``rank``, ``score``, ``width``, ``one_sided`` (both
-  contacts on one seen surface: :attr:`~grasptune.plan.planner.PlannedGrasps.one_sided`), and
-  per frame (``camera``,
-  and ``base`` with a camera pose) ``pose``, ``position``, ``quaternion``, ``pregrasp_pose``,
+* ``grasps``: best first, each with ``rank``, ``score``, ``width``, ``one_sided`` (a contact on
+  a surface that faces away from its pad:
+  :attr:`~grasptune.plan.planner.PlannedGrasps.one_sided`), and per frame (``camera``, and
+  ``base`` with a camera pose) ``pose``, ``position``, ``quaternion``, ``pregrasp_pose``,
   ``contacts`` (the −y and +y pads').
 
 The ``--npy`` folder holds the same arrays: ``poses_camera.npy`` (K, 4, 4) (a grasp's
@@ -139,9 +139,10 @@ def read_planned_json(path: str | Path) -> dict[str, np.ndarray]:
     grasps = data["grasps"]
     out = {
         "widths": np.array([g["width"] for g in grasps], dtype=float),
-        "one_sided": np.array([g.get("one_sided", False) for g in grasps], dtype=bool),
         "scores": np.array([g["score"] for g in grasps], dtype=float),
     }
+    if not grasps or "one_sided" in grasps[0]:  # files written before it have none
+        out["one_sided"] = np.array([g["one_sided"] for g in grasps], dtype=bool)
     for frame in ("camera", "base"):
         if grasps and frame not in grasps[0]:
             continue

@@ -25,7 +25,7 @@ stop), and its two contacts (the middle of the object points each pad meets firs
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,7 @@ from grasptune.geometry.rotations import pregrasp_pose
 from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.plan.candidates import Candidates, sample_candidates
 from grasptune.plan.cloud import (
+    TABLE_MAX_TILT,
     EmptySceneError,
     SceneCloud,
     TableTiltError,
@@ -47,7 +48,13 @@ from grasptune.plan.cloud import (
     preprocess_cloud,
 )
 from grasptune.plan.scoring import KnownObject, Scorer
-from grasptune.sensing.camera import Intrinsics, check_rigid, invert_rigid, pixel_rays
+from grasptune.sensing.camera import (
+    GL_FROM_CV,
+    Intrinsics,
+    check_rigid,
+    invert_rigid,
+    pixel_rays,
+)
 from grasptune.sensing.sensor import SensorModel
 
 NUM_SAMPLES = defaults.VIEW_SAMPLES
@@ -142,6 +149,10 @@ class PlannedGrasps:
         cloud: the view's object points (table frame), for drawing.
         candidates: every candidate of the view (table frame), or None.
         notes: what the user should know about the view (a tilted table, an empty scene).
+        one_sided: (K,) bool, a pad's contact lies on a surface that faces away from that pad
+            (the seen surface's normal there is within 60° of the other pad's direction): the
+            view saw only the near side there, e.g. one face of a box between the pads, so the
+            width and that contact do not say where the pad stops.
     """
 
     poses: np.ndarray
@@ -158,20 +169,14 @@ class PlannedGrasps:
     seconds: dict[str, float] = field(default_factory=dict)
     cloud: SceneCloud | None = None
     candidates: Candidates | None = None
-    notes: list[str] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
+    one_sided: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     def __len__(self) -> int:
         return len(self.poses)
 
     def _to_base(self, poses: np.ndarray) -> np.ndarray | None:
         return None if self.camera_to_base is None else self.camera_to_base @ poses
-
-    @property
-    def one_sided(self) -> np.ndarray:
-        """(K,) bool: the seen points between the pads lie within two contact bands along the
-        closing axis, so both contacts are on one seen surface (the view saw one side there):
-        the width and contacts say where that surface is, not where the pads stop."""
-        return self.widths < 2 * CONTACT_BAND
 
     @property
     def poses_base(self) -> np.ndarray | None:
@@ -270,8 +275,13 @@ class GraspPlanner:
                 continue the stream a simulated view was rendered with).
             known: the true object (mesh and pose in the table frame), for reference scorers.
 
+        Returns:
+            The grasps; none, with a note, when no object point is left in the view (an empty
+            table: the end of a picking loop, not an error).
+
         Raises:
-            GrasptuneError: on inconsistent or invalid input (one line).
+            GrasptuneError: on inconsistent or invalid input (one line), among it a crop box
+                that holds no measured point.
         """
         started = time.perf_counter()
         if (depth is None) == (cloud is None):
@@ -299,9 +309,9 @@ class GraspPlanner:
         plane_input = _table_plane(table, points, camera_pose, seed)  # input frame
         notes = []
         if isinstance(table, str) and plane_input is not None and camera_pose is not None:
-            tilt = float(np.arccos(np.clip(plane_input.normal[2], -1.0, 1.0)))
+            tilt = plane_input.tilt()
             if tilt > LEVEL_TILT:
-                mix_up = _pose_mix_up(points, camera_pose, seed)
+                mix_up = _pose_mix_up(points, camera_pose, seed, within=LEVEL_TILT)
                 notes.append(
                     f"the table found is tilted {np.rad2deg(tilt):.0f}° from the base's +z"
                     + (f"; with {mix_up} it is level" if mix_up else "")
@@ -336,9 +346,8 @@ class GraspPlanner:
             )
         except EmptySceneError as exc:  # nothing to pick: no grasp, not bad input
             planned = _no_grasps(self.gripper.name, camera_pose, plane_camera, table_to_camera)
-            planned.notes.extend([*notes, str(exc)])
             planned.seconds["total"] = time.perf_counter() - started
-            return planned
+            return replace(planned, notes=(*notes, str(exc)))
         seconds = {"cloud": time.perf_counter() - started}
         planned = self.plan_cloud(
             scene,
@@ -349,10 +358,9 @@ class GraspPlanner:
             top=top,
             known=known,
         )
-        planned.notes.extend(notes)
         planned.seconds.update(seconds)
         planned.seconds["total"] = time.perf_counter() - started
-        return planned
+        return replace(planned, notes=(*planned.notes, *notes))
 
     def plan_cloud(
         self,
@@ -382,6 +390,8 @@ class GraspPlanner:
             if cloud.camera_to_world is None:
                 raise GrasptuneError("the cloud has no camera pose; give table_to_camera")
             table_to_camera = invert_rigid(cloud.camera_to_world)
+        if cloud.voxel == 0:
+            cloud = preprocess_cloud(cloud)  # once: the hand search and one_sided read it
         candidates = view_candidates(cloud, self.gripper, rng, self.num_samples)
         found = time.perf_counter()
         if candidates is None or len(candidates) == 0:
@@ -402,6 +412,7 @@ class GraspPlanner:
         contacts_world = (
             np.einsum("kij,ksj->ksi", poses[:, :3, :3], contacts) + poses[:, None, :3, 3]
         )
+        one_sided = _one_sided(cloud, poses_table, contacts)
         return PlannedGrasps(
             poses=poses,
             pregrasp_poses=pregrasp_pose(poses),
@@ -417,7 +428,32 @@ class GraspPlanner:
             seconds=seconds,
             cloud=cloud,
             candidates=candidates,
+            one_sided=one_sided,
         )
+
+
+#: A pad's contact is one-sided where the surface's normal there points this much (cosine)
+#: towards the other pad (60°).
+ONE_SIDED_COSINE = 0.5
+
+
+def _one_sided(cloud: SceneCloud, poses: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """(K,) bool :attr:`PlannedGrasps.one_sided` of K grasps.
+
+    Args:
+        cloud: the view's preprocessed cloud (normals towards the camera), table frame.
+        poses: (K, 4, 4) the grasps, table frame.
+        contacts: (K, 2, 3) their −y and +y contacts, grasp frame, metres.
+    """
+    if len(poses) == 0 or cloud.normals is None:
+        return np.zeros(len(poses), dtype=bool)
+    from scipy.spatial import cKDTree
+
+    world = np.einsum("kij,ksj->ksi", poses[:, :3, :3], contacts) + poses[:, None, :3, 3]
+    nearest = cKDTree(cloud.points).query(world.reshape(-1, 3))[1]
+    normals = cloud.normals[nearest].reshape(-1, 2, 3)
+    along = np.einsum("ksi,ki->ks", normals, poses[:, :3, 1])  # each normal along +y
+    return (along[:, 0] > ONE_SIDED_COSINE) | (along[:, 1] < -ONE_SIDED_COSINE)
 
 
 def _no_grasps(gripper: str, camera_to_base, table, table_to_camera) -> PlannedGrasps:
@@ -554,7 +590,7 @@ def _table_plane(table, points: np.ndarray, camera_pose, seed: int) -> Plane | N
         try:
             return _table_in_base(points, camera_pose, seed)
         except TableTiltError as exc:
-            mix_up = _pose_mix_up(points, camera_pose, seed)
+            mix_up = _pose_mix_up(points, camera_pose, seed, within=exc.tilt)
             if mix_up is None and exc.tilt > np.pi / 2:  # upside down: the pose, not the table
                 raise TableTiltError(
                     f"with this camera pose the view's largest plane faces down (tilted "
@@ -645,11 +681,6 @@ def _table_in_base(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> Pl
     return find_table(frame_points, camera_pose[:3, 3], seed=seed, up=np.array([0.0, 0.0, 1.0]))
 
 
-#: (4, 4) an OpenCV camera frame (x right, y down, z forward) from an OpenGL one (x right, y up,
-#: z backward: Blender's, NeRF's, Open3D's viewer's).
-GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
-
-
 def _quaternion_reordered(pose: np.ndarray) -> np.ndarray:
     """``pose`` with its rotation's quaternion (x, y, z, w) read as (w, x, y, z): the pose a
     file meant whose quaternion was written scalar first."""
@@ -661,9 +692,13 @@ def _quaternion_reordered(pose: np.ndarray) -> np.ndarray:
     return reordered
 
 
-def _pose_mix_up(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> str | None:
-    """Which usual mix-up of a camera pose makes the view's largest plane level (within
-    :data:`LEVEL_TILT`) in the base frame, the most level one, in words, or None."""
+def _pose_mix_up(
+    points: np.ndarray, camera_pose: np.ndarray, seed: int, within: float
+) -> str | None:
+    """Which usual mix-up of a camera pose makes the view's largest plane most level in the
+    base frame (accepted as the table, and tilted less than half of ``within``, radians: the
+    given pose's tilt, or :data:`LEVEL_TILT` for a table accepted but tilted), in words, or
+    None."""
     mix_ups = (
         ("its inverse (it is base-to-camera)", invert_rigid(camera_pose)),
         ("the camera's body frame turned to its optical frame (it is the pose of ROS's "
@@ -681,8 +716,8 @@ def _pose_mix_up(points: np.ndarray, camera_pose: np.ndarray, seed: int) -> str 
             plane = _table_in_base(points, pose, seed)
         except GrasptuneError:
             continue
-        tilt = float(np.arccos(np.clip(plane.normal[2], -1.0, 1.0)))
-        if tilt <= LEVEL_TILT:
+        tilt = plane.tilt()
+        if tilt <= min(within / 2, TABLE_MAX_TILT) or tilt <= LEVEL_TILT:
             found.append((tilt, name))
     return min(found)[1] if found else None
 
