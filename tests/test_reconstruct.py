@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,7 +212,7 @@ def test_a_frame_with_a_wrong_pose_is_found_and_left_out(box_capture, tmp_path):
     with_it = fuse(wrong, FusionConfig(voxel_size=0.002))
     said = [note for note in with_it.notes if "frame(s)" in note]
     assert len(said) == 1 and said[0].startswith("frame(s) 5 (") and "without them" in said[0]
-    assert with_it.frames == 15
+    assert with_it.frames == 15 and with_it.frames_left_out == (5,)
     rng = np.random.default_rng(0)
     chamfer = {
         "right": compare_meshes(right.mesh(), truth, rng).chamfer,
@@ -219,9 +220,53 @@ def test_a_frame_with_a_wrong_pose_is_found_and_left_out(box_capture, tmp_path):
     }
     assert chamfer["left out"] < 1.2 * chamfer["right"], chamfer
     # the residuals that found it: the turned frame far from the others
-    residuals = frame_residuals(wrong, [load_depth(wrong, i) for i in range(16)],
-                                right.vertices, right.faces)  # fmt: skip
+    residuals, distances = frame_residuals(wrong, [load_depth(wrong, i) for i in range(16)],
+                                           right.vertices, right.faces)  # fmt: skip
     assert residuals[5] > 4 * np.median(residuals)
+    assert np.all((distances > 0.1) & (distances < 1.0))
+
+
+def test_frames_far_from_the_object_are_judged_by_their_own_noise():
+    """Frames at 0.8 m are noisier than those at 0.3 m (σ grows with z²): the same share of
+    their noise is not a wrong pose; a frame 4 times its noise off is."""
+    from grasptune.reconstruct.fusion import _disagreeing_frames
+    from grasptune.sensing.sensor import get_sensor
+
+    distances = np.array([0.3] * 8 + [0.45] * 4 + [0.8] * 4)
+    sigma = get_sensor("d435").axial_sigma(distances)
+    residuals = 0.674 * sigma  # the median |error| of normal noise
+    assert not _disagreeing_frames(residuals, sigma).any()
+    residuals[13] *= 4
+    assert np.flatnonzero(_disagreeing_frames(residuals, sigma)).tolist() == [13]
+
+
+def test_the_point_the_cameras_look_at_needs_axes_that_meet():
+    """A top-down sweep (nearly parallel axes) has no point the cameras look at; cameras around
+    an object do."""
+    from dataclasses import replace
+
+    from grasptune.reconstruct.fusion import _looked_at
+    from grasptune.sensing.camera import look_at
+
+    rng = np.random.default_rng(3)
+    target = np.array([0.1, -0.05, 0.02])
+    angles = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    eyes = target + 0.5 * np.column_stack(
+        [np.cos(angles) * 0.6, np.sin(angles) * 0.6, np.full(8, 0.8)]
+    )
+    around = replace(_bare_capture(), camera_to_world=look_at(eyes, target))
+    np.testing.assert_allclose(_looked_at(around), target, atol=1e-9)
+    sweep = np.column_stack([np.linspace(-0.2, 0.2, 6), np.zeros(6), np.full(6, 0.5)])
+    below = sweep + np.column_stack([rng.normal(0, 0.017, (6, 2)), np.full(6, -0.5)])
+    poses = [look_at(e[None], b, up=np.array([0.0, 1.0, 0.0]))[0] for e, b in zip(sweep, below)]
+    parallel = replace(_bare_capture(), camera_to_world=np.stack(poses))
+    assert _looked_at(parallel) is None
+
+
+def _bare_capture():
+    from grasptune.reconstruct.capture import Capture
+
+    return Capture(Path("x"), "grasptune", SMALL, 0.001, (), (), np.zeros((0, 4, 4)))
 
 
 def face_normal_errors(mesh, truth) -> np.ndarray:

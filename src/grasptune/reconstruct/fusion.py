@@ -38,6 +38,10 @@
    closed without a measurement (the base, filled overhangs) lies far from every point, and
    grasp generation keeps fingers off it.
 
+7. **Frame check.** Every frame's depth is compared with the fused surface seen from its pose
+   (:func:`frame_residuals`); a frame far off it, for its distance's depth noise, has a wrong
+   pose and carves the object, so the object is fused again without such frames (:func:`fuse`).
+
 The mesh comes out in the capture's world frame, metres.
 """
 
@@ -170,6 +174,8 @@ class Reconstruction:
         vertex_observation: (V,) float32, metres: each vertex's distance to the nearest of
             ``observations`` (small where a camera saw the surface; large on surface inferred
             by the closing, e.g. under an overhang or on the base).
+        frames_left_out: the capture's frames not fused, their depth far from the surface the
+            others fuse (:func:`fuse`).
     """
 
     vertices: np.ndarray
@@ -183,6 +189,7 @@ class Reconstruction:
     observations: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     observation_normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     vertex_observation: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    frames_left_out: tuple[int, ...] = ()
 
     def mesh(self):
         """The surface as a ``trimesh.Trimesh`` (not re-processed)."""
@@ -511,16 +518,25 @@ def _check_depth_scale(capture: Capture, depths: list[np.ndarray]) -> None:
         )
 
 
+#: The cameras' optical axes must spread this much (radians, the root mean square of their
+#: angle to the direction they pin down least) for the point they meet at to be trusted.
+MIN_AXIS_SPREAD = float(np.deg2rad(10.0))
+
+
 def _looked_at(capture: Capture) -> np.ndarray | None:
     """(3,) the point nearest every camera's optical axis (least squares), or None where the
-    axes do not meet in front of the cameras (fewer than two views, parallel axes)."""
+    axes do not meet in front of the cameras (fewer than two views, axes spread less than
+    :data:`MIN_AXIS_SPREAD`)."""
     eyes = capture.camera_to_world[:, :3, 3]
     axes = capture.camera_to_world[:, :3, 2]
     if len(eyes) < 2:
         return None
     across = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]  # (N, 3, 3) off-axis part
     matrix, vector = across.sum(axis=0), np.einsum("nij,nj->i", across, eyes)
-    if np.linalg.cond(matrix) > 1e6:
+    # The smallest eigenvalue over N is the mean squared sine between the axes and the
+    # direction they pin down least: near 0 for parallel axes (a top-down sweep), whose
+    # meeting point is ill-defined.
+    if np.linalg.eigvalsh(matrix / len(eyes))[0] < np.sin(MIN_AXIS_SPREAD) ** 2:
         return None
     point = np.linalg.solve(matrix, vector)
     if np.any(np.einsum("ni,ni->n", point - eyes, axes) <= 0):
@@ -590,10 +606,13 @@ def _coverage_notes(capture: Capture, vertex_observation: np.ndarray) -> list[st
 
 
 #: A frame whose depth lies a median of more than this from the fused surface (metres), and
-#: more than :data:`FRAME_OFF_FACTOR` times the frames' median, disagrees with the others: its
-#: pose is wrong (a 3° turn or a 2 cm shift of one of 12 frames at 0.25 m).
+#: more than :data:`FRAME_OFF_FACTOR` times the frames' median in units of the depth noise at
+#: its distance, disagrees with the others: its pose is wrong (a 3° turn or a 2 cm shift of one
+#: of 12 frames at 0.25 m).
 FRAME_OFF_DISTANCE = 0.0015
 FRAME_OFF_FACTOR = 3.0
+#: A frame with fewer pixels on the fused surface than this is not judged.
+MIN_RESIDUAL_PIXELS = 200
 #: At most this share of the frames is left out for disagreeing; more is only reported.
 MAX_FRAMES_LEFT_OUT = 1.0 / 3.0
 #: Pixels per frame compared with the fused surface (a regular subsample).
@@ -605,9 +624,10 @@ def fuse(
     config: FusionConfig | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Reconstruction:
-    """Reconstruct the object of a capture (module docstring, steps 1–6), then compare every
+    """Reconstruct the object of a capture (module docstring, steps 1–7): fuse, compare every
     frame's depth with the fused surface (:func:`frame_residuals`) and fuse again without the
-    frames that disagree with the others (a wrong pose carves the object), with a note."""
+    frames that disagree with the others (a wrong pose carves the object), with a note; where
+    that second fusion fails, the first is kept."""
     config = config or FusionConfig()
     start = time.perf_counter()
     depths = [load_depth(capture, i) for i in range(len(capture))]
@@ -623,11 +643,11 @@ def fuse(
     load_s = time.perf_counter() - start
     result = _fuse(capture, depths, config, progress, notes)
     start = time.perf_counter()
-    residuals = frame_residuals(capture, depths, result.vertices, result.faces)
-    off = _disagreeing_frames(residuals)
+    residuals, distances = frame_residuals(capture, depths, result.vertices, result.faces)
+    off = _disagreeing_frames(residuals, _depth_noise(capture).axial_sigma(distances))
     check_s = time.perf_counter() - start
     if off.any():
-        usual = float(np.nanmedian(residuals[~off]))
+        usual = float(np.nanmedian(residuals[~off]))  # metres
         which = ", ".join(f"{i} ({residuals[i] * 1000:.1f} mm)" for i in np.flatnonzero(off))
         said = (
             f"frame(s) {which} lie a median far from the surface the other frames fuse "
@@ -641,24 +661,40 @@ def fuse(
                 color_paths=tuple(capture.color_paths[i] for i in keep),
                 camera_to_world=capture.camera_to_world[keep],
             )
-            first = result.timings
-            result = _fuse(subset, [depths[i] for i in keep], config, progress, notes)
-            result = replace(
-                result,
-                notes=(*result.notes, f"{said}; fused again without them"),
-                timings={k: v + first.get(k, 0.0) for k, v in result.timings.items()},
-            )
+            first = result
+            try:
+                result = _fuse(subset, [depths[i] for i in keep], config, progress, notes)
+            except GrasptuneError as exc:
+                result = replace(
+                    first, notes=(*first.notes, f"{said}; all frames kept (without them: {exc})")
+                )
+            else:
+                result = replace(
+                    result,
+                    notes=(*result.notes, f"{said}; fused again without them"),
+                    timings={k: v + first.timings.get(k, 0.0) for k, v in result.timings.items()},
+                    frames_left_out=tuple(int(i) for i in np.flatnonzero(off)),
+                )
         else:
             result = replace(result, notes=(*result.notes, f"{said}; all frames kept"))
-    result.timings.update(load=load_s, frame_check=check_s)
-    return result
+    return replace(result, timings={**result.timings, "load": load_s, "frame_check": check_s})
+
+
+def _depth_noise(capture: Capture):
+    """The depth-noise model of the capture's sensor (a synthetic capture records it), else
+    the D435's: its σ(z) shape weighs each frame's residual by its distance."""
+    from grasptune.sensing.sensor import SENSORS, get_sensor
+
+    name = (capture.scene.get("sensor") or {}).get("name")
+    return get_sensor(name if name in SENSORS else "d435")
 
 
 def frame_residuals(
     capture: Capture, depths: list[np.ndarray], vertices: np.ndarray, faces: np.ndarray
-) -> np.ndarray:
-    """(N,) metres: per frame, the median |measured − fused| depth over its pixels that see the
-    fused surface (NaN for a frame none of whose pixels do).
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the median |measured − fused| depth over its pixels that see the fused
+    surface, and the median fused depth there: (N,) and (N,) metres (NaN for a frame with fewer
+    than :data:`MIN_RESIDUAL_PIXELS` such pixels, e.g. one whose wrong pose misses the object).
 
     Args:
         capture: the capture (intrinsics, poses).
@@ -676,26 +712,32 @@ def frame_residuals(
     rays = rays[::step, ::step].reshape(-1, 3)
     lengths = np.linalg.norm(rays, axis=1)
     residuals = np.full(len(depths), np.nan)
+    distances = np.full(len(depths), np.nan)
     for i, (depth, pose) in enumerate(zip(depths, capture.camera_to_world)):
         measured = depth[::step, ::step].reshape(-1)
         directions = (rays / lengths[:, None]) @ pose[:3, :3].T
         distance = caster.first_hit(np.broadcast_to(pose[:3, 3], directions.shape), directions)
         seen = np.isfinite(distance) & (measured > 0)
-        if seen.any():
+        if seen.sum() >= MIN_RESIDUAL_PIXELS:
             fused = distance[seen] / lengths[seen]  # depth along the optical axis
             residuals[i] = float(np.median(np.abs(measured[seen] - fused)))
-    return residuals
+            distances[i] = float(np.median(fused))
+    return residuals, distances
 
 
-def _disagreeing_frames(residuals: np.ndarray) -> np.ndarray:
-    """(N,) bool: frames whose residual exceeds :data:`FRAME_OFF_DISTANCE` and
+def _disagreeing_frames(residuals: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """(N,) bool: frames whose residual (metres) exceeds :data:`FRAME_OFF_DISTANCE` and, in
+    units of ``noise`` (N,) (the depth noise σ at each frame's distance, metres),
     :data:`FRAME_OFF_FACTOR` times the frames' median."""
-    finite = np.isfinite(residuals)
+    finite = np.isfinite(residuals) & np.isfinite(noise) & (noise > 0)
     if finite.sum() < 3:
         return np.zeros(len(residuals), dtype=bool)
-    usual = float(np.median(residuals[finite]))
-    limit = max(FRAME_OFF_DISTANCE, FRAME_OFF_FACTOR * usual)
-    return finite & (np.nan_to_num(residuals) > limit)
+    relative = np.where(finite, residuals / np.where(finite, noise, 1.0), np.nan)
+    usual = float(np.median(relative[finite]))
+    off = (np.nan_to_num(residuals) > FRAME_OFF_DISTANCE) & (
+        np.nan_to_num(relative) > FRAME_OFF_FACTOR * usual
+    )
+    return finite & off
 
 
 def _fuse(

@@ -84,6 +84,7 @@ def _sidecar(
         "capture": str(capture.source),
         "capture_layout": capture.layout,
         "frames": rec.frames,
+        "frames_left_out": list(rec.frames_left_out),
         "config": config.to_dict(),
         "mesh": {
             "vertices": len(mesh.vertices),
