@@ -119,7 +119,7 @@ def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run
     assert "evaluate: redone: its settings or inputs changed" in hooks.notes
     # only the third trial ran: the first two are the finished evaluation's (trial t is seeded
     # by (seed, t) alone)
-    assert "evaluate: 2 trials read from the last evaluation" in hooks.notes
+    assert "evaluate: 2 trial(s) read from the last evaluation" in hooks.notes
     first = json.loads((run_dir / "evaluation.json").read_text())["results"]
     more = json.loads((copy / "evaluation.json").read_text())["results"]
     for model in ("before", "after"):
@@ -127,7 +127,7 @@ def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run
     # fewer trials: the first of them, none run again
     hooks = Recorder()
     fewer = run_object(box_mesh, copy, replace(SMALL, trials=1), hooks)
-    assert "evaluate: 1 trials read from the last evaluation" in hooks.notes
+    assert "evaluate: 1 trial(s) read from the last evaluation" in hooks.notes
     assert fewer["evaluation"]["before"]["trials"] == 1
     # records edited by hand are not trusted: every trial runs again
     edited = json.loads((copy / "evaluation.json").read_text())
@@ -177,7 +177,7 @@ def test_an_interrupted_evaluation_continues_from_its_checkpoint(
     assert torn and (copy / ".evaluation.partial.jsonl").read_text().splitlines() == partial
     hooks = Recorder()
     resumed = run_object(box_mesh, copy, SMALL, hooks)
-    assert "evaluate: 1 trials read from the checkpoint" in hooks.notes
+    assert "evaluate: 1 trial(s) read from the checkpoint" in hooks.notes
     assert dict(hooks.finished)["evaluate"] == "ran"
     for model in ("before", "after"):
         drop = {"seconds", "ci95"}
@@ -227,6 +227,13 @@ def test_run_state_says_why_a_stage_is_redone(tmp_path, monkeypatch):
     )
     (tmp_path / "a.txt").write_text("b")
     assert state.redo_reason("one", "k1") == "a file it wrote was changed or removed"
+    # a state written before code versions were recorded, and one with a field of a later one
+    data = json.loads(state.path.read_text())
+    del data["stages"]["one"]["code_version"]
+    data["stages"]["one"]["from_a_later_version"] = 1
+    state.path.write_text(json.dumps(data))
+    older = RunState.load(state.path)
+    assert "ran before grasptune recorded its code version" in older.redo_reason("one", "k2")
 
 
 def test_run_state_records_keys_and_hashes(tmp_path):

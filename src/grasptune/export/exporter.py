@@ -359,7 +359,11 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset, index)
         qualities={"flex": flex, "grasptune": ours},
         quality_attrs={
             "flex": flex_attrs,
-            "grasptune": {"min_friction": "smallest mu at which the grasp is force-closed"},
+            "grasptune": {
+                "min_friction": "smallest mu at which the grasp is force-closed",
+                "index": "each row's grasp in the dataset (a simulation-scored export holds "
+                "only the simulated grasps)",
+            },
         },
         obj=obj,
         gripper_type=ACRONYM_GRIPPER_TYPES.get(gripper.name, gripper.name),
@@ -430,7 +434,9 @@ def _write_pointnetgpd(
 def read_exported_grasps(path: str | Path, fmt: str) -> tuple[np.ndarray, np.ndarray]:
     """The grasptune poses (N, 4, 4) and widths (N,) of an exported file (round trips).
 
-    PointNetGPD exports hold only the grasps they kept (their ``index`` array names the rows).
+    An export may hold a subset of the dataset's grasps (PointNetGPD's those force-closed at
+    μ = 2.0, every format's the simulated ones under simulation scores); the PointNetGPD and
+    ACRONYM files name each row's grasp (``index``, ``grasps/qualities/grasptune/index``).
     """
     if fmt == "graspnet":
         unpacked = formats.from_graspnet(files.read_graspnet(path))

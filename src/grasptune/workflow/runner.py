@@ -118,7 +118,7 @@ def _run_stages(
 ) -> dict[str, Any]:
     """:func:`run_object`'s stages, with the run folder locked."""
     state = RunState.load(layout.state)
-    ctx = RunContext(layout, config, state, hooks, source.resolve(), captures)
+    ctx = RunContext(layout, config, state, hooks, source.resolve(), captures, force)
     statuses: dict[str, str] = {}
     stages = [stage for stage in STAGE_LIST if stage.enabled(ctx)]
     hooks.plan([stage.name for stage in stages])

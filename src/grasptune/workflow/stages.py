@@ -215,6 +215,8 @@ class RunContext:
         hooks: the display.
         source: the input as given: a mesh file or a capture folder/file.
         captures: whether ``source`` is a capture.
+        force: every stage is redone from scratch (``--force``): no checkpoint or finished
+            trial is reused.
     """
 
     layout: RunLayout
@@ -223,6 +225,7 @@ class RunContext:
     hooks: RunHooks
     source: Path
     captures: bool
+    force: bool = False
 
     @property
     def mesh(self) -> Path:
@@ -636,15 +639,15 @@ def _evaluate(ctx: RunContext) -> StageOutput:
     obj, why = evaluation_object(ctx)
     key = stage_key(_trial_settings(ctx))
     partial = ctx.layout.root / ".evaluation.partial.jsonl"
-    completed = _partial_evaluation(partial, key)
+    completed = {} if ctx.force else _partial_evaluation(partial, key)
     if completed:
         completed = {name: records[: ctx.config.trials] for name, records in completed.items()}
-        ctx.hooks.note(f"evaluate: {len(completed['before'])} trials read from the checkpoint")
-    else:
+        ctx.hooks.note(f"evaluate: {len(completed['before'])} trial(s) read from the checkpoint")
+    elif not ctx.force:
         completed = _finished_evaluation(ctx, key)
         if completed:
             ctx.hooks.note(
-                f"evaluate: {len(completed['before'])} trials read from the last evaluation"
+                f"evaluate: {len(completed['before'])} trial(s) read from the last evaluation"
             )
     rows = [dict(zip(EVALUATED, pair)) for pair in zip(*(completed.get(n, []) for n in EVALUATED))]
     from grasptune.io.dataset import atomic_path

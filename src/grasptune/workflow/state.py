@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +80,11 @@ class RunState:
             data = json.loads(path.read_text())
             if data.get("state_version") != STATE_VERSION:
                 raise ValueError(f"state_version {data.get('state_version')!r}")
-            stages = {name: StageRecord(**rec) for name, rec in data["stages"].items()}
+            known = {f.name for f in fields(StageRecord)}  # later versions may add fields
+            stages = {
+                name: StageRecord(**{k: v for k, v in rec.items() if k in known})
+                for name, rec in data["stages"].items()
+            }
             if not all(isinstance(rec.outputs, dict) for rec in stages.values()):
                 raise ValueError("outputs must map files to hashes")
             files = {str(k): str(v) for k, v in data["files"].items()}
@@ -128,7 +132,12 @@ class RunState:
             return None
         if record.key == key:
             return "a file it wrote was changed or removed"
-        if record.code_version and record.code_version != code_version():
+        if not record.code_version:
+            return (
+                "its settings, inputs or grasptune's code changed (it ran before grasptune "
+                "recorded its code version)"
+            )
+        if record.code_version != code_version():
             return (
                 f"grasptune's code changed since it ran ({record.code_version} → {code_version()})"
             )
