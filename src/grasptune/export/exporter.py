@@ -155,7 +155,7 @@ def _export(
     notes: list[str] = []
     simulated = np.ones(len(grasps), dtype=bool)
     if result is not None:
-        simulated = result["failure"] >= 0
+        simulated = result["simulated"]
         if not simulated.all():
             notes.append(
                 f"{int((~simulated).sum())} grasp(s) were not simulated (past simulate --limit) "

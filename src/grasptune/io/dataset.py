@@ -611,9 +611,16 @@ def read_sim(path: str | Path, name: str | None = None) -> dict[str, Any]:
             )
         g = f[f"scores/sim/{name}"]
         out: dict[str, Any] = {k: g[k][()] for k in SIM_ARRAYS}
+        out["simulated"] = simulated(out["failure"])
         out["name"] = name
         out["attrs"] = {k: _attr(v) for k, v in g.attrs.items()}
         return out
+
+
+def simulated(failure: np.ndarray) -> np.ndarray:
+    """(N,) bool: the grasps a simulation ran, of its (N,) ``failure`` codes (those past
+    ``simulate --limit`` are stored as -1)."""
+    return np.asarray(failure) >= 0
 
 
 def _attr(value):
@@ -631,14 +638,14 @@ def _attr(value):
 
 def _sim_summary(g) -> dict[str, Any]:
     attrs = {k: _attr(v) for k, v in g.attrs.items()}
-    simulated = g["failure"][()] >= 0  # grasps past --limit are stored as -1
-    held = g["held"][()][simulated]
-    score = g["score"][()][simulated]
+    ran = simulated(g["failure"][()])
+    held = g["held"][()][ran]
+    score = g["score"][()][ran]
     timings = attrs.get("timings", {})
     return {
         "protocol": g.name.rsplit("/", 1)[-1],
         "trials": len(held),
-        "grasps": len(simulated),
+        "grasps": len(ran),
         "held": int(held.sum()),
         "held_rate": float(held.mean()) if len(held) else 0.0,
         "outcomes": attrs.get("outcomes"),

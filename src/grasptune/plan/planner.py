@@ -39,7 +39,6 @@ from grasptune.geometry.rotations import pregrasp_pose
 from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.plan.candidates import Candidates, sample_candidates
 from grasptune.plan.cloud import (
-    TABLE_MAX_TILT,
     EmptySceneError,
     SceneCloud,
     TableTiltError,
@@ -69,8 +68,8 @@ TABLE_CHOICES = ("auto", "none")
 
 LEVEL_TILT = float(np.deg2rad(5.0))
 """With a camera pose, a table found tilted more than this from the base's +z gets a note (a
-robot's table is level to a few degrees; more points to wrong intrinsics or a wrong pose), and
-a mix-up of the pose (:func:`_pose_mix_up`) must make it at least this level."""
+robot's table is level to a few degrees; more points to wrong intrinsics or a wrong pose); a
+mix-up of the pose (:func:`_pose_mix_up`) this level is always named."""
 
 
 def view_candidates(
@@ -696,9 +695,8 @@ def _pose_mix_up(
     points: np.ndarray, camera_pose: np.ndarray, seed: int, within: float
 ) -> str | None:
     """Which usual mix-up of a camera pose makes the view's largest plane most level in the
-    base frame (accepted as the table, and tilted less than half of ``within``, radians: the
-    given pose's tilt, or :data:`LEVEL_TILT` for a table accepted but tilted), in words, or
-    None."""
+    base frame, in words, or None: accepted as the table and tilted at most half of ``within``
+    (radians, the given pose's tilt) or at most :data:`LEVEL_TILT`."""
     mix_ups = (
         ("its inverse (it is base-to-camera)", invert_rigid(camera_pose)),
         ("the camera's body frame turned to its optical frame (it is the pose of ROS's "
@@ -717,7 +715,7 @@ def _pose_mix_up(
         except GrasptuneError:
             continue
         tilt = plane.tilt()
-        if tilt <= min(within / 2, TABLE_MAX_TILT) or tilt <= LEVEL_TILT:
+        if tilt <= max(within / 2, LEVEL_TILT):  # accepted: within TABLE_MAX_TILT
             found.append((tilt, name))
     return min(found)[1] if found else None
 

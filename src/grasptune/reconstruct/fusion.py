@@ -732,12 +732,10 @@ def _disagreeing_frames(residuals: np.ndarray, noise: np.ndarray) -> np.ndarray:
     finite = np.isfinite(residuals) & np.isfinite(noise) & (noise > 0)
     if finite.sum() < 3:
         return np.zeros(len(residuals), dtype=bool)
-    relative = np.where(finite, residuals / np.where(finite, noise, 1.0), np.nan)
+    relative = np.zeros(len(residuals))
+    relative[finite] = residuals[finite] / noise[finite]
     usual = float(np.median(relative[finite]))
-    off = (np.nan_to_num(residuals) > FRAME_OFF_DISTANCE) & (
-        np.nan_to_num(relative) > FRAME_OFF_FACTOR * usual
-    )
-    return finite & off
+    return finite & (residuals > FRAME_OFF_DISTANCE) & (relative > FRAME_OFF_FACTOR * usual)
 
 
 def _fuse(

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -97,16 +97,7 @@ class RunState:
     def save(self) -> None:
         data = {
             "state_version": STATE_VERSION,
-            "stages": {
-                name: {
-                    "key": rec.key,
-                    "outputs": rec.outputs,
-                    "wall_s": rec.wall_s,
-                    "result": rec.result,
-                    "code_version": rec.code_version,
-                }
-                for name, rec in self.stages.items()
-            },
+            "stages": {name: asdict(rec) for name, rec in self.stages.items()},
             "files": self.files,
         }
         write_json_atomic(self.path, data)
