@@ -263,3 +263,18 @@ def test_a_state_that_diverges_mid_trial_is_marked_unstable(franka):
         np.zeros((2, 5)),
     )
     assert [FAILURE_REASONS[c] for c in decision.failure] == ["unstable", "unstable"]
+
+
+def test_a_light_object_spinning_fast_is_not_called_diverged(franka):
+    # A 12 g cup flicked by a finger spins at up to ~200 rad/s in MuJoCo and then settles into
+    # an ordinary outcome: that is physics, not a diverged state.
+    scene = box_scene(franka, (0.03, 0.03, 0.03), 0.012)
+    layout = tr.Layout.of(scene.model)
+    setup = tr.make_setup(np.array([side_grasp([0, 0, 0])]), np.array([[0.025, 0.025]]), 0.08)
+    states = np.repeat(tr.initial_states(scene, layout, setup)[:, None, :], 5, axis=1)
+    states[0, :, layout.qvel.start + 5] = 200.0  # the object's spin about z, rad/s
+    decision = tr.decide(
+        scene, layout, np.array([tr.CLOSE]), np.zeros(1), np.zeros((1, 3)),
+        np.tile([1.0, 0, 0, 0], (1, 1)), states, np.zeros((1, 5, 2)), np.zeros((1, 5)),
+    )  # fmt: skip
+    assert decision.failure[0] == -1 and decision.phase[0] == tr.CLOSE

@@ -52,7 +52,7 @@ from grasptune.gripper import GripperSpec, load_gripper
 from grasptune.sim.decompose import ConvexParts, DecompositionOptions, decompose
 from grasptune.sim.protocol import DEFAULT_DENSITY, SimProtocol
 from grasptune.sim.scene import ObjectInertia, Scene, build_scene, object_inertia
-from grasptune.sim.trial import min_jerk
+from grasptune.sim.trial import RUNAWAY_SPEED, min_jerk
 
 # --- table -------------------------------------------------------------------------------------
 
@@ -128,9 +128,6 @@ SATURATED = 0.98
 
 #: The fingers have closed on nothing when the travel is within this of fully closed, metres.
 CLOSED_MARGIN = 0.0005
-
-#: A state with a speed above this (m/s or rad/s) has diverged.
-RUNAWAY_SPEED = 50.0
 
 #: The outcome reasons, ``held`` first (the only success).
 PICK_REASONS = ("held", "blocked", "missed", "dropped", "unstable")

@@ -35,8 +35,11 @@ STALL_SPEED = 0.002
 #: The fingers have closed on nothing when the travel is within this of fully closed, metres.
 CLOSED_MARGIN = 0.0005
 
-#: A state with a speed above this (m/s or rad/s) has diverged.
-RUNAWAY_SPEED = 50.0
+#: A state with a speed above this (m/s or rad/s) has diverged. A light object caught between
+#: a finger and the table or squeezed out of the pads does spin fast: a 12 g stacking cup
+#: reaches 50-200 rad/s for a few steps and then ends as an ordinary outcome, so the bound is
+#: well above that; a diverging state passes it within steps or turns non-finite.
+RUNAWAY_SPEED = 500.0
 
 CLOSE, MOVE, DONE = 0, 1, 2
 
