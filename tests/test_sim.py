@@ -266,8 +266,8 @@ def test_a_state_that_diverges_mid_trial_is_marked_unstable(franka):
 
 
 def test_a_light_object_spinning_fast_is_not_called_diverged(franka):
-    # A 12 g cup flicked by a finger spins at up to ~200 rad/s in MuJoCo and then settles into
-    # an ordinary outcome: that is physics, not a diverged state.
+    # A 12 g cup flicked by a finger spins at up to ~200 rad/s in MuJoCo and then ends as an
+    # ordinary outcome: a finite state that moves fast, not a diverged one.
     scene = box_scene(franka, (0.03, 0.03, 0.03), 0.012)
     layout = tr.Layout.of(scene.model)
     setup = tr.make_setup(np.array([side_grasp([0, 0, 0])]), np.array([[0.025, 0.025]]), 0.08)
