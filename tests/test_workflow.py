@@ -138,6 +138,27 @@ def test_a_changed_setting_reruns_only_the_stages_that_depend_on_it(finished_run
     assert not any("read from" in note for note in hooks.notes)
 
 
+@pytest.mark.slow
+def test_force_reuses_no_finished_trial(finished_run, box_mesh, monkeypatch):
+    """``run --force`` runs every trial again, even where the trials' settings are those of
+    the finished evaluation (here held fixed: a forced run's new model would change them)."""
+    from grasptune.workflow import stages
+
+    run_dir, _, _ = finished_run
+    copy = run_dir.parent / "box_forced"
+    shutil.copytree(run_dir, copy)
+    monkeypatch.setattr(stages, "_trial_settings", lambda ctx: {"stage": "evaluate", "fixed": 1})
+    run_object(box_mesh, copy, replace(SMALL, trials=1), Recorder())
+    hooks = Recorder()
+    run_object(box_mesh, copy, SMALL, hooks)
+    assert "evaluate: 1 trial(s) read from the last evaluation" in hooks.notes
+    hooks = Recorder()
+    forced = run_object(box_mesh, copy, SMALL, hooks, force=True)
+    assert set(dict(hooks.finished).values()) == {"ran"}
+    assert not any("read from" in note for note in hooks.notes)
+    assert forced["evaluation"]["before"]["trials"] == 2
+
+
 def test_an_interrupted_evaluation_continues_from_its_checkpoint(
     finished_run, box_mesh, monkeypatch
 ):

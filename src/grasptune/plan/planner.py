@@ -408,15 +408,17 @@ class GraspPlanner:
             else grasp_widths_and_contacts(candidates.points[order])
         )
         poses = table_to_camera @ poses_table
-        contacts_world = (
-            np.einsum("kij,ksj->ksi", poses[:, :3, :3], contacts) + poses[:, None, :3, 3]
+        contacts_table = (
+            np.einsum("kij,ksj->ksi", poses_table[:, :3, :3], contacts)
+            + poses_table[:, None, :3, 3]
         )
-        one_sided = _one_sided(cloud, poses_table, contacts)
+        contacts_camera = contacts_table @ table_to_camera[:3, :3].T + table_to_camera[:3, 3]
+        one_sided = _one_sided(cloud, poses_table[:, :3, 1], contacts_table)
         return PlannedGrasps(
             poses=poses,
             pregrasp_poses=pregrasp_pose(poses),
             widths=widths,
-            contacts=contacts_world,
+            contacts=contacts_camera,
             scores=scores[order] if len(scores) else np.zeros(0),
             candidate_index=order.astype(np.int64),
             num_candidates=0 if candidates is None else len(candidates),
@@ -436,22 +438,21 @@ class GraspPlanner:
 ONE_SIDED_COSINE = 0.5
 
 
-def _one_sided(cloud: SceneCloud, poses: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+def _one_sided(cloud: SceneCloud, closing: np.ndarray, contacts: np.ndarray) -> np.ndarray:
     """(K,) bool :attr:`PlannedGrasps.one_sided` of K grasps.
 
     Args:
         cloud: the view's preprocessed cloud (normals towards the camera), table frame.
-        poses: (K, 4, 4) the grasps, table frame.
-        contacts: (K, 2, 3) their −y and +y contacts, grasp frame, metres.
+        closing: (K, 3) the grasps' closing axes (+y), table frame.
+        contacts: (K, 2, 3) their −y and +y contacts, metres, table frame.
     """
-    if len(poses) == 0 or cloud.normals is None:
-        return np.zeros(len(poses), dtype=bool)
+    if len(closing) == 0 or cloud.normals is None:
+        return np.zeros(len(closing), dtype=bool)
     from scipy.spatial import cKDTree
 
-    world = np.einsum("kij,ksj->ksi", poses[:, :3, :3], contacts) + poses[:, None, :3, 3]
-    nearest = cKDTree(cloud.points).query(world.reshape(-1, 3))[1]
+    nearest = cKDTree(cloud.points).query(contacts.reshape(-1, 3))[1]
     normals = cloud.normals[nearest].reshape(-1, 2, 3)
-    along = np.einsum("ksi,ki->ks", normals, poses[:, :3, 1])  # each normal along +y
+    along = np.einsum("ksi,ki->ks", normals, closing)  # each normal along +y
     return (along[:, 0] > ONE_SIDED_COSINE) | (along[:, 1] < -ONE_SIDED_COSINE)
 
 

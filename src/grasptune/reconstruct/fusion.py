@@ -647,37 +647,51 @@ def fuse(
     off = _disagreeing_frames(residuals, _depth_noise(capture).axial_sigma(distances))
     check_s = time.perf_counter() - start
     if off.any():
-        usual = float(np.nanmedian(residuals[~off]))  # metres
-        which = ", ".join(f"{i} ({residuals[i] * 1000:.1f} mm)" for i in np.flatnonzero(off))
-        said = (
-            f"frame(s) {which} lie a median far from the surface the other frames fuse "
-            f"({usual * 1000:.1f} mm): their camera poses look wrong"
-        )
-        keep = np.flatnonzero(~off)
-        if off.sum() <= MAX_FRAMES_LEFT_OUT * len(depths) and len(keep) >= 3:
-            subset = replace(
-                capture,
-                depth_paths=tuple(capture.depth_paths[i] for i in keep),
-                color_paths=tuple(capture.color_paths[i] for i in keep),
-                camera_to_world=capture.camera_to_world[keep],
-            )
-            first = result
-            try:
-                result = _fuse(subset, [depths[i] for i in keep], config, progress, notes)
-            except GrasptuneError as exc:
-                result = replace(
-                    first, notes=(*first.notes, f"{said}; all frames kept (without them: {exc})")
-                )
-            else:
-                result = replace(
-                    result,
-                    notes=(*result.notes, f"{said}; fused again without them"),
-                    timings={k: v + first.timings.get(k, 0.0) for k, v in result.timings.items()},
-                    frames_left_out=tuple(int(i) for i in np.flatnonzero(off)),
-                )
-        else:
-            result = replace(result, notes=(*result.notes, f"{said}; all frames kept"))
+        result = _without_frames(capture, depths, config, progress, notes, result, residuals, off)
     return replace(result, timings={**result.timings, "load": load_s, "frame_check": check_s})
+
+
+def _without_frames(
+    capture: Capture,
+    depths: list[np.ndarray],
+    config: FusionConfig,
+    progress: Callable[[int, int], None] | None,
+    notes: list[str],
+    first: Reconstruction,
+    residuals: np.ndarray,
+    off: np.ndarray,
+) -> Reconstruction:
+    """The capture fused again without the frames ``off`` (N,) bool, whose ``residuals`` (N,)
+    metres disagree with the others', with a note naming them; ``first`` (the fusion of every
+    frame) with that note where too many are off (over :data:`MAX_FRAMES_LEFT_OUT`, or fewer
+    than 3 left) or the second fusion fails."""
+    usual = float(np.nanmedian(residuals[~off]))
+    which = ", ".join(f"{i} ({residuals[i] * 1000:.1f} mm)" for i in np.flatnonzero(off))
+    said = (
+        f"frame(s) {which} lie a median far from the surface the other frames fuse "
+        f"({usual * 1000:.1f} mm): their camera poses look wrong"
+    )
+    keep = np.flatnonzero(~off)
+    if off.sum() > MAX_FRAMES_LEFT_OUT * len(depths) or len(keep) < 3:
+        return replace(first, notes=(*first.notes, f"{said}; all frames kept"))
+    subset = replace(
+        capture,
+        depth_paths=tuple(capture.depth_paths[i] for i in keep),
+        color_paths=tuple(capture.color_paths[i] for i in keep),
+        camera_to_world=capture.camera_to_world[keep],
+    )
+    try:
+        again = _fuse(subset, [depths[i] for i in keep], config, progress, notes)
+    except GrasptuneError as exc:
+        return replace(
+            first, notes=(*first.notes, f"{said}; all frames kept (without them: {exc})")
+        )
+    return replace(
+        again,
+        notes=(*again.notes, f"{said}; fused again without them"),
+        timings={k: v + first.timings.get(k, 0.0) for k, v in again.timings.items()},
+        frames_left_out=tuple(int(i) for i in np.flatnonzero(off)),
+    )
 
 
 def _depth_noise(capture: Capture):
