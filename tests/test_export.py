@@ -588,8 +588,8 @@ def test_cli_interrupt_exits_130_and_writes_nothing(run, dataset, tmp_path, monk
 
 
 def test_an_acronym_export_of_a_urdf_object_names_its_mesh_and_scale(tmp_path):
-    """ACRONYM's load_mesh reads object/file and applies object/scale; the grasps are in that
-    mesh's frame, so the URDF's origin is taken out of them."""
+    """ACRONYM's load_mesh reads object/file and applies object/scale; the grasps, the centre of
+    mass and the contacts are in that mesh's frame, so the URDF's origin is taken out of them."""
     from test_urdf import write_urdf
 
     urdf = write_urdf(tmp_path, xyz="0.1 0 0.02", rpy="0 0 1.5707963267948966")
@@ -600,8 +600,13 @@ def test_an_acronym_export_of_a_urdf_object_names_its_mesh_and_scale(tmp_path):
     with h5py.File(out) as f:
         mesh_file, scale = f["object/file"][()].decode(), f["object/scale"][()]
         transforms = np.array(f["grasps/transforms"])
+        com, exported_contacts = np.array(f["object/com"]), np.array(f["grasptune/contacts"])
     assert mesh_file == str(tmp_path / "body.obj") and scale == pytest.approx(0.001)
     mesh = trimesh.load(mesh_file).apply_scale(scale)  # load_mesh's steps
+    # The centre of mass and the contacts are in the frame of the mesh load_mesh reads too.
+    np.testing.assert_allclose(com, mesh.center_mass, atol=1e-6)
+    distances = trimesh.proximity.signed_distance(mesh, exported_contacts.reshape(-1, 3))
+    assert np.abs(distances).max() < 1e-3
     grasps, _ = read_grasps(dataset)
     # Each grasp's contacts, in the exported transform's frame, are where they are in the
     # object frame's grasp frame: the mesh and the transforms agree.

@@ -32,8 +32,9 @@ Per format:
   are ACRONYM's so that its tools read them. ``grasps/qualities/grasptune/`` holds the static
   scores (and the simulation's score and failure codes). ``object/file`` and ``object/scale``
   are the mesh file and the scale ``load_mesh`` applies; for an object read from a URDF they
-  are its mesh and its (uniform) scale, and the transforms are in that mesh's frame (the URDF's
-  ``<origin>`` taken out; ``grasptune/`` attribute ``mesh_to_object``). The Franka hand's
+  are its mesh and its (uniform) scale, and the transforms, ``object/com``, ``object/inertia``
+  and ``grasptune/contacts`` are in that mesh's frame (the URDF's ``<origin>`` taken out;
+  ``grasptune/`` attribute ``mesh_to_object``). The Franka hand's
   ``gripper/type`` is ACRONYM's name for it, ``panda``.
 * **PointNetGPD** friction level (``grasps[:, 10]``): the PointNetGPD sweep label; grasps not
   force-closed at μ = 2.0 are left out, as PointNetGPD's generator never writes them; with a
@@ -353,9 +354,16 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset, index)
             f"minimal friction coefficient is below {BAD_FRICTION} (PointNetGPD's bad "
             "threshold); the key name is ACRONYM's so that its tools read it",
         }
+    # Everything in the frame of the mesh ACRONYM's load_mesh reads (a URDF's <origin> out).
+    object_to_mesh = invert_rigid(mesh_to_object)
+    rotation, shift = object_to_mesh[:3, :3], object_to_mesh[:3, 3]
+    obj["com"] = rotation @ obj["com"] + shift
+    if "inertia" in obj:
+        obj["inertia"] = rotation @ obj["inertia"] @ rotation.T
+    contacts = grasps.contacts @ rotation.T + shift
     files.write_acronym(
         out,
-        formats.to_acronym(invert_rigid(mesh_to_object) @ grasps.poses, offset),
+        formats.to_acronym(object_to_mesh @ grasps.poses, offset),
         qualities={"flex": flex, "grasptune": ours},
         quality_attrs={
             "flex": flex_attrs,
@@ -368,7 +376,7 @@ def _write_acronym(out, dataset, grasps, gripper, stored, result, offset, index)
         obj=obj,
         gripper_type=ACRONYM_GRIPPER_TYPES.get(gripper.name, gripper.name),
         gripper_configuration=np.array([gripper.max_opening / 2]),
-        extras={"widths": grasps.widths, "contacts": grasps.contacts},
+        extras={"widths": grasps.widths, "contacts": contacts},
         extra_attrs={
             "base_offset": float(offset),
             "mesh_to_object": mesh_to_object.tolist(),
