@@ -262,6 +262,24 @@ def test_dataset_files_get_the_usual_permissions(box_file, tmp_path, capsys):
     assert out.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
+def test_a_rewritten_file_keeps_its_link_and_its_permissions(tmp_path):
+    """A dataset reached through a symbolic link is replaced where it lies (the link stays a
+    link), and a rewrite (simulate adds its group so) keeps the file's own permissions."""
+    from grasptune.io.dataset import atomic_path
+
+    real = tmp_path / "shared" / "data.h5"
+    real.parent.mkdir()
+    real.write_bytes(b"old")
+    real.chmod(0o640)
+    link = tmp_path / "data.h5"
+    link.symlink_to(real)
+    with atomic_path(link) as tmp:
+        tmp.write_bytes(b"new")
+    assert link.is_symlink() and link.resolve() == real
+    assert real.read_bytes() == b"new" and real.stat().st_mode & 0o777 == 0o640
+    assert sorted(p.name for p in real.parent.iterdir()) == ["data.h5"]  # no temporary left
+
+
 def test_interrupt_during_the_write_leaves_no_file(box_file, tmp_path, capsys, monkeypatch):
     import grasptune.io.dataset as dataset
 

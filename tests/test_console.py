@@ -121,22 +121,27 @@ def test_where_there_is_room_names_and_failures_stay_on_one_line():
     assert "dropped 20, blocked 2, missed 2" in text
 
 
-def test_a_ctrl_c_that_code_swallows_is_raised_after_the_held_block():
-    """trimesh's optional imports catch BaseException; a Ctrl-C held meanwhile is not lost."""
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_a_ctrl_c_that_code_swallows_is_raised_after_the_held_block(name):
+    """trimesh's optional imports catch BaseException; a Ctrl-C (or a SIGTERM) held meanwhile
+    is not lost."""
     import os
     import signal
 
     from grasptune.console import interrupts_held
 
+    number = getattr(signal, name)
+    before = signal.getsignal(number)
     reached_the_end = False
     with pytest.raises(KeyboardInterrupt):
         with interrupts_held():
             try:
-                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), number)
             except BaseException:  # what trimesh's lazy imports do
                 pass
             reached_the_end = True
     assert reached_the_end
+    assert signal.getsignal(number) is before
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     with interrupts_held():  # nothing received: nothing raised
         pass

@@ -88,3 +88,23 @@ def test_the_command_writes_a_whole_dataset_and_reports_its_status(tmp_path):
         assert f["grasps/poses"].shape == (50, 4, 4)
     again = subprocess.run([*args, "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert again.returncode == 2 and "pass --overwrite" in again.stderr
+
+
+def test_sigterm_ends_a_command_as_ctrl_c_does(tmp_path):
+    """A kill (a cluster cancelling the job) mid-generation: exit status 130, the interrupt
+    reported, no dataset and no temporary file left behind."""
+    import signal
+    import time
+
+    mesh_file = tmp_path / "sphere.obj"
+    trimesh.creation.icosphere(subdivisions=4, radius=0.03).export(mesh_file)
+    out = tmp_path / "out" / "sphere.h5"
+    args = [sys.executable, "-m", "grasptune", "generate", str(mesh_file), "--num-grasps", "300000"]
+    process = subprocess.Popen([*args, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)  # past the imports, into the sampling (300,000 grasps take far longer)
+    assert process.poll() is None, "the command ended before the signal: give it more work"
+    process.send_signal(signal.SIGTERM)
+    err = process.communicate(timeout=120)[1]
+    assert process.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not out.parent.exists() or list(out.parent.iterdir()) == []

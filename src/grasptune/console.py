@@ -31,7 +31,8 @@ def progress_bar(console, *, rate: bool = False):
 
 @contextmanager
 def interrupts_held():
-    """Hold Ctrl-C (SIGINT) during the block and raise it as ``KeyboardInterrupt`` after it.
+    """Hold Ctrl-C (SIGINT) and SIGTERM during the block and raise them as
+    ``KeyboardInterrupt`` after it.
 
     For code that catches ``BaseException`` and would lose an interrupt: trimesh's optional
     imports do, so a Ctrl-C in the first second of a command used to be ignored. Outside the
@@ -41,11 +42,15 @@ def interrupts_held():
         yield
         return
     received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda number, frame: received.append(number))
+    previous = {
+        number: signal.signal(number, lambda number, frame: received.append(number))
+        for number in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     if received:
         raise KeyboardInterrupt
 

@@ -17,12 +17,13 @@ _reported: list[str] = []
 
 
 def interrupted() -> bool:
-    """Whether Ctrl-C reached this process through :func:`on_interrupt`."""
+    """Whether Ctrl-C (or SIGTERM) reached this process through :func:`on_interrupt`."""
     return bool(_received)
 
 
 def on_interrupt(number, frame) -> None:
-    """SIGINT handler: record the interrupt, then raise it as Python's own handler does."""
+    """SIGINT (and SIGTERM) handler: record the interrupt, then raise it as Python's own SIGINT
+    handler does."""
     _received.append(number)
     raise KeyboardInterrupt
 

@@ -80,22 +80,51 @@ class GenerationRecord:
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it to ``path`` only if the block succeeds."""
-    path = Path(path)
+    """Yield a temporary path beside ``path``; rename it to ``path`` only if the block succeeds.
+
+    A symbolic link is followed: the file it names is replaced and the link kept. The new file
+    gets the permissions of the file it replaces (a new file the umask's), and both it and its
+    folder are flushed to disk around the rename, so that a crash or a power loss leaves the old
+    file or the new one under the name, never part of one.
+    """
+    path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp = Path(name)
     try:
         yield tmp
-        # mkstemp creates the file readable by its owner only; give it the usual permissions.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+        os.chmod(tmp, _permissions_for(path))  # mkstemp's are the owner's only
+        _flush_to_disk(tmp)
         os.replace(tmp, path)
+        _flush_to_disk(path.parent)
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def _permissions_for(path: Path) -> int:
+    """The permission bits a file written to ``path`` gets: those of the file there, or the
+    usual ones of a new file (0666 less the umask)."""
+    import stat
+
+    with contextlib.suppress(FileNotFoundError):
+        return stat.S_IMODE(os.stat(path).st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _flush_to_disk(path: Path) -> None:
+    """``fsync`` a file or a folder (a file system that cannot sync a folder is left as is)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not path.is_dir():
+            raise
+    finally:
+        os.close(fd)
 
 
 def write_generation(
@@ -259,7 +288,11 @@ def _open(path: str | Path):
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        reason = "permission denied" if not os.access(path, os.R_OK) else "not an HDF5 file"
+        reason = (
+            "permission denied"
+            if not os.access(path, os.R_OK)
+            else "not an HDF5 file, or one cut short or damaged"
+        )
         raise GrasptuneError(f"cannot read {path} as an HDF5 dataset: {reason}") from exc
     try:
         _check_layout(f, path)
