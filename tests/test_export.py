@@ -1,6 +1,7 @@
 """grasptune export: GraspNet, ACRONYM and PointNetGPD converters, files and the CLI verb."""
 
 import json
+import os
 import shutil
 
 import h5py
@@ -467,6 +468,28 @@ def test_a_failed_write_leaves_nothing(dataset, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="disk full"):
         export_dataset(dataset, tmp_path / "box.npz", "pointnetgpd")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_dataset_replaced_while_it_is_read_is_not_exported(sim_dataset, tmp_path, monkeypatch):
+    """A simulate or generate --overwrite renaming a new file over the dataset mid-export: its
+    poses and its scores would come from two files, so nothing is written."""
+    import grasptune.io.dataset as io_dataset
+
+    source = tmp_path / "box.h5"
+    shutil.copyfile(sim_dataset, source)
+    read_sim = io_dataset.read_sim
+
+    def read_then_replace(path, name=None):
+        result = read_sim(path, name)
+        shutil.copyfile(path, tmp_path / "new.h5")
+        os.replace(tmp_path / "new.h5", path)  # as every grasptune writer does
+        return result
+
+    monkeypatch.setattr(io_dataset, "read_sim", read_then_replace)
+    out = tmp_path / "box_acronym.h5"
+    with pytest.raises(GrasptuneError, match="was replaced while it was read"):
+        export_dataset(source, out, "acronym")
+    assert not out.exists()
 
 
 # --- the CLI verb ---------------------------------------------------------------------------

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -135,6 +136,7 @@ def _export(
 
     dataset, out = Path(dataset), Path(out)
     _check_options(fmt, scores, sim, object_id, base_offset, out)
+    identity = _file_identity(dataset)
     grasps, regions = read_grasps(dataset)  # checks that the dataset is one
     if out.exists() and out.resolve() == dataset.resolve():
         raise GrasptuneError(f"--out {out} is the dataset itself; give another file name")
@@ -152,6 +154,11 @@ def _export(
                 "or export with --scores force-closure"
             )
         result = read_sim(dataset, sim)
+    if _file_identity(dataset) != identity:  # its parts would come from two files
+        raise GrasptuneError(
+            f"{dataset} was replaced while it was read (a generate or simulate writing it); "
+            "export again when that has finished"
+        )
     label = f"sim:{result['name']}" if result else "force-closure"
     notes: list[str] = []
     simulated = np.ones(len(grasps), dtype=bool)
@@ -271,6 +278,16 @@ def _stored_arrays(dataset: Path) -> dict[str, Any]:
 
 #: ACRONYM's names of grasptune's built-in grippers (its dataset's ``gripper/type``).
 ACRONYM_GRIPPER_TYPES = {"franka": "panda"}
+
+
+def _file_identity(path: Path) -> tuple | None:
+    """What changes when a file is rewritten or replaced (every grasptune writer renames a new
+    file over the old one): its device, inode, size and modification time; None if absent."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return None
+    return info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns
 
 
 def _acronym_mesh(obj_attrs: dict) -> tuple[str, float, np.ndarray]:
