@@ -584,7 +584,15 @@ def test_an_empty_table_is_no_grasp_not_bad_input(planner, view, tmp_path, capsy
     code = main([*args, "--out", str(tmp_path / "camera_only.json")])
     assert code == 3
     assert "base" not in json.loads((tmp_path / "camera_only.json").read_text())["frames"]
-    # a crop box that holds no measured point is a mistake (millimetres, another frame)
+    # a crop box over the table, starting above it to leave the table out: an empty table too
+    seen = world[table_only > 0]
+    above = np.array([[*seen[:, :2].min(axis=0), 0.01], [*seen[:, :2].max(axis=0), 0.3]])
+    planned = planner.plan(
+        depth=table_only, intrinsics=D435_COLOUR_640, camera_pose=pose, crop_box=above
+    )
+    assert len(planned) == 0 and "lie below or above it" in planned.notes[-1]
+    # a crop box with no measured point even below or above it is a mistake (millimetres,
+    # another frame)
     with pytest.raises(GrasptuneError, match="no measured point lies inside the crop box"):
         planner.plan(
             depth=view["depth"],
@@ -592,6 +600,14 @@ def test_an_empty_table_is_no_grasp_not_bad_input(planner, view, tmp_path, capsy
             camera_pose=pose,
             crop_box=np.array([[5.0, 5.0, 5.0], [6.0, 6.0, 6.0]]),
         )
+
+
+def test_a_camera_pose_in_millimetres_is_refused(planner, view):
+    """The Python API checks the pose's units as the pose files' reader does."""
+    pose = view["camera_to_base"].copy()
+    pose[:3, 3] *= 1000.0
+    with pytest.raises(GrasptuneError, match="looks like millimetres"):
+        planner.plan(depth=view["depth"], intrinsics=D435_COLOUR_640, camera_pose=pose)
 
 
 def pixel_rays_of_view(view) -> np.ndarray:
@@ -638,6 +654,11 @@ def test_plan_on_a_capture_frame_uses_its_pose_and_table(tmp_path, capsys):
     np.testing.assert_allclose(document["table"]["normal"], base_to_camera[:3, 2], atol=1e-9)
     refused(*run(["plan", "--capture", tmp_path / "cap", "--frame", "7", "--out", out,
                   "--overwrite"], capsys)[::2], "3")  # fmt: skip
+    # A capture records its camera: other intrinsics are refused, not silently ignored.
+    camera = tmp_path / "camera.json"
+    camera.write_text(json.dumps(D435_COLOUR_640.to_dict()))
+    refused(*run(["plan", "--capture", tmp_path / "cap", "--intrinsics", camera, "--out", out,
+                  "--overwrite"], capsys)[::2], "drop --intrinsics")  # fmt: skip
 
 
 def test_a_model_of_another_gripper_is_refused(tmp_path):

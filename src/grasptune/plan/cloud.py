@@ -184,9 +184,16 @@ def cloud_from_points(
             local = (world - frame[:3, 3]) @ frame[:3, :3]
         in_box = np.all((local >= box[0]) & (local <= box[1]), axis=1)
         if not in_box.any():
+            below_or_above = np.all((local[:, :2] >= box[0, :2]) & (local[:, :2] <= box[1, :2]), 1)
+            if below_or_above.any():  # the box is where the scene is, and holds nothing
+                raise EmptySceneError(
+                    "no measured point lies inside the crop box "
+                    f"({int(below_or_above.sum())} lie below or above it)"
+                )
             raise GrasptuneError(
-                f"no measured point lies inside the crop box ({len(camera_points)} in all): "
-                "is it in the base frame (the camera frame without a camera pose), in metres?"
+                f"no measured point lies inside the crop box or below or above it "
+                f"({len(camera_points)} in all): is it in the camera pose's base frame (a "
+                "capture's world frame; the camera frame without a camera pose), in metres?"
             )
         keep &= in_box
     index = np.flatnonzero(keep)

@@ -83,12 +83,16 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(
                 help="auto (RANSAC), none, or the plane a,b,c,d (base frame with "
-                "--camera-pose, else camera frame). Default: a capture's, else auto."
+                "--camera-pose, a capture's world frame with --capture, else camera frame). "
+                "Default: a capture's, else auto."
             ),
         ] = None,
         crop: Annotated[
             str | None,
-            typer.Option(help="Only grasp inside the box xmin,ymin,zmin,xmax,ymax,zmax (m)."),
+            typer.Option(
+                help="Only grasp inside the box xmin,ymin,zmin,xmax,ymax,zmax (m), in --table's "
+                "frame."
+            ),
         ] = None,
         mask: Annotated[
             Path | None, typer.Option(help="Pixel mask (PNG or .npy, nonzero = object).")
@@ -186,6 +190,8 @@ def run_plan(
         points, normals = files.read_cloud(cloud)
         inputs.update(cloud=str(cloud))
     else:
+        if intrinsics is not None:
+            raise GrasptuneError("a capture records its camera's intrinsics; drop --intrinsics")
         captured = files.read_capture_frame(capture, frame)
         camera_intrinsics, depth_image = captured.intrinsics, captured.depth
         colour_image = captured.color

@@ -59,6 +59,7 @@ from grasptune.sensing.camera import (
     MAX_METRES,
     MIN_MEDIAN_DEPTH,
     Intrinsics,
+    check_camera_in_metres,
     check_no_distortion,
     check_rigid,
     nearest_rigid,
@@ -760,12 +761,10 @@ def read_pose(path: str | Path) -> np.ndarray:
         check_rigid(matrix[None], "pose")
     except GrasptuneError as exc:
         raise GrasptuneError(f"{path}: {str(exc).replace('pose 0', 'the pose', 1)}") from None
-    distance = float(np.linalg.norm(matrix[:3, 3]))
-    if distance > MAX_METRES:
-        raise GrasptuneError(
-            f"{path}: the camera is {distance:.4g} m from the base: the translation looks like "
-            "millimetres; a pose must be in metres (divide the translation by 1000)"
-        )
+    try:
+        check_camera_in_metres(matrix)
+    except GrasptuneError as exc:
+        raise GrasptuneError(f"{path}: {exc}") from None
     return matrix
 
 

@@ -50,6 +50,7 @@ from grasptune.plan.scoring import KnownObject, Scorer
 from grasptune.sensing.camera import (
     GL_FROM_CV,
     Intrinsics,
+    check_camera_in_metres,
     check_rigid,
     invert_rigid,
     pixel_rays,
@@ -292,6 +293,7 @@ class GraspPlanner:
             if camera_pose.shape != (4, 4):
                 raise GrasptuneError(f"the camera pose must be 4 x 4, got {camera_pose.shape}")
             check_rigid(camera_pose[None], "camera pose")
+            check_camera_in_metres(camera_pose)
         image = None
         if depth is not None:
             if intrinsics is None:

@@ -209,6 +209,17 @@ def check_no_distortion(values: dict, keys, where) -> None:
             )
 
 
+def check_camera_in_metres(camera_to_base: np.ndarray) -> None:
+    """Refuse a (4, 4) camera pose whose camera lies farther than :data:`MAX_METRES` from the
+    base: its translation is in millimetres."""
+    distance = float(np.linalg.norm(np.asarray(camera_to_base, dtype=float)[:3, 3]))
+    if distance > MAX_METRES:
+        raise GrasptuneError(
+            f"the camera is {distance:.4g} m from the base: the translation looks like "
+            "millimetres; a pose must be in metres (divide the translation by 1000)"
+        )
+
+
 def check_rigid(poses: np.ndarray, what: str = "pose") -> None:
     """Refuse anything that is not a finite 4×4 rigid transform (rotation with det +1).
 
