@@ -353,3 +353,62 @@ def test_a_killed_task_s_temporary_folder_is_removed_by_the_next(objects_dir, tm
     (orphan / "x.h5").write_bytes(b"partial")
     run_batch(batch_objects([objects_dir / "box.obj"], {}), tmp_path / "out", small_config())
     assert not orphan.exists()
+
+
+def test_a_bad_urdf_is_a_failed_object_and_the_rest_go_on(objects_dir, tmp_path):
+    """A URDF is read before any work (its mesh travels with the task): one without a mass or
+    without its mesh fails alone, and a broken mesh beside a URDF is named where it lies."""
+    from test_urdf import URDF
+
+    folders = {}
+    for name, mass, mesh in (("zero", "0", "body.obj"), ("gone", "0.2", "nowhere.obj"),
+                             ("bad", "0.2", "bad.obj")):  # fmt: skip
+        folder = tmp_path / "urdfs" / name
+        folder.mkdir(parents=True)
+        trimesh.creation.box((50.0, 60.0, 80.0)).export(folder / "body.obj")
+        (folder / "bad.obj").write_text("v 0 0 0\nf 1 2 3\n")
+        (folder / f"{name}.urdf").write_text(
+            URDF.format(mass=mass, xyz="0 0 0", rpy="0 0 0", mesh=mesh, scale="0.001 0.001 0.001")
+        )
+        folders[name] = folder
+    sources = [objects_dir / "box.obj", *(folders[n] / f"{n}.urdf" for n in folders)]
+    result = run_batch(batch_objects(sources, {}), tmp_path / "out", small_config(simulate=None))
+    assert result.entries["box"]["status"] == "done" and (tmp_path / "out" / "box.h5").is_file()
+    assert sorted(result.failed) == ["bad", "gone", "zero"]
+    errors = {name: result.entries[name]["error"] for name in result.failed}
+    assert "mass" in errors["zero"] and "nowhere.obj" in errors["gone"]
+    assert str(folders["bad"] / "bad.obj") in errors["bad"], errors["bad"]
+    assert "grasptune-batch-" not in errors["bad"]
+
+
+def test_object_sources_with_brackets_and_hashes_in_their_names(objects_dir, tmp_path):
+    """A file whose name holds "[" is that file, not a pattern; a "#" inside a list's path is
+    part of it, a "#" after a space starts a comment."""
+    (objects_dir / "part [1].obj").write_bytes((objects_dir / "box.obj").read_bytes())
+    (objects_dir / "cup#2.obj").write_bytes((objects_dir / "box.obj").read_bytes())
+    assert [p.name for p in expand_sources([str(objects_dir / "part [1].obj")])] == ["part [1].obj"]
+    listing = tmp_path / "objects.txt"
+    listing.write_text("objects/cup#2.obj  # the second cup\n#objects/box.obj\n")
+    assert [p.name for p in expand_sources([listing])] == ["cup#2.obj"]
+
+
+def test_a_baseline_dataset_may_not_be_another_object_s(objects_dir, tmp_path):
+    (objects_dir / "box_antipodal.obj").write_bytes((objects_dir / "box.obj").read_bytes())
+    objects = batch_objects([objects_dir / "box.obj", objects_dir / "box_antipodal.obj"], {})
+    with pytest.raises(GrasptuneError, match="rename one"):
+        run_batch(objects, tmp_path / "out", small_config(simulate=None, baseline=True))
+    assert run_batch(objects, tmp_path / "out2", small_config(simulate=None)).failed == []
+
+
+def test_the_settings_key_reads_a_gripper_spec_by_content_not_by_its_path(tmp_path, monkeypatch):
+    import yaml
+
+    from grasptune.gripper import load_gripper
+
+    hand = tmp_path / "hands" / "narrow.yaml"
+    hand.parent.mkdir()
+    hand.write_text(yaml.safe_dump({**load_gripper("franka").to_dict(), "name": "narrow"}))
+    monkeypatch.chdir(tmp_path)
+    spelled = [str(hand), "hands/narrow.yaml", "./hands/../hands/narrow.yaml"]
+    keys = {small_config(generate=GenerateConfig(gripper=g)).key() for g in spelled}
+    assert len(keys) == 1

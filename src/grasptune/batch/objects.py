@@ -21,6 +21,9 @@ from grasptune.errors import GrasptuneError
 from grasptune.io.mesh import SUPPORTED_SUFFIXES
 
 LIST_SUFFIXES = (".txt", ".lst", ".list")
+
+#: A list file's comment: "#" at the start of a line or after a space (a path may hold "#").
+COMMENT = re.compile(r"(?:^|\s)#")
 """A file with one of these suffixes lists objects, one path per line (``#`` comments)."""
 
 
@@ -71,7 +74,7 @@ def expand_sources(sources: list[str | Path]) -> list[Path]:
     for source in sources:
         text = str(source)
         path = Path(text)
-        if any(c in text for c in "*?["):
+        if any(c in text for c in "*?[") and not path.exists():  # a file may hold "[" too
             matches = [Path(m) for m in sorted(glob.glob(text, recursive=True))]
             meshes = [m for m in matches if m.is_file() and m.suffix.lower() in SUPPORTED_SUFFIXES]
             if not meshes:
@@ -110,7 +113,7 @@ def _listed(path: Path) -> list[Path]:
         raise GrasptuneError(f"cannot read the object list {path}: {exc}") from None
     files = []
     for number, line in enumerate(lines, start=1):
-        entry = line.split("#", 1)[0].strip()
+        entry = COMMENT.split(line, maxsplit=1)[0].strip()
         if not entry:
             continue
         listed = Path(entry) if Path(entry).is_absolute() else path.parent / entry

@@ -76,8 +76,11 @@ class BatchConfig:
         from grasptune.io.hashing import code_version
 
         spec = self.gripper_file()
+        generate = {k: v for k, v in asdict(self.generate).items() if k != "mass"}
+        if spec is not None:  # by its content, not by how its path was spelled
+            generate["gripper"] = spec[0]
         settings = {
-            "generate": {k: v for k, v in asdict(self.generate).items() if k != "mass"},
+            "generate": generate,
             "gripper_spec": None if spec is None else _sha256(spec[1]),
             "simulate": None
             if self.simulate is None
@@ -193,15 +196,24 @@ def _run_batch(
     key = config.key()
     gripper_file = config.gripper_file()
     version = code_version()
+    _check_baseline_names(objects, config.baseline)
     jobs: list[ObjectJob] = []
     skipped: list[str] = []
+    unreadable: list[ObjectResult] = []  # failed before any work: recorded, the rest go on
     meshes: dict[str, str] = {}
     for obj in objects:
         try:
             data = obj.path.read_bytes()
             beside = _referenced_files(obj.path)
+        except GrasptuneError as exc:  # e.g. a URDF without its mesh or with no mass
+            unreadable.append(ObjectResult(obj.name, error=str(exc)))
+            meshes[obj.name] = ""
+            continue
         except OSError as exc:
-            raise GrasptuneError(f"cannot read {obj.path}: {exc.strerror or exc}") from None
+            reason = exc.strerror or exc
+            unreadable.append(ObjectResult(obj.name, error=f"cannot read {obj.path}: {reason}"))
+            meshes[obj.name] = ""
+            continue
         meshes[obj.name] = _sha256(data + b"".join(beside[k] for k in sorted(beside)))
         if _is_done(manifest["objects"].get(obj.name), obj, meshes[obj.name], key, out):
             skipped.append(obj.name)
@@ -244,6 +256,8 @@ def _run_batch(
         if progress:
             progress(done, total, result.name, entry)
 
+    for result in unreadable:
+        finish(result)
     if config.ray and jobs:
         _run_ray(jobs, config, finish)
     else:
@@ -255,6 +269,21 @@ def _run_batch(
     result = BatchResult(out, entries, ran, skipped, time.perf_counter() - started)
     _write_json(out / SUMMARY, summary(result))
     return result
+
+
+def _check_baseline_names(objects: list[BatchObject], baseline: bool) -> None:
+    """Refuse a batch where one object's baseline dataset (``<name>_antipodal.h5``) would be
+    another object's dataset."""
+    if not baseline:
+        return
+    by_name = {o.name: o for o in objects}
+    for obj in objects:
+        other = by_name.get(f"{obj.name}_antipodal")
+        if other is not None:
+            raise GrasptuneError(
+                f"with --baseline, the baseline dataset of {obj.path} would be "
+                f"{other.name}.h5, the dataset of {other.path}: rename one"
+            )
 
 
 def _referenced_files(path: Path) -> dict[str, bytes]:

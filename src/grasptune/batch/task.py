@@ -116,11 +116,15 @@ def run_object(job: ObjectJob) -> ObjectResult:
 
 
 def _named(message: str, job: ObjectJob) -> str:
-    """``message`` with the worker's temporary copy of the mesh named by its source path."""
+    """``message`` with the worker's temporary copies named by their source paths: the object
+    file, and the files beside it (a URDF's mesh) by the source's folder."""
     import re
 
-    pattern = r"\S*grasptune-batch-[^/\s]+/" + re.escape(f"{job.name}{job.suffix}")
-    return re.sub(pattern, job.source or f"{job.name}{job.suffix}", message)
+    folder = r"\S*grasptune-batch-[^/\s]+/"
+    source = job.source or f"{job.name}{job.suffix}"
+    message = re.sub(folder + re.escape(f"{job.name}{job.suffix}"), source, message)
+    beside = f"{Path(source).parent}/" if job.source else ""
+    return re.sub(folder, lambda _: beside, message)
 
 
 def _remove_orphans() -> None:
