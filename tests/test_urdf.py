@@ -94,6 +94,12 @@ def test_not_a_urdf_and_several_bodies_are_refused(tmp_path):
     path.write_text("<robot><link name='a'/></robot>")
     with pytest.raises(GrasptuneError, match="no link with a mesh"):
         load_object(path)
+    # A collision shape of a mesh and a box: reading the mesh alone would lose the box.
+    part = "<collision><geometry>{}</geometry></collision>"
+    shapes = part.format("<mesh filename='b.obj'/>") + part.format("<box size='0.1 0.1 0.1'/>")
+    path.write_text(f"<robot><link name='a'>{shapes}</link></robot>")
+    with pytest.raises(GrasptuneError, match="has 2 geometries.*join them into one mesh"):
+        load_object(path)
 
 
 def test_a_folder_of_urdfs_is_a_batch_of_them(tmp_path):

@@ -67,8 +67,9 @@ def read_urdf(path: str | Path) -> UrdfObject:
 
     Raises:
         GrasptuneError: on a file that is not URDF XML, a robot with several links holding
-            meshes, no mesh geometry, a ``package://`` or missing mesh file, or a bad mass or
-            scale.
+            meshes, no mesh geometry, a mesh among several geometries of the link's collision
+            (or, without one, visual) shape, a ``package://`` or missing mesh file, or a bad
+            mass or scale.
     """
     path = Path(path)
     try:
@@ -88,12 +89,17 @@ def read_urdf(path: str | Path) -> UrdfObject:
     link = links[0]
     shape = None
     for kind in ("collision", "visual"):
-        for element in link.findall(kind):
-            mesh = element.find("geometry/mesh")
-            if mesh is not None:
-                shape = (element, mesh)
-                break
-        if shape is not None:
+        elements = link.findall(kind)
+        meshes = [
+            (e, e.find("geometry/mesh")) for e in elements if e.find("geometry/mesh") is not None
+        ]
+        if meshes and len(elements) > 1:  # a part left out would be silent garbage
+            raise GrasptuneError(
+                f"{path}: the link's <{kind}> has {len(elements)} geometries; grasptune reads an "
+                "object as one mesh: join them into one mesh file"
+            )
+        if meshes:
+            shape = meshes[0]
             break
     element, mesh = shape
     filename = mesh.get("filename")
