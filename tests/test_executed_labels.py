@@ -288,3 +288,23 @@ def test_ceiling_draws_need_two_draws_and_perturbed_physics():
         EvaluateConfig(physics="perturbed", ceiling_draws=1)
     with pytest.raises(Exception, match="perturbed"):
         EvaluateConfig(physics="nominal", ceiling_draws=4)
+
+
+def test_training_scenes_draw_nothing_an_evaluation_trial_draws():
+    """Issue 13: training scenes never reuse the evaluation's seeds, by construction. numpy
+    pads a seed with zeros, so ``default_rng(s)`` is ``default_rng([s, 0])``, evaluation trial
+    0's stream; the training stream has a spawn key, which no evaluation stream has."""
+    from grasptune.learn.data import training_stream
+
+    assert np.array_equal(
+        np.random.default_rng(1000).random(8), np.random.default_rng([1000, 0]).random(8)
+    )
+    seeds = (0, 5, 1000)
+    evaluation = {
+        tuple(np.random.default_rng(key).random(4))
+        for s in seeds
+        for t in range(300)
+        for key in ([s, t], [s, t, 7], [s, t, 101], [s, t, 102])
+    }
+    for seed in seeds:
+        assert tuple(training_stream(seed).random(4)) not in evaluation

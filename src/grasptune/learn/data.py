@@ -151,6 +151,21 @@ def collision_negatives(
     return chosen[hit][:count]
 
 
+#: The spawn key of the training data's random stream (:func:`training_stream`).
+TRAINING_STREAM = 1
+
+
+def training_stream(seed: int) -> np.random.Generator:
+    """The random stream of one dataset's training examples (subset, views, table scenes).
+
+    A child of ``seed`` with its own spawn key: an evaluation's streams
+    (``default_rng([seed, trial])`` and ``[seed, trial, k]``, :mod:`grasptune.evaluation`) have
+    none, so no training scene draws what an evaluation trial of any seed draws, whatever seeds
+    a user gives the two (``run`` gives both its one ``--seed``).
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(TRAINING_STREAM,)))
+
+
 def load_examples(
     path: str | Path,
     *,
@@ -195,7 +210,7 @@ def load_examples(
     if negatives and not partial_views:
         raise GrasptuneError("collision negatives need partial views (their regions are cut)")
     path = Path(path)
-    rng = np.random.default_rng(seed)
+    rng = training_stream(seed)
     scores = read_scores(path)
     mesh = read_mesh(path)
     name = str(mesh.metadata.get("name", path.stem))
