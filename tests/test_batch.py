@@ -412,3 +412,56 @@ def test_the_settings_key_reads_a_gripper_spec_by_content_not_by_its_path(tmp_pa
     spelled = [str(hand), "hands/narrow.yaml", "./hands/../hands/narrow.yaml"]
     keys = {small_config(generate=GenerateConfig(gripper=g)).key() for g in spelled}
     assert len(keys) == 1
+
+
+def test_ray_jobs_go_out_a_few_per_cpu_with_their_files_read_then(
+    objects_dir, tmp_path, monkeypatch
+):
+    """The driver holds the files of the tasks in flight only (a batch of thousands of scans
+    would otherwise hold them all): at most TASKS_PER_CPU per CPU are submitted at a time, each
+    with its file read as it goes out, and every object finishes once. Ray is a stand-in here;
+    the tests above run the same code on a real one."""
+    import contextlib
+    import itertools
+
+    import grasptune.batch.runner as runner
+    import grasptune.distributed as distributed
+    from grasptune.batch.task import ObjectResult
+
+    for i in range(7):
+        (objects_dir / f"box{i}.obj").write_bytes((objects_dir / "box.obj").read_bytes())
+    refs = itertools.count()
+    in_flight: dict[int, object] = {}
+    sizes: list[int] = []
+
+    class Task:
+        @staticmethod
+        def remote(job):
+            assert job.mesh, "a job goes out with its file's bytes"
+            ref = next(refs)
+            in_flight[ref] = job
+            sizes.append(len(in_flight))
+            return ref
+
+    class FakeRay:
+        @staticmethod
+        def remote(**_):
+            return lambda function: Task
+
+        @staticmethod
+        def cluster_resources():
+            return {"CPU": 2.0}
+
+        @staticmethod
+        def wait(pending, num_returns):
+            return pending[:1], pending[1:]
+
+        @staticmethod
+        def get(ref):
+            return ObjectResult(in_flight.pop(ref).name, error="stand-in")
+
+    monkeypatch.setattr(distributed, "ray_session", lambda *_: contextlib.nullcontext(FakeRay))
+    objects = batch_objects([objects_dir], {})
+    result = run_batch(objects, tmp_path / "out", small_config(simulate=None, ray="local"))
+    assert sorted(result.failed) == sorted(o.name for o in objects)
+    assert len(sizes) == len(objects) and max(sizes) == runner.TASKS_PER_CPU * 2

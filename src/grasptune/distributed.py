@@ -9,7 +9,7 @@ the tasks check the code version they run against the driver's.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Hashable, Iterator
+from collections.abc import Callable, Hashable, Iterator
 from typing import Any
 
 from grasptune.errors import GrasptuneError
@@ -93,15 +93,26 @@ def ray_session(address: str, num_cpus: int | None, purpose: str) -> Iterator[An
             ray.shutdown()
 
 
-def finished(ray: Any, pending: dict[Any, Hashable]) -> Iterator[tuple[Hashable, Any]]:
+def finished(
+    ray: Any, pending: dict[Any, Hashable], refill: Callable[[dict], None] | None = None
+) -> Iterator[tuple[Hashable, Any]]:
     """``(key, ref)`` of each task of ``pending`` (object ref → key) as it finishes; Ctrl-C
-    cancels the tasks still running."""
+    cancels the tasks still running. ``refill(pending)``, where given, may add tasks to the
+    pending ones before each wait (to keep a bounded number in flight)."""
     pending = dict(pending)
-    while pending:
+
+    def waited(step: Callable[[], Any]) -> Any:
         try:
-            ready, _ = ray.wait(list(pending), num_returns=1)
+            return step()
         except KeyboardInterrupt:
             for ref in pending:
                 ray.cancel(ref, force=True)
             raise
+
+    if refill is not None:
+        waited(lambda: refill(pending))
+    while pending:
+        ready, _ = waited(lambda: ray.wait(list(pending), num_returns=1))
         yield pending.pop(ready[0]), ready[0]
+        if refill is not None:
+            waited(lambda: refill(pending))

@@ -16,7 +16,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -218,18 +218,20 @@ def _run_batch(
         if _is_done(manifest["objects"].get(obj.name), obj, meshes[obj.name], key, out):
             skipped.append(obj.name)
             continue
+        # The files' bytes are read again when the job starts (:func:`_with_files`): a batch
+        # of thousands of scans holds only those of the jobs in flight.
         jobs.append(
             ObjectJob(
                 obj.name,
                 obj.path.suffix.lower(),
-                data,
+                b"",
                 obj.mass,
                 config.generate,
                 _local_simulate(config),
                 config.baseline,
                 version,
                 str(obj.path.resolve()),
-                beside,
+                {},
                 gripper_file,
             )
         )
@@ -262,7 +264,8 @@ def _run_batch(
         _run_ray(jobs, config, finish)
     else:
         for job in jobs:
-            finish(run_object(job))
+            loaded = _with_files(job)
+            finish(loaded if isinstance(loaded, ObjectResult) else run_object(loaded))
     entries = {
         o.name: manifest["objects"][o.name] for o in objects if o.name in manifest["objects"]
     }
@@ -306,8 +309,6 @@ def _referenced_files(path: Path) -> dict[str, bytes]:
 
 def _local_simulate(config: BatchConfig) -> SimulateConfig | None:
     """The simulation settings a task runs with: the local loop's threads, one for Ray."""
-    from dataclasses import replace
-
     if config.simulate is None:
         return None
     return replace(config.simulate, workers=1 if config.ray else config.workers, ray=None)
@@ -367,14 +368,45 @@ def _store(out: Path, result: ObjectResult, obj: BatchObject, mesh_sha: str, key
     }
 
 
+def _with_files(job: ObjectJob) -> ObjectJob | ObjectResult:
+    """``job`` with its object file's bytes and those of the files beside it, read now, or the
+    failure to read them (the file went away since the batch started)."""
+    path = Path(job.source)
+    try:
+        return replace(job, mesh=path.read_bytes(), beside=_referenced_files(path))
+    except GrasptuneError as exc:
+        return ObjectResult(job.name, error=str(exc))
+    except OSError as exc:
+        return ObjectResult(job.name, error=f"cannot read {path}: {exc.strerror or exc}")
+
+
+#: Ray tasks in flight per CPU of the cluster: enough to keep every CPU busy while the driver
+#: writes results, few enough that the driver and the object store hold only their files.
+TASKS_PER_CPU = 2
+
+
 def _run_ray(jobs: list[ObjectJob], config: BatchConfig, finish: Callable) -> None:
-    """Each job a Ray task (1 CPU, retried when its worker dies); results in finishing order."""
+    """Each job a Ray task (1 CPU, retried when its worker dies); results in finishing order,
+    at most :data:`TASKS_PER_CPU` per CPU of the cluster in flight."""
     from grasptune.distributed import finished, ray_session
 
     with ray_session(config.ray, config.workers, "batch --ray") as ray:
         task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(run_object)
-        pending = {task.remote(job): job.name for job in jobs}
-        for name, ref in finished(ray, pending):
+        window = max(2, TASKS_PER_CPU * int(ray.cluster_resources().get("CPU", 1)))
+        queue = iter(jobs)
+
+        def refill(pending: dict) -> None:
+            while len(pending) < window:
+                job = next(queue, None)
+                if job is None:
+                    return
+                loaded = _with_files(job)
+                if isinstance(loaded, ObjectResult):
+                    finish(loaded)
+                else:
+                    pending[task.remote(loaded)] = job.name
+
+        for name, ref in finished(ray, {}, refill):
             try:
                 result = ray.get(ref)
             except Exception as exc:
