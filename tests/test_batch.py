@@ -289,6 +289,13 @@ def test_the_cli_passes_spacing_and_units_to_every_object(objects_dir, tmp_path,
     assert code == 1
     assert "mm across" in capsys.readouterr().out
     assert main(["batch", str(objects_dir), "--out", str(out), "--units", "in"]) == 2
+    # a mesh in millimetres is rescaled, and the batch says so as generate does
+    capsys.readouterr()
+    trimesh.creation.box((50.0, 60.0, 80.0)).export(tmp_path / "box_mm.obj")
+    code = main(["batch", str(tmp_path / "box_mm.obj"), "--out", str(tmp_path / "auto"),
+                 "--num-grasps", "40", "--no-simulate"])  # fmt: skip
+    assert code == 0
+    assert "note: box_mm: the mesh is 111.8 units across" in capsys.readouterr().out
 
 
 def test_a_yaml_gripper_travels_by_content_and_an_edit_runs_again(objects_dir, tmp_path):

@@ -108,11 +108,15 @@ def register(app: typer.Typer) -> None:
             sys.exit(1)
 
 
+#: Objects whose loader notes the command prints (the manifest keeps every object's).
+NOTES_SHOWN = 10
+
+
 def _print_table(result) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from grasptune.batch.runner import summary
+    from grasptune.batch.runner import MANIFEST, summary
 
     data = summary(result)
     view = Table(
@@ -126,4 +130,13 @@ def _print_table(result) -> None:
         seconds = "" if row["seconds"] is None else f"{row['seconds']:.1f}"
         status = row["status"] if row["status"] == "done" else f"failed: {row['error']}"
         view.add_row(row["object"], status, str(row["grasps"] or ""), held, seconds)
-    Console().print(view)
+    shown = Console()
+    shown.print(view)
+    # What the loader changed (a rescale, a repair), as generate says; the manifest has all.
+    noted = [(n, result.entries[n].get("notes")) for n in result.ran if n in result.entries]
+    noted = [(name, notes) for name, notes in noted if notes]
+    for name, notes in noted[:NOTES_SHOWN]:
+        shown.print(f"note: {name}: {'; '.join(notes)}", markup=False, highlight=False)
+    if len(noted) > NOTES_SHOWN:
+        more = len(noted) - NOTES_SHOWN
+        shown.print(f"notes of {more} more objects: {result.out / MANIFEST}", markup=False)
