@@ -334,11 +334,12 @@ def markdown(results: dict) -> str:
         f"evaluation seed {results['eval_seed']}, fine-tuning seed(s) {results['seed']}.",
         "",
         "Success (95 % CI), ceiling and ranking gap (trials where an executed candidate held "
-        "but the pick failed), base model against each fine-tuned variant; p: McNemar exact, "
+        "but the pick failed), base model against each fine-tuned variant; each model's "
+        "ceiling is its own (its pick and the first K other candidates); p: McNemar exact, "
         "paired with the base.",
         "",
         "| object (mass) | base | ceiling | gap | "
-        + " | ".join(f"{v} | gap (closed) | p" for v in variants)
+        + " | ".join(f"{v} | ceiling / gap (closed) | p" for v in variants)
         + " |",
         "|---|---|---|---|" + "---|---|---|" * len(variants),
     ]
@@ -356,7 +357,7 @@ def markdown(results: dict) -> str:
             t = s[v]
             cells += [
                 rate(t),
-                f"{t['ranking_gap']} ({closed_share(b, t)})",
+                f"{t['ceiling_trials']} / {t['ranking_gap']} ({closed_share(b, t)})",
                 f"{entry['paired'][v]['p_value']:.2g}",
             ]
         lines.append("| " + " | ".join(cells) + " |")
