@@ -389,7 +389,12 @@ def _read_checkpoint(path: Path) -> dict | None:
 
 
 def config_dict(config: TrainConfig) -> dict:
-    return {k: v for k, v in asdict(config).items() if k != "threads"}
+    """The settings that decide a trained model, stored with it and in its fingerprints: the
+    thread count is the one the training runs with (``threads``, else torch's current count),
+    since the order of float sums, and so the weights, follow it."""
+    import torch
+
+    return {**asdict(config), "threads": int(config.threads or torch.get_num_threads())}
 
 
 __all__ = [
