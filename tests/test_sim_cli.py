@@ -195,3 +195,23 @@ def test_limit_mass_and_friction_runs_are_kept_apart(dataset, tmp_path, capsys):
         assert sim["held_rate"] == sim["held"] / 10
     assert main(["simulate", str(path), "--mass", "1", "--density", "500"]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+def test_simulating_an_open_mesh_says_its_mass_is_not_a_solid_s(tmp_path, capsys):
+    """A can scanned without its lid (a hole the loader cannot close): an open surface's
+    volume, centre of mass and inertia depend on where the origin lies, so the simulation says
+    so rather than trusting them in silence."""
+    import trimesh
+
+    can = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=32)
+    lid = np.flatnonzero(can.triangles_center[:, 2] > 0.049)
+    trimesh.Trimesh(can.vertices, np.delete(can.faces, lid, axis=0), process=False).export(
+        tmp_path / "open.obj"
+    )
+    out = tmp_path / "open.h5"
+    assert (
+        main(["generate", str(tmp_path / "open.obj"), "--num-grasps", "20", "--out", str(out)]) == 0
+    )
+    capsys.readouterr()
+    assert main(["simulate", str(out), "--limit", "4", "--workers", "1"]) == 0
+    assert "note: the mesh is not closed" in capsys.readouterr().err

@@ -343,6 +343,8 @@ def _print_simulate_summary(result, console) -> None:
     )
     if result.resumed:
         console.print(f"resumed: {result.resumed} trials read from the checkpoint")
+    for note in result.notes:
+        console.print(f"note: {note}")
     console.print(
         f"speed: {result.trials_per_second:.0f} trials/s, {result.steps_per_second:,.0f} steps/s"
     )

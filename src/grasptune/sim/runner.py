@@ -114,6 +114,8 @@ class SimulateResult:
     """kg/m^3."""
     mass_from: str = ""
     """Where the mass came from: ``--mass``, the dataset, or the default density."""
+    notes: tuple[str, ...] = ()
+    """What the user should know about the simulated object (an open mesh's mass)."""
 
     @property
     def held_rate(self) -> float:
@@ -411,7 +413,16 @@ def _simulate(
         mass=inertia.mass,
         density=inertia.density,
         mass_from=mass_from,
+        notes=() if mesh.is_watertight else (OPEN_MESH_NOTE,),
     )
+
+
+#: An open mesh's volume, centre of mass and inertia are not those of a solid.
+OPEN_MESH_NOTE = (
+    "the mesh is not closed: its volume, centre of mass and inertia, and so the simulated "
+    "object's mass (from a density) and how it hangs in the hand, are those of an open surface "
+    "and may be far off; close the mesh (and give --mass) for a simulation to trust"
+)
 
 
 def _pad(outcomes: TrialOutcomes, score: np.ndarray, n_all: int):
