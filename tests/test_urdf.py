@@ -98,7 +98,7 @@ def test_not_a_urdf_and_several_bodies_are_refused(tmp_path):
     part = "<collision><geometry>{}</geometry></collision>"
     shapes = part.format("<mesh filename='b.obj'/>") + part.format("<box size='0.1 0.1 0.1'/>")
     path.write_text(f"<robot><link name='a'>{shapes}</link></robot>")
-    with pytest.raises(GrasptuneError, match="has 2 geometries.*join them into one mesh"):
+    with pytest.raises(GrasptuneError, match=r"has 2 geometries.*join them into one mesh"):
         load_object(path)
 
 
