@@ -183,7 +183,6 @@ def test_interrupted_training_resumes_to_the_same_weights(tmp_path):
         assert torch.allclose(p.float(), q.float(), atol=1e-6)
 
 
-
 def test_the_thread_count_is_part_of_what_decides_a_model():
     """Float sums follow the thread count, and so do the weights: a checkpoint written with one
     count is not resumed with another, and a model file says which it was trained with."""
@@ -191,6 +190,7 @@ def test_the_thread_count_is_part_of_what_decides_a_model():
 
     assert config_dict(TrainConfig(threads=1)) != config_dict(TrainConfig(threads=2))
     assert config_dict(TrainConfig())["threads"] == torch.get_num_threads()
+
 
 def test_model_file_round_trip_and_bad_files(tmp_path):
     model = build_model(ModelConfig())
