@@ -203,15 +203,9 @@ def _run_batch(
     meshes: dict[str, str] = {}
     for obj in objects:
         try:
-            data = obj.path.read_bytes()
-            beside = _referenced_files(obj.path)
+            data, beside = _object_files(obj.path)
         except GrasptuneError as exc:  # e.g. a URDF without its mesh or with no mass
             unreadable.append(ObjectResult(obj.name, error=str(exc)))
-            meshes[obj.name] = ""
-            continue
-        except OSError as exc:
-            reason = exc.strerror or exc
-            unreadable.append(ObjectResult(obj.name, error=f"cannot read {obj.path}: {reason}"))
             meshes[obj.name] = ""
             continue
         meshes[obj.name] = _sha256(data + b"".join(beside[k] for k in sorted(beside)))
@@ -368,16 +362,23 @@ def _store(out: Path, result: ObjectResult, obj: BatchObject, mesh_sha: str, key
     }
 
 
-def _with_files(job: ObjectJob) -> ObjectJob | ObjectResult:
-    """``job`` with its object file's bytes and those of the files beside it, read now, or the
-    failure to read them (the file went away since the batch started)."""
-    path = Path(job.source)
+def _object_files(path: Path) -> tuple[bytes, dict[str, bytes]]:
+    """An object file's bytes and those of the files beside it that it names
+    (:func:`_referenced_files`); raises :class:`GrasptuneError` when one cannot be read."""
     try:
-        return replace(job, mesh=path.read_bytes(), beside=_referenced_files(path))
+        return path.read_bytes(), _referenced_files(path)
+    except OSError as exc:
+        raise GrasptuneError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def _with_files(job: ObjectJob) -> ObjectJob | ObjectResult:
+    """``job`` with its files' bytes, read now, or the failure to read them (a file went away
+    since the batch started)."""
+    try:
+        mesh, beside = _object_files(Path(job.source))
     except GrasptuneError as exc:
         return ObjectResult(job.name, error=str(exc))
-    except OSError as exc:
-        return ObjectResult(job.name, error=f"cannot read {path}: {exc.strerror or exc}")
+    return replace(job, mesh=mesh, beside=beside)
 
 
 #: Ray tasks in flight per CPU of the cluster: enough to keep every CPU busy while the driver

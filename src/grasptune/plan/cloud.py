@@ -182,9 +182,9 @@ def cloud_from_points(
         if crop_to_world is not None:
             frame = np.asarray(crop_to_world, dtype=float)
             local = (world - frame[:3, 3]) @ frame[:3, :3]
-        in_box = np.all((local >= box[0]) & (local <= box[1]), axis=1)
+        below_or_above = np.all((local[:, :2] >= box[0, :2]) & (local[:, :2] <= box[1, :2]), 1)
+        in_box = below_or_above & (local[:, 2] >= box[0, 2]) & (local[:, 2] <= box[1, 2])
         if not in_box.any():
-            below_or_above = np.all((local[:, :2] >= box[0, :2]) & (local[:, :2] <= box[1, :2]), 1)
             if below_or_above.any():  # the box is where the scene is, and holds nothing
                 raise EmptySceneError(
                     "no measured point lies inside the crop box "
